@@ -1,0 +1,4 @@
+# Detections computed on one image; header.stamp equals that image's stamp.
+
+std_msgs/Header header
+Detection[] detections

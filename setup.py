@@ -1,0 +1,44 @@
+"""Packaging for aerotrack_ros: pip (editable or not) and ament_python (colcon) alike."""
+
+from glob import glob
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = "aerotrack_ros"
+README = Path(__file__).with_name("README.md")
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Streaming open-vocabulary video instance segmentation for UAV video (AeroTrack) on ROS 2",
+    long_description=README.read_text(encoding="utf-8") if README.exists() else "",
+    long_description_content_type="text/markdown",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"], exclude=["test", "test.*"]),
+    # The ament index marker, the package manifest, the parameters files and launch files,
+    # where colcon/ros2 look for them (share/<package>/...).
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
+    ],
+    # Runtime dependencies are pinned in requirements.txt (ROS wheels included); none here so
+    # that a colcon build inside a sourced ROS installation does not pull PyPI copies of ROS.
+    install_requires=[],
+    zip_safe=True,
+    entry_points={
+        "console_scripts": [
+            "aerotrack-demo=aerotrack_ros.cli.demo:main",
+            "aerotrack-replay=aerotrack_ros.cli.replay:main",
+            "aerotrack-eval=aerotrack_ros.eval.cli:main",
+            "aerotrack-build-dataset=aerotrack_ros.eval.build_dataset:main",
+            "aerotrack-node=aerotrack_ros.ros.node:main",
+            "aerotrack-play=aerotrack_ros.ros.play:main",
+            "aerotrack-record=aerotrack_ros.ros.record:main",
+            "aerotrack-generate-bag=aerotrack_ros.sim.cli:main",
+        ],
+    },
+)
