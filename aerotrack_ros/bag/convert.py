@@ -1,0 +1,190 @@
+"""Message ↔ numpy conversions (the cv_bridge replacement) and message builders for the writer.
+
+Works on any object with the ROS field names: rosbags dataclasses, rclpy messages, mcap-ros2 objects.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import cv2
+import numpy as np
+from rosbags.typesys.store import Typestore
+
+from ..core.types import Detection, check_box
+from .errors import BagError
+
+log = logging.getLogger(__name__)
+
+_CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1, "rgba8": 4, "bgra8": 4}
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+COMPRESSED_TYPE = "sensor_msgs/msg/CompressedImage"
+DETECTIONS_TYPE = "vision_msgs/msg/Detection2DArray"
+STRING_TYPE = "std_msgs/msg/String"
+
+
+def stamp_to_ns(stamp: object) -> int:
+    """builtin_interfaces/Time (``sec``, ``nanosec``) → int nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # type: ignore[attr-defined]
+
+
+def _bytes_of(data: object) -> np.ndarray:
+    if isinstance(data, np.ndarray):
+        return data.reshape(-1).view(np.uint8) if data.dtype == np.uint8 else data.astype(np.uint8).reshape(-1)
+    return np.frombuffer(bytes(data) if not isinstance(data, (bytes, bytearray, memoryview)) else data,
+                         dtype=np.uint8)
+
+
+def image_to_rgb(msg: object) -> np.ndarray:
+    """sensor_msgs Image (rgb8, bgr8, mono8, rgba8, bgra8) or CompressedImage (jpeg, png) → RGB uint8 HxWx3."""
+    if hasattr(msg, "format") and not hasattr(msg, "encoding"):
+        return _compressed_to_rgb(msg)
+    if not hasattr(msg, "encoding"):
+        raise BagError(f"not an image message: {type(msg).__name__}")
+    enc = str(msg.encoding).lower()
+    if enc not in _CHANNELS:
+        raise BagError(f"unsupported image encoding {msg.encoding!r} (supported: {', '.join(_CHANNELS)})")
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    c = _CHANNELS[enc]
+    if h <= 0 or w <= 0:
+        raise BagError(f"image has invalid size {w}x{h}")
+    if step < w * c:
+        raise BagError(f"image step {step} is smaller than width*channels = {w * c} for {enc}")
+    buf = _bytes_of(msg.data)
+    if buf.size < step * (h - 1) + w * c:
+        raise BagError(f"image data has {buf.size} bytes, {enc} {w}x{h} with step {step} needs {step * h}")
+    if buf.size < step * h:  # last row without padding: pad view
+        buf = np.concatenate([buf, np.zeros(step * h - buf.size, np.uint8)])
+    arr = buf[: step * h].reshape(h, step)[:, : w * c].reshape(h, w, c)
+    if enc == "rgb8":
+        return np.ascontiguousarray(arr)
+    if enc == "bgr8":
+        return np.ascontiguousarray(arr[:, :, ::-1])
+    if enc == "mono8":
+        return cv2.cvtColor(arr[:, :, 0], cv2.COLOR_GRAY2RGB)
+    if enc == "rgba8":
+        return np.ascontiguousarray(arr[:, :, :3])
+    return np.ascontiguousarray(arr[:, :, 2::-1])  # bgra8
+
+
+def _compressed_to_rgb(msg: object) -> np.ndarray:
+    fmt = str(msg.format).lower()  # type: ignore[attr-defined]
+    if not any(k in fmt for k in ("jpeg", "jpg", "png")):
+        raise BagError(f"unsupported CompressedImage format {msg.format!r} (supported: jpeg, png)")  # type: ignore
+    buf = _bytes_of(msg.data)  # type: ignore[attr-defined]
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+    if img is None:
+        raise BagError(f"CompressedImage data ({buf.size} bytes, format {msg.format!r}) does not decode")  # type: ignore
+    if img.dtype != np.uint8:
+        img = (img >> 8).astype(np.uint8) if img.dtype == np.uint16 else img.astype(np.uint8)
+    if img.ndim == 2:
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    if img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def detections_from_msg(msg: object) -> tuple[int, list[Detection]]:
+    """vision_msgs Detection2DArray (or aerotrack_msgs DetectionArray) → (header stamp ns, detections).
+
+    Detections with a degenerate or non-finite box are skipped (logged), not fatal.
+    """
+    header = getattr(msg, "header", None)
+    dets = getattr(msg, "detections", None)
+    if header is None or dets is None:
+        raise BagError(f"not a detection array message (needs header and detections): {type(msg).__name__}")
+    stamp = stamp_to_ns(header.stamp)
+    out: list[Detection] = []
+    for i, d in enumerate(dets):
+        try:
+            if hasattr(d, "bbox"):
+                box, label, score = _from_detection2d(d)
+            elif all(hasattr(d, k) for k in ("x1", "y1", "x2", "y2")):
+                box = (float(d.x1), float(d.y1), float(d.x2), float(d.y2))
+                label, score = str(getattr(d, "label", "")), float(getattr(d, "score", 1.0))
+            else:
+                raise BagError(f"detection {i} has neither bbox nor x1,y1,x2,y2")
+            box = check_box(box, name=f"detection {i} box")
+            if not math.isfinite(score):
+                raise ValueError(f"detection {i} score is {score}")
+        except ValueError as err:
+            log.warning("stamp %d: skipping detection: %s", stamp, err)
+            continue
+        out.append(Detection(box=box, label=label, score=score))
+    return stamp, out
+
+
+def _from_detection2d(d: object) -> tuple[tuple[float, float, float, float], str, float]:
+    center = d.bbox.center  # type: ignore[attr-defined]
+    pos = getattr(center, "position", center)  # vision_msgs >= 4: center.position; 3.x: center.x
+    cx, cy = float(pos.x), float(pos.y)
+    w, h = float(d.bbox.size_x), float(d.bbox.size_y)  # type: ignore[attr-defined]
+    label, score = "", 1.0
+    if len(d.results):  # type: ignore[attr-defined]
+        r = d.results[0]  # type: ignore[attr-defined]
+        hyp = getattr(r, "hypothesis", r)  # 4.x: results[0].hypothesis; 3.x: results[0].id/.score
+        label = str(getattr(hyp, "class_id", getattr(hyp, "id", "")))
+        score = float(hyp.score)
+    return (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2), label, score
+
+
+# -- builders (rosbags typestore dataclasses) -------------------------------------------------------
+def _header(ts: Typestore, stamp_ns: int, frame_id: str) -> object:
+    t = ts.types
+    return t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=int(stamp_ns // 1_000_000_000),
+                                               nanosec=int(stamp_ns % 1_000_000_000)),
+        frame_id=frame_id)
+
+
+def make_image_msg(ts: Typestore, image_rgb: np.ndarray, stamp_ns: int, frame_id: str = "camera") -> object:
+    """RGB uint8 HxWx3 → sensor_msgs/msg/Image (rgb8)."""
+    if image_rgb.dtype != np.uint8 or image_rgb.ndim != 3 or image_rgb.shape[2] != 3:
+        raise ValueError(f"image must be uint8 HxWx3, got {image_rgb.dtype} {image_rgb.shape}")
+    h, w, _ = image_rgb.shape
+    return ts.types[IMAGE_TYPE](header=_header(ts, stamp_ns, frame_id), height=h, width=w, encoding="rgb8",
+                                is_bigendian=0, step=3 * w,
+                                data=np.ascontiguousarray(image_rgb).reshape(-1))
+
+
+def make_compressed_msg(ts: Typestore, image_rgb: np.ndarray, stamp_ns: int, frame_id: str = "camera",
+                        fmt: str = "jpeg", quality: int = 85) -> object:
+    """RGB uint8 HxWx3 → sensor_msgs/msg/CompressedImage (``fmt`` jpeg or png)."""
+    if fmt not in ("jpeg", "png"):
+        raise ValueError(f"compressed format must be jpeg or png, got {fmt!r}")
+    bgr = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR)
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)] if fmt == "jpeg" else [cv2.IMWRITE_PNG_COMPRESSION, 6]
+    ok, enc = cv2.imencode(".jpg" if fmt == "jpeg" else ".png", bgr, params)
+    if not ok:
+        raise ValueError(f"OpenCV could not encode a {image_rgb.shape} image as {fmt}")
+    return ts.types[COMPRESSED_TYPE](header=_header(ts, stamp_ns, frame_id), format=fmt, data=enc.reshape(-1))
+
+
+def make_detections_msg(ts: Typestore, detections: list[Detection], stamp_ns: int,
+                        frame_id: str = "camera") -> object:
+    """Detections (x1, y1, x2, y2, label, score) → vision_msgs/msg/Detection2DArray."""
+    t = ts.types
+    hdr = _header(ts, stamp_ns, frame_id)
+    cov = np.zeros(36, dtype=np.float64)
+    out = []
+    for d in detections:
+        x1, y1, x2, y2 = d.box
+        pose = t["geometry_msgs/msg/PoseWithCovariance"](
+            pose=t["geometry_msgs/msg/Pose"](
+                position=t["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+            covariance=cov)
+        hyp = t["vision_msgs/msg/ObjectHypothesisWithPose"](
+            hypothesis=t["vision_msgs/msg/ObjectHypothesis"](class_id=d.label, score=float(d.score)), pose=pose)
+        bbox = t["vision_msgs/msg/BoundingBox2D"](
+            center=t["vision_msgs/msg/Pose2D"](
+                position=t["vision_msgs/msg/Point2D"](x=(x1 + x2) / 2, y=(y1 + y2) / 2), theta=0.0),
+            size_x=float(x2 - x1), size_y=float(y2 - y1))
+        out.append(t["vision_msgs/msg/Detection2D"](header=hdr, results=[hyp], bbox=bbox, id=""))
+    return t[DETECTIONS_TYPE](header=hdr, detections=out)
+
+
+def make_string_msg(ts: Typestore, text: str) -> object:
+    """std_msgs/msg/String."""
+    return ts.types[STRING_TYPE](data=text)
