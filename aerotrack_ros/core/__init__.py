@@ -1,0 +1,1 @@
+"""ROS-free, numpy-only AeroTrack algorithm: Recognizer → Segmenter → LIA."""

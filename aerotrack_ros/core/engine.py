@@ -1,0 +1,273 @@
+"""The streaming AeroTrack engine: Recognizer every Δ frames → Segmenter per segment → LIA per frame.
+
+``push(image, stamp)`` consumes one frame and returns its ``FrameResult``; it is causal (never looks
+ahead) and used unchanged by the offline replay and the live node.
+
+Late Recognizer results (policy "late-apply with catch-up"): keyframes lie on the fixed grid
+0, Δ, 2Δ, … of accepted frames. At a keyframe the job is submitted to the runner; until its result
+lands, the previous segment keeps propagating and its frames are output (nothing waits for the
+model). The keyframe and every frame since are kept in a bounded buffer; when the result lands at
+frame j, the new segment starts on the keyframe image with the prompts, the Segmenter catches up
+over the buffered frames k+1 … j−1 (state only) and frame j is the new segment's first output, so
+the LIA segment boundary falls at j. With the inline runner j = k, which is exactly the paper's
+schedule. A result later than ``max_latency_frames`` is discarded (``late_results_discarded``); a
+keyframe that finds the worker still busy is skipped (``keyframes_skipped_busy``). A new query
+takes effect at the next keyframe.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
+from aerotrack_ros.core.protocols import Recognizer, Segmenter
+from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
+from aerotrack_ros.core.scheduler import RecognizerJob, RecognizerResult, SyncRunner, ThreadedRunner
+from aerotrack_ros.core.types import Detection, FrameResult, Instance, LifecycleState
+
+log = logging.getLogger(__name__)
+
+MAX_IMAGE_PIXELS = 4096 * 4096
+
+
+@dataclass
+class EngineConfig:
+    """Engine parameters: ``query``, ``keyframe_interval`` (Δ), ``recognizer.max_latency_frames``."""
+
+    query: str = ""
+    keyframe_interval: int = 25
+    max_latency_frames: int = 25
+
+    def __post_init__(self) -> None:
+        k = self.keyframe_interval
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f"keyframe_interval must be an integer >= 1, got {k!r}")
+        m = self.max_latency_frames
+        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
+            raise ValueError(f"recognizer.max_latency_frames must be an integer >= 0, got {m!r}")
+        if self.query.strip(" ,"):
+            parse_query(self.query)
+
+
+@dataclass
+class EngineStats:
+    frames: int = 0
+    keyframes: int = 0
+    segments: int = 0
+    catchup_frames: int = 0
+    late_results: int = 0  # results applied after their keyframe (catch-up)
+    late_results_discarded: int = 0
+    keyframes_skipped_busy: int = 0
+    recognizer_errors: int = 0
+    segmenter_errors: int = 0
+    invalid_detections: int = 0
+    last_recognizer_latency_s: float = 0.0
+    last_error: str = ""
+
+
+@dataclass
+class _Pending:
+    keyframe_index: int
+    phrases: list[str]
+    frames: deque = field(default_factory=deque)  # images since the keyframe, keyframe first
+
+
+def check_image(image: object) -> np.ndarray:
+    """Raise ``ValueError`` unless ``image`` is an RGB uint8 H x W x 3 array within the size cap."""
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"image must be a numpy array, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise ValueError(f"image dtype must be uint8, got {image.dtype}")
+    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 1 or image.shape[1] < 1:
+        raise ValueError(f"image shape must be (H, W, 3), got {image.shape}")
+    if image.shape[0] * image.shape[1] > MAX_IMAGE_PIXELS:
+        raise ValueError(f"image of {image.shape[1]}x{image.shape[0]} exceeds the cap of {MAX_IMAGE_PIXELS} pixels")
+    return image
+
+
+class AeroTrackEngine:
+    """Recognizer → Segmenter → LIA, one frame at a time."""
+
+    def __init__(
+        self,
+        recognizer: Recognizer,
+        segmenter: Segmenter,
+        config: EngineConfig | None = None,
+        recognizer_config: RecognizerConfig | None = None,
+        lia_config: LIAConfig | None = None,
+        threaded: bool = False,
+    ) -> None:
+        self.config = config or EngineConfig()
+        self.recognizer_config = recognizer_config or RecognizerConfig()
+        self.lia_config = lia_config or LIAConfig()
+        self.segmenter = segmenter
+        self.runner = ThreadedRunner(recognizer) if threaded else SyncRunner(recognizer)
+        self.stats = EngineStats()
+        self._phrases: list[str] = parse_query(self.config.query) if self.config.query.strip(" ,") else []
+        self._next_phrases: list[str] | None = None
+        self._size: tuple[int, int] | None = None
+        self.lia: LIA | None = None
+        self._index = 0
+        self._segment = -1  # index of the live segment; -1 before the first
+        self._prompts: list[Detection] = []
+        self._pending: _Pending | None = None
+
+    # -- controls --------------------------------------------------------------------------------
+    @property
+    def phrases(self) -> list[str]:
+        return list(self._next_phrases if self._next_phrases is not None else self._phrases)
+
+    def set_query(self, query: str) -> list[str]:
+        """Parse and stage a new query (``ValueError`` if empty/over-long); applied at the next keyframe."""
+        phrases = parse_query(query)
+        self._next_phrases = phrases
+        return phrases
+
+    def finish(self) -> None:
+        """End the live segment (ages tracks) and stop the runner; call once after the last frame."""
+        if self.lia is not None and self._segment >= 0:
+            self.lia.end_segment(self._segment)
+        self.runner.close()
+
+    # -- one frame -------------------------------------------------------------------------------
+    def push(self, image: np.ndarray, stamp: int = 0, frame_id: str = "") -> FrameResult:
+        """Process one RGB uint8 frame; raises ``ValueError`` (state untouched) for a bad frame."""
+        check_image(image)
+        size = (int(image.shape[0]), int(image.shape[1]))
+        if self._size is None:
+            self._size = size
+            self.lia = LIA(self.lia_config, size)
+        elif size != self._size:
+            raise ValueError(
+                f"image size changed from {self._size[1]}x{self._size[0]} to {size[1]}x{size[0]}; "
+                "a stream must keep one size"
+            )
+        i = self._index
+        self._index += 1
+        self.stats.frames += 1
+        keyframe = i % self.config.keyframe_interval == 0
+        if keyframe:
+            self._on_keyframe(i, image, stamp)
+        elif self._pending is not None:
+            self._pending.frames.append(image)
+            if len(self._pending.frames) > self.config.max_latency_frames + 1:
+                log.warning("recognizer result for keyframe %d is over %d frames late; discarded",
+                            self._pending.keyframe_index, self.config.max_latency_frames)
+                self.stats.late_results_discarded += 1
+                self._pending = None
+        masks = self._advance(image, i)
+        return self._associate(masks, i, stamp, frame_id, keyframe)
+
+    def _on_keyframe(self, i: int, image: np.ndarray, stamp: int) -> None:
+        self.stats.keyframes += 1
+        if self._next_phrases is not None:
+            self._phrases, self._next_phrases = self._next_phrases, None
+        if self.runner.busy:
+            self.stats.keyframes_skipped_busy += 1
+            log.warning("keyframe %d skipped: the recognizer is still busy with keyframe %d", i,
+                        self._pending.keyframe_index if self._pending else -1)
+            return
+        self._pending = _Pending(i, list(self._phrases), deque([image]))
+        if self._phrases:
+            self.runner.submit(RecognizerJob(i, image, list(self._phrases), stamp))
+
+    def _advance(self, image: np.ndarray, i: int) -> dict[int, np.ndarray]:
+        """Masks of frame ``i``: from a new segment if a keyframe result landed, else propagated."""
+        pending = self._pending
+        result: RecognizerResult | None = None
+        if pending is not None:
+            if not pending.phrases:  # no query: an empty segment starts at once (all tracks age)
+                result = RecognizerResult(pending.keyframe_index)
+            else:
+                result = self.runner.poll()
+                if result is not None and result.keyframe_index != pending.keyframe_index:
+                    result = None  # an abandoned job finished; its keyframe is gone
+        elif self.runner.busy is False:
+            self.runner.poll()  # drop the result of a discarded (too late) job
+        if result is None:
+            return self._track(image)
+        self._pending = None
+        return self._start_segment(result, pending, i)
+
+    def _start_segment(self, result: RecognizerResult, pending: _Pending, i: int) -> dict[int, np.ndarray]:
+        assert self.lia is not None and self._size is not None
+        if result.error is not None:
+            self.stats.recognizer_errors += 1
+            self.stats.last_error = result.error
+            return self._track(pending.frames[-1])
+        self.stats.last_recognizer_latency_s = result.latency_s
+        prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
+        self.stats.invalid_detections += rejected
+        if self._segment >= 0:
+            self.lia.end_segment(self._segment)
+        self._segment += 1
+        self.stats.segments += 1
+        self._prompts = prompts
+        frames = list(pending.frames)
+        if len(frames) > 1:
+            self.stats.late_results += 1
+            self.stats.catchup_frames += len(frames) - 2
+        try:
+            self.segmenter.reset()
+            masks = self.segmenter.start(frames[0], prompts)
+            for img in frames[1:]:
+                masks = self.segmenter.track(img)
+        except Exception as exc:  # noqa: BLE001 - a failing segmenter costs this segment, not the stream
+            return self._segmenter_failed(exc)
+        return masks
+
+    def _track(self, image: np.ndarray) -> dict[int, np.ndarray]:
+        if self._segment < 0 or not self._prompts:
+            return {}
+        try:
+            return self.segmenter.track(image)
+        except Exception as exc:  # noqa: BLE001
+            return self._segmenter_failed(exc)
+
+    def _segmenter_failed(self, exc: Exception) -> dict[int, np.ndarray]:
+        log.warning("segmenter failed: %s; segment %d ends early", exc, self._segment)
+        self.stats.segmenter_errors += 1
+        self.stats.last_error = f"{type(exc).__name__}: {exc}"
+        self._prompts = []
+        self.segmenter.reset()
+        return {}
+
+    def _associate(
+        self, masks: dict[int, np.ndarray], i: int, stamp: int, frame_id: str, keyframe: bool
+    ) -> FrameResult:
+        assert self.lia is not None and self._size is not None
+        ratio = self.lia_config.max_mask_area_ratio
+        boxes = {lo: valid_bbox(m, ratio) for lo, m in masks.items() if 1 <= lo <= len(self._prompts)}
+        gids = self.lia.assign(max(self._segment, 0), boxes)
+        instances: list[Instance] = []
+        for lo, gid in gids.items():
+            if gid < 0:
+                continue
+            p = self._prompts[lo - 1]
+            state = LifecycleState.NEW if gid in self.lia.new_ids else LifecycleState.ACTIVE
+            instances.append(
+                Instance(gid, lo, p.label, p.score, masks[lo], boxes[lo], state, self.lia.frames_seen(gid))  # type: ignore[arg-type]
+            )
+        return FrameResult(
+            frame_index=i,
+            stamp=int(stamp),
+            frame_id=frame_id,
+            image_size=self._size,
+            keyframe=keyframe,
+            segment_index=max(self._segment, 0),
+            instances=instances,
+            lost_tracks=len(self.lia.lost_ids),
+        )
+
+    @property
+    def segment_index(self) -> int:
+        return self._segment
+
+    @property
+    def prompts(self) -> Sequence[Detection]:
+        return tuple(self._prompts)

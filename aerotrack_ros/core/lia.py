@@ -1,0 +1,308 @@
+"""Lifecycle-aware ID Association (paper §3.4, Algorithm 1), exactly as the released code.
+
+Maps segment-local ids to video-level global ids with a lifecycle bank of active and lost tracks,
+hard geometric gates, the 0.45·IoU + 0.30·centre + 0.25·area score, lost-track decay, a small
+active ranking bonus, greedy one-to-one matching and expiry after ``t_lost`` missed segments.
+Vectorised over (new local ids × bank tracks) with numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerotrack_ros.core.types import Box
+
+_EPS = 1e-9
+
+
+@dataclass
+class LIAConfig:
+    """``lia.*`` parameters; defaults are the values of the paper's tables (REFERENCE.md)."""
+
+    enabled: bool = True
+    tau_life: float = 0.10
+    gamma: float = 2.5
+    rho_min: float = 0.30
+    rho_max: float = 4.5
+    t_lost: int = 1
+    max_mask_area_ratio: float = 0.4
+    lost_decay: float = 0.03
+    active_bonus: float = 0.02
+
+    def __post_init__(self) -> None:
+        def finite(name: str) -> float:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"lia.{name} must be a finite number, got {v!r}")
+            return float(v)
+
+        if not 0.0 <= finite("tau_life") <= 1.0:
+            raise ValueError(f"lia.tau_life must be in [0, 1], got {self.tau_life!r}")
+        if finite("gamma") <= 0:
+            raise ValueError(f"lia.gamma must be > 0, got {self.gamma!r}")
+        if finite("rho_min") <= 0 or finite("rho_max") <= 0:
+            raise ValueError(f"lia.rho_min and lia.rho_max must be > 0, got {self.rho_min!r}, {self.rho_max!r}")
+        if self.rho_min > self.rho_max:
+            raise ValueError(f"lia.rho_min ({self.rho_min}) must not exceed lia.rho_max ({self.rho_max})")
+        if isinstance(self.t_lost, bool) or not isinstance(self.t_lost, int) or self.t_lost < 0:
+            raise ValueError(f"lia.t_lost must be an integer >= 0, got {self.t_lost!r}")
+        if not 0.0 < finite("max_mask_area_ratio") <= 1.0:
+            raise ValueError(f"lia.max_mask_area_ratio must be in (0, 1], got {self.max_mask_area_ratio!r}")
+        if finite("lost_decay") < 0 or finite("active_bonus") < 0:
+            raise ValueError("lia.lost_decay and lia.active_bonus must be >= 0")
+
+    @classmethod
+    def code_defaults(cls, **overrides: object) -> LIAConfig:
+        """The released code's own defaults (tau 0.45, rho 0.35–2.8, T_lost 2, area cap 0.5)."""
+        values: dict = {
+            "tau_life": 0.45, "gamma": 2.5, "rho_min": 0.35, "rho_max": 2.8, "t_lost": 2, "max_mask_area_ratio": 0.5,
+        }
+        values.update(overrides)
+        return cls(**values)
+
+
+def valid_bbox(mask: np.ndarray, max_mask_area_ratio: float) -> Box | None:
+    """ValidBBox: box of a mask, or ``None`` for an empty or over-large mask (pixel or box area)."""
+    h, w = mask.shape
+    cap = max_mask_area_ratio * h * w
+    cols = np.flatnonzero(mask.any(axis=0))
+    if cols.size == 0:
+        return None
+    rows = np.flatnonzero(mask[:, cols[0] : cols[-1] + 1].any(axis=1))
+    box = (float(cols[0]), float(rows[0]), float(cols[-1] + 1), float(rows[-1] + 1))
+    if (box[2] - box[0]) * (box[3] - box[1]) > cap or np.count_nonzero(mask) > cap:
+        return None
+    return box
+
+
+class LIA:
+    """The lifecycle bank and the per-frame association (CONTRACTS.md §6)."""
+
+    def __init__(self, config: LIAConfig | None = None, image_size: tuple[int, int] = (0, 0)) -> None:
+        self.config = config or LIAConfig()
+        h, w = image_size
+        if h < 0 or w < 0:
+            raise ValueError(f"image_size must be (H, W) >= 0, got {image_size!r}")
+        self._area_cap = self.config.max_mask_area_ratio * h * w if h and w else math.inf
+        # The bank, one row per track: global id, last valid box, missed segments, lost flag.
+        self._gid = np.empty(0, dtype=np.int64)
+        self._box = np.empty((0, 4), dtype=np.float64)
+        self._missed = np.empty(0, dtype=np.int64)
+        self._lost = np.empty(0, dtype=bool)
+        self._row: dict[int, int] = {}
+        self._frames_seen: dict[int, int] = {}
+        self._next_gid = 1
+        self._segment: int | None = None
+        self._ended = True
+        self._phi: dict[int, int] = {}  # local id → global id, current segment
+        self._holder: dict[int, int] = {}  # global id → local id holding it, current segment
+        self._observed: set[int] = set()
+        self.new_ids: set[int] = set()  # global ids issued by the last assign()
+
+    # -- read-only views -------------------------------------------------------------------------
+    @property
+    def active_ids(self) -> list[int]:
+        return [int(g) for g in self._gid[~self._lost]]
+
+    @property
+    def lost_ids(self) -> list[int]:
+        return [int(g) for g in self._gid[self._lost]]
+
+    def track(self, gid: int) -> dict | None:
+        """The bank entry of a global id (box, missed segments, state), or ``None``."""
+        r = self._row.get(gid)
+        if r is None:
+            return None
+        return {
+            "box": tuple(float(v) for v in self._box[r]),
+            "missed": int(self._missed[r]),
+            "state": "lost" if self._lost[r] else "active",
+        }
+
+    def frames_seen(self, gid: int) -> int:
+        return self._frames_seen.get(gid, 0)
+
+    # -- Algorithm 1 -----------------------------------------------------------------------------
+    def _valid(self, b: Box | None) -> bool:
+        if b is None or len(b) != 4:
+            return False
+        x1, y1, x2, y2 = (float(v) for v in b)
+        if not all(math.isfinite(v) for v in (x1, y1, x2, y2)) or x2 <= x1 or y2 <= y1:
+            return False
+        return (x2 - x1) * (y2 - y1) <= self._area_cap
+
+    def _begin(self, segment: int) -> None:
+        if self._segment is not None and segment != self._segment and not self._ended:
+            self.end_segment(self._segment)
+        self._segment = segment
+        self._ended = False
+        self._phi, self._holder, self._observed = {}, {}, set()
+
+    def _new_gid(self) -> int:
+        g = self._next_gid
+        self._next_gid += 1
+        self.new_ids.add(g)
+        return g
+
+    def assign(self, segment: int, boxes: Mapping[int, Box | None]) -> dict[int, int]:
+        """Associate one frame's local ids; returns local id → global id (-1 where no valid box)."""
+        if segment != self._segment or self._ended:
+            self._begin(segment)
+        self.new_ids = set()
+        out: dict[int, int] = {}
+        valid: dict[int, Box] = {}
+        for local, b in boxes.items():
+            if self._valid(b):
+                valid[local] = tuple(float(v) for v in b)  # type: ignore[assignment]
+            else:
+                out[local] = -1
+        unassigned = [lo for lo in valid if lo not in self._phi]
+        if unassigned:
+            if self.config.enabled:
+                blocked = {self._phi[lo] for lo in valid if lo in self._phi}
+                for local, gid in self._match(unassigned, valid, blocked):
+                    old = self._holder.get(gid)
+                    if old is not None:  # hand-over: the older local id of this segment lets go
+                        del self._phi[old]
+                    self._phi[local], self._holder[gid] = gid, local
+                    self._lost[self._row[gid]] = False
+            fresh = [lo for lo in unassigned if lo not in self._phi]
+            for local in fresh:
+                gid = self._new_gid()
+                self._phi[local], self._holder[gid] = gid, local
+            if self.config.enabled and fresh:
+                self._add_tracks([self._phi[lo] for lo in fresh], [valid[lo] for lo in fresh])
+        for local, b in valid.items():
+            gid = self._phi[local]
+            out[local] = gid
+            self._frames_seen[gid] = self._frames_seen.get(gid, 0) + 1
+            r = self._row.get(gid)
+            if r is not None:  # Observe: refresh the box inside the segment, no ageing
+                self._box[r] = b
+                self._observed.add(gid)
+        return out
+
+    def _add_tracks(self, gids: list[int], boxes: list[Box]) -> None:
+        n = len(self._gid)
+        self._row.update({g: n + i for i, g in enumerate(gids)})
+        self._gid = np.concatenate([self._gid, np.asarray(gids, dtype=np.int64)])
+        self._box = np.concatenate([self._box, np.asarray(boxes, dtype=np.float64).reshape(-1, 4)])
+        self._missed = np.concatenate([self._missed, np.zeros(len(gids), dtype=np.int64)])
+        self._lost = np.concatenate([self._lost, np.zeros(len(gids), dtype=bool)])
+
+    def _match(self, unassigned: list[int], valid: Mapping[int, Box], blocked: set[int]) -> list[tuple[int, int]]:
+        """Gated, scored, greedy one-to-one matching of new local ids against the bank."""
+        cfg = self.config
+        rows = np.flatnonzero(~(self._lost & (self._missed > cfg.t_lost)))
+        if blocked:
+            rows = rows[~np.isin(self._gid[rows], np.fromiter(blocked, dtype=np.int64))]
+        if rows.size == 0:
+            return []
+        b = np.array([valid[lo] for lo in unassigned], dtype=np.float64)
+        ui, ti = self._gated_pairs(b, self._box[rows])
+        if ui.size == 0:
+            return []
+        r = self._box[rows]
+        bu, rt = b[ui], r[ti]
+        area_b = (bu[:, 2] - bu[:, 0]) * (bu[:, 3] - bu[:, 1])
+        area_r = (rt[:, 2] - rt[:, 0]) * (rt[:, 3] - rt[:, 1])
+        amax = np.maximum(area_b, area_r)
+        gate = np.maximum(1.0, cfg.gamma * np.sqrt(amax))
+        dist = 0.5 * np.hypot(bu[:, 0] + bu[:, 2] - rt[:, 0] - rt[:, 2], bu[:, 1] + bu[:, 3] - rt[:, 1] - rt[:, 3])
+        iw = np.clip(np.minimum(bu[:, 2], rt[:, 2]) - np.maximum(bu[:, 0], rt[:, 0]), 0.0, None)
+        ih = np.clip(np.minimum(bu[:, 3], rt[:, 3]) - np.maximum(bu[:, 1], rt[:, 1]), 0.0, None)
+        inter = iw * ih
+        score = (
+            0.45 * inter / (area_b + area_r - inter)
+            + 0.30 * np.maximum(0.0, 1.0 - dist / gate)
+            + 0.25 * np.minimum(area_b, area_r) / amax
+        )
+        lost = self._lost[rows[ti]]
+        score = score - np.where(lost, cfg.lost_decay * np.maximum(1, self._missed[rows[ti]]), 0.0)
+        keep = score >= cfg.tau_life
+        ui, ti, score, lost = ui[keep], ti[keep], score[keep], lost[keep]
+        rank = score + np.where(lost, 0.0, cfg.active_bonus)
+        locals_arr = np.asarray(unassigned, dtype=np.int64)[ui]
+        gids = self._gid[rows[ti]]
+        # Descending ranking score; ties by ascending local id, then ascending global id.
+        order = np.lexsort((gids, locals_arr, -rank))
+        used_l: set[int] = set()
+        used_g: set[int] = set()
+        pairs: list[tuple[int, int]] = []
+        for k in order:
+            lo, g = int(locals_arr[k]), int(gids[k])
+            if lo in used_l or g in used_g:
+                continue
+            used_l.add(lo)
+            used_g.add(g)
+            pairs.append((lo, g))
+        return pairs
+
+    def _gated_pairs(self, b: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(local row, track row) pairs that pass the area-ratio and centre-distance gates.
+
+        Locals are processed in chunks sorted by centre x; each chunk is only compared with the
+        tracks whose centre x lies within the chunk's largest possible gate radius (the ratio gate
+        bounds the track area by area(b) / rho_min), so the work stays near-linear for spread-out
+        scenes instead of local × bank.
+        """
+        cfg = self.config
+        area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+        area_r = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
+        cbx, cby = (b[:, 0] + b[:, 2]) * 0.5, (b[:, 1] + b[:, 3]) * 0.5
+        crx, cry = (r[:, 0] + r[:, 2]) * 0.5, (r[:, 1] + r[:, 3]) * 0.5
+        radius = np.maximum(1.0, cfg.gamma * np.sqrt(area_b * max(1.0, 1.0 / cfg.rho_min))) * (1 + _EPS)
+        t_order = np.argsort(crx, kind="stable")
+        crx_sorted = crx[t_order]
+        l_order = np.argsort(cbx, kind="stable")
+        out_u, out_t = [], []
+        for c in range(0, len(l_order), 64):
+            lc = l_order[c : c + 64]
+            lo = np.searchsorted(crx_sorted, (cbx[lc] - radius[lc]).min(), "left")
+            hi = np.searchsorted(crx_sorted, (cbx[lc] + radius[lc]).max(), "right")
+            if hi <= lo:
+                continue
+            tc = t_order[lo:hi]
+            ab, ar = area_b[lc][:, None], area_r[tc][None, :]
+            # slightly loose here; the exact gates run on the survivors below
+            ok = (ab >= (cfg.rho_min - _EPS) * ar) & (ab <= (cfg.rho_max + _EPS) * ar)
+            d2 = (cbx[lc][:, None] - crx[tc][None, :]) ** 2 + (cby[lc][:, None] - cry[tc][None, :]) ** 2
+            ok &= d2 <= np.maximum(1.0, cfg.gamma**2 * np.maximum(ab, ar)) * (1 + _EPS)
+            iu, it = np.nonzero(ok)
+            out_u.append(lc[iu])
+            out_t.append(tc[it])
+        if not out_u:
+            return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+        ui, ti = np.concatenate(out_u), np.concatenate(out_t)
+        # exact gates of REFERENCE.md on the survivors
+        ab, ar = area_b[ui], area_r[ti]
+        ratio = ab / ar
+        dist = np.hypot(cbx[ui] - crx[ti], cby[ui] - cry[ti])
+        keep = (ratio >= cfg.rho_min) & (ratio <= cfg.rho_max)
+        keep &= dist <= np.maximum(1.0, cfg.gamma * np.sqrt(np.maximum(ab, ar)))
+        return ui[keep], ti[keep]
+
+    def end_segment(self, segment: int) -> None:
+        """Segment end: observed → active (missed 0); unobserved → missed += 1, lost or expired."""
+        if segment == self._segment and self._ended:
+            return
+        if segment != self._segment:  # a segment that never saw assign() (no local ids) ends too
+            self._begin(segment)
+        if self.config.enabled and self._gid.size:
+            seen = np.isin(self._gid, np.fromiter(self._observed, dtype=np.int64, count=len(self._observed)))
+            self._missed = np.where(seen, 0, self._missed + 1)
+            self._lost = ~seen
+            keep = self._missed <= self.config.t_lost
+            if not keep.all():
+                for g in self._gid[~keep]:
+                    self._frames_seen.pop(int(g), None)
+                self._gid, self._box = self._gid[keep], self._box[keep]
+                self._missed, self._lost = self._missed[keep], self._lost[keep]
+                self._row = {int(g): i for i, g in enumerate(self._gid)}
+        elif not self.config.enabled:
+            self._frames_seen.clear()
+        self._ended = True

@@ -1,0 +1,151 @@
+"""Open-Vocabulary Recognizer (paper Fig. 1a, Eq. 1): query parsing and prompt post-processing.
+
+Candidates from any detector go through: confidence filter → spatial de-duplication (box NMS)
+→ keep the top ``max_detections`` by score → the first ``budget`` (target budget N).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerotrack_ros.core.types import Detection
+
+log = logging.getLogger(__name__)
+
+MAX_QUERY_CHARS = 1000
+MAX_PHRASES = 64
+
+
+@dataclass
+class RecognizerConfig:
+    """``recognizer.*`` parameters shared by every backend (defaults: the paper's ``car`` row)."""
+
+    score_threshold: float = 0.25
+    nms_iou: float = 0.25
+    max_detections: int = 80
+    budget: int = 60
+
+    def __post_init__(self) -> None:
+        for name in ("score_threshold", "nms_iou"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"recognizer.{name} must be in [0, 1], got {v!r}")
+        for name in ("max_detections", "budget"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"recognizer.{name} must be an integer >= 0, got {v!r}")
+
+
+# The paper's per-category settings (REFERENCE.md): N, max detections, detector box threshold, box NMS.
+CATEGORY_PRESETS: dict[str, RecognizerConfig] = {
+    name: RecognizerConfig(score_threshold=thr, nms_iou=0.25, max_detections=md, budget=n)
+    for name, n, md, thr in [
+        ("person", 100, 150, 0.20),
+        ("car", 60, 80, 0.25),
+        ("truck", 20, 50, 0.25),
+        ("bus", 10, 20, 0.40),
+        ("bicycle", 30, 50, 0.15),
+        ("motorcycle", 30, 50, 0.30),
+        ("tricycle", 20, 40, 0.15),
+        ("boat", 8, 20, 0.35),
+        ("vehicle", 80, 120, 0.10),
+    ]
+}
+
+
+def parse_query(query: str) -> list[str]:
+    """Split a comma-separated query into phrases (trimmed, duplicates removed case-insensitively).
+
+    Raises ``ValueError`` for an empty or over-long query.
+    """
+    if not isinstance(query, str):
+        raise TypeError(f"query must be a string, got {type(query).__name__}")
+    if len(query) > MAX_QUERY_CHARS:
+        raise ValueError(f"query is {len(query)} characters long; at most {MAX_QUERY_CHARS} are accepted")
+    phrases: list[str] = []
+    seen: set[str] = set()
+    for part in query.split(","):
+        p = " ".join(part.split())
+        if p and p.lower() not in seen:
+            seen.add(p.lower())
+            phrases.append(p)
+    if not phrases:
+        raise ValueError(f"query {query!r} holds no phrase; give comma-separated phrases such as 'car, person'")
+    if len(phrases) > MAX_PHRASES:
+        raise ValueError(f"query has {len(phrases)} phrases; at most {MAX_PHRASES} are accepted")
+    return phrases
+
+
+def box_iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """IoU between every box of ``a`` (n, 4) and ``b`` (m, 4), x1y1x2y2 continuous coordinates."""
+    ix1 = np.maximum(a[:, None, 0], b[None, :, 0])
+    iy1 = np.maximum(a[:, None, 1], b[None, :, 1])
+    ix2 = np.minimum(a[:, None, 2], b[None, :, 2])
+    iy2 = np.minimum(a[:, None, 3], b[None, :, 3])
+    inter = np.clip(ix2 - ix1, 0, None) * np.clip(iy2 - iy1, 0, None)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
+    """Greedy box NMS; returns kept indices by descending score (stable for ties).
+
+    Hand-written in numpy because the core must not depend on torch/torchvision or OpenCV.
+    """
+    order = np.argsort(-scores, kind="stable")
+    if len(order) == 0:
+        return order
+    iou = box_iou_matrix(boxes[order], boxes[order])
+    suppressed = np.zeros(len(order), dtype=bool)
+    keep: list[int] = []
+    for i in range(len(order)):
+        if suppressed[i]:
+            continue
+        keep.append(i)
+        suppressed |= iou[i] > iou_threshold
+    return order[np.asarray(keep, dtype=np.int64)]
+
+
+def _clean(det: Detection, image_size: tuple[int, int] | None) -> Detection | None:
+    """Clip a candidate to the image; ``None`` for non-finite, inverted, empty or off-image boxes."""
+    x1, y1, x2, y2 = (float(v) for v in det.box)
+    if not all(math.isfinite(v) for v in (x1, y1, x2, y2, float(det.score))):
+        return None
+    if image_size is not None:
+        h, w = image_size
+        x1, x2 = min(max(x1, 0.0), float(w)), min(max(x2, 0.0), float(w))
+        y1, y2 = min(max(y1, 0.0), float(h)), min(max(y2, 0.0), float(h))
+    if x2 <= x1 or y2 <= y1:
+        return None
+    return Detection((x1, y1, x2, y2), det.label, float(det.score))
+
+
+def postprocess(
+    candidates: Sequence[Detection],
+    config: RecognizerConfig,
+    image_size: tuple[int, int] | None = None,
+) -> tuple[list[Detection], int]:
+    """The paper's prompt post-processing; returns (prompts by descending score, rejected box count).
+
+    Candidates with invalid boxes (NaN/inf, inverted, zero-area, entirely outside the image) are
+    dropped and counted; partly-outside boxes are clipped. NMS is class-agnostic (spatial de-duplication).
+    """
+    cleaned = [_clean(d, image_size) for d in candidates]
+    rejected = sum(c is None for c in cleaned)
+    if rejected:
+        log.debug("dropped %d candidate(s) with invalid boxes", rejected)
+    kept = [c for c in cleaned if c is not None and c.score >= config.score_threshold]
+    if not kept:
+        return [], rejected
+    boxes = np.array([d.box for d in kept], dtype=np.float64)
+    scores = np.array([d.score for d in kept], dtype=np.float64)
+    order = nms(boxes, scores, config.nms_iou)  # already by descending score
+    order = order[: config.max_detections][: config.budget]
+    return [kept[i] for i in order], rejected
