@@ -18,7 +18,7 @@ def box(cx: float, cy: float, w: float, h: float | None = None) -> tuple[float, 
     return (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2)
 
 
-def one_track(cfg: LIAConfig, b=box(100, 100, 20)) -> tuple[LIA, int]:
+def one_track(cfg: LIAConfig, b=(90.0, 90.0, 110.0, 110.0)) -> tuple[LIA, int]:
     lia = LIA(cfg, SIZE)
     g = lia.assign(0, {1: b})[1]
     lia.end_segment(0)

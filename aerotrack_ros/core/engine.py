@@ -169,8 +169,7 @@ class AeroTrackEngine:
             self._phrases, self._next_phrases = self._next_phrases, None
         if self.runner.busy:
             self.stats.keyframes_skipped_busy += 1
-            log.warning("keyframe %d skipped: the recognizer is still busy with keyframe %d", i,
-                        self._pending.keyframe_index if self._pending else -1)
+            log.warning("keyframe %d skipped: the recognizer is still busy with an earlier keyframe", i)
             return
         self._pending = _Pending(i, list(self._phrases), deque([image]))
         if self._phrases:

@@ -92,12 +92,15 @@ class ThreadedRunner:
         result, self._future = self._future.result(), None
         return result
 
-    def wait(self, timeout: float | None = None) -> RecognizerResult | None:
-        """Block until the running job ends (for tests and orderly shutdown)."""
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the running job ends, leaving its result for ``poll`` (tests, shutdown)."""
         if self._future is None:
-            return None
-        self._future.exception(timeout=timeout)
-        return self.poll()
+            return True
+        try:
+            self._future.exception(timeout=timeout)
+        except TimeoutError:
+            return False
+        return True
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
