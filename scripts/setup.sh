@@ -63,6 +63,10 @@ if [[ ! -f "$PY_INC/Python.h" ]]; then
 fi
 
 PIP=("$PY" -m pip --disable-pip-version-check)
+# pip install, minus the machine-config noise about local index folders lacking a package.
+pip_install() {
+    "${PIP[@]}" install -q "$@" 2>&1 | { grep -v "^WARNING: Location 'file:" || true; }
+}
 
 # 3. Python requirements; skipped when an identical set was already installed into this venv.
 REQ_FILES=(requirements.txt)
@@ -75,10 +79,10 @@ if [[ -f "$STAMP" ]] && grep -qx "$REQ_HASH" "$STAMP"; then
 else
     for f in "${REQ_FILES[@]}"; do
         log "pip install -r $f"
-        "${PIP[@]}" install -q -r "$f"
+        pip_install -r "$f"
     done
     log "pip install --no-deps $TRACKEVAL_PIN"
-    "${PIP[@]}" install -q --no-deps "$TRACKEVAL_PIN"
+    pip_install --no-deps "$TRACKEVAL_PIN"
     log "pip install -e . (editable aerotrack_ros)"
     # quiet: setuptools' editable-build banner is a warning, not an error; shown only on failure
     "${PIP[@]}" install -q --no-deps -e "$ROOT" >"$VENV/.aerotrack-editable.log" 2>&1 \
