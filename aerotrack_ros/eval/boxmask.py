@@ -15,10 +15,10 @@ def clip_box(x: float, y: float, w: float, h: float, height: int, width: int) ->
     """Pixel rectangle [x0, x1) x [y0, y1) covered by a box, clipped to the image (may be empty)."""
     if not all(math.isfinite(v) for v in (x, y, w, h)):
         raise ValueError(f"box ({x}, {y}, {w}, {h}) is not finite")
-    x0 = min(max(int(round(x)), 0), width)
-    y0 = min(max(int(round(y)), 0), height)
-    x1 = min(max(int(round(x + w)), 0), width)
-    y1 = min(max(int(round(y + h)), 0), height)
+    x0 = min(max(round(float(x)), 0), width)
+    y0 = min(max(round(float(y)), 0), height)
+    x1 = min(max(round(float(x + w)), 0), width)
+    y1 = min(max(round(float(y + h)), 0), height)
     return x0, max(x1, x0), y0, max(y1, y0)
 
 

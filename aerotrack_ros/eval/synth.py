@@ -6,6 +6,7 @@ fragments (a track split into new ids), identity switches, false-positive tracks
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,7 +75,7 @@ def make_synthetic(cfg: SynthConfig, seed: int = 0) -> tuple[dict, list[dict]]:
             pres = present & (rng.random(cfg.length) >= cfg.p_miss)
             cuts = np.flatnonzero(rng.random(cfg.length) < cfg.p_fragment)
             bounds = [0, *cuts.tolist(), cfg.length]
-            for a, b in zip(bounds[:-1], bounds[1:]):
+            for a, b in itertools.pairwise(bounds):
                 piece = np.zeros(cfg.length, dtype=bool)
                 piece[a:b] = pres[a:b]
                 if piece.any():
