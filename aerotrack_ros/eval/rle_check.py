@@ -20,20 +20,18 @@ def _compressed_run_sum(counts: bytes) -> int | None:
     ends = (b & 0x20) == 0
     if not ends[-1]:
         return None
-    starts = np.flatnonzero(np.concatenate(([True], ends[:-1])))
-    group = np.cumsum(np.concatenate(([0], ends[:-1].astype(np.int64))))
-    k = np.arange(b.size) - starts[group]
+    last = np.flatnonzero(ends)
+    starts = np.empty_like(last)
+    starts[0], starts[1:] = 0, last[:-1] + 1
+    k = np.arange(b.size) - np.repeat(starts, last - starts + 1)
     if k.max() > 10:  # more than 55 bits: not a valid run length
         return None
-    vals = np.zeros(starts.size, dtype=np.int64)
-    np.add.at(vals, group, (b & 0x1F) << (5 * k))
-    last = np.flatnonzero(ends)
+    vals = np.add.reduceat((b & 0x1F) << (5 * k), starts)
     neg = (b[last] & 0x10) != 0
     vals[neg] -= np.left_shift(np.int64(1), 5 * (k[last[neg]] + 1))
     runs = vals.copy()
-    if runs.size > 3:  # delta coding of pycocotools' rleFrString: x[m] += x[m-2] for m > 2
-        runs[3::2] = np.cumsum(vals[1::2])[1:]
-        runs[4::2] = np.cumsum(vals[2::2])[1:]
+    runs[3::2] = np.cumsum(vals[1::2])[1:]  # delta coding of rleFrString: x[m] += x[m-2] for m > 2
+    runs[4::2] = np.cumsum(vals[2::2])[1:]
     if (runs < 0).any():
         return None
     return int(runs.sum())

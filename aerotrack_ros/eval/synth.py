@@ -33,14 +33,16 @@ class SynthConfig:
     n_switches: int = 1  # identity switches (tail swaps) per video
     p_wrong_category: float = 0.05
     empty_frames: int = 2  # frames where every GT track is absent
+    speed: float = 1.0  # std of the per-frame box velocity (pixels)
+    full_length: bool = False  # GT tracks span the whole video (otherwise random start / end)
 
 
 def _trajectory(rng: np.random.Generator, cfg: SynthConfig) -> tuple[int, int, np.ndarray]:
-    start = int(rng.integers(0, max(1, cfg.length - 2)))
-    end = int(rng.integers(start + 1, cfg.length + 1))
+    start = 0 if cfg.full_length else int(rng.integers(0, max(1, cfg.length - 2)))
+    end = cfg.length if cfg.full_length else int(rng.integers(start + 1, cfg.length + 1))
     wh = rng.uniform(cfg.min_size, cfg.max_size, 2)
     p0 = rng.uniform([0, 0], [cfg.width - wh[0], cfg.height - wh[1]])
-    vel = rng.normal(0, 1.0, 2)
+    vel = rng.normal(0, cfg.speed, 2)
     t = np.arange(cfg.length)[:, None]
     boxes = np.concatenate([p0 + vel * (t - start), np.broadcast_to(wh, (cfg.length, 2))], axis=1)
     return start, end, boxes
