@@ -1,0 +1,446 @@
+"""Embedded CPU promptable video segmenter: box → mask on the keyframe, DIS optical flow propagation.
+
+The keyframe turns each box prompt into a mask with a colour model or GrabCut on a padded ROI
+(tiny boxes become the inscribed ellipse). Every later frame computes ONE dense DIS flow field
+(current → previous, grayscale, optionally downscaled) and moves each object's mask with it:
+small objects move rigidly by their median flow (so their shape never erodes), larger ones are
+warped with ``cv2.remap`` on their ROI. An object ends when its mask vanishes or explodes, when it
+leaves the image, or when the colour under its mask no longer matches its keyframe colour
+(occluded / gone). State is the previous grayscale frame plus the current ROI masks only.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from aerotrack_ros.core.types import Detection, check_box
+
+log = logging.getLogger(__name__)
+
+_PRESETS = {
+    "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+    "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+    "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+}
+_MASK_METHODS = ("grabcut", "color", "box")
+
+
+@dataclass
+class FlowSegmenterConfig:
+    """Parameters (ROS params ``segmenter.<name>``)."""
+
+    flow_preset: str = "ultrafast"  # DIS preset: ultrafast | fast | medium
+    flow_scale: float = 1.0  # flow computed on the image resized by this factor (0 < s <= 1)
+    mask_method: str = "grabcut"  # keyframe box → mask: grabcut | color | box
+    grabcut_iters: int = 2  # GrabCut iterations (on the padded ROI only)
+    roi_pad: float = 0.5  # keyframe ROI padding around the box, fraction of the box size
+    tiny_px: int = 10  # boxes with a side below this get the inscribed ellipse, no colour model
+    min_fill: float = 0.3  # model mask must cover at least this fraction of the box, else ellipse
+    mask_nms_iou: float = 1.0  # greedy mask-NMS by prompt score on the keyframe (1.0 = off)
+    min_area_px: int = 4  # mask area below this → the object ends
+    max_growth: float = 2.0  # area changing by more than this factor in one frame → the object ends
+    min_inside: float = 0.5  # fraction of the (unclipped) object box inside the image, else it ends
+    rigid_area_px: int = 1600  # masks smaller than this move rigidly (shape kept), larger are warped
+    search_px: int = 4  # template-match search radius around the flow prediction (0 = flow only)
+    match_min: float = 0.5  # template-match peak (normalised correlation) below this → median flow
+    color_tol: float = 0.5  # max colour drift as a fraction of the keyframe object/background contrast
+    color_tol_min: float = 12.0  # colour drift bounds (RGB L2, 0..255 units)
+    color_tol_max: float = 45.0
+
+    def __post_init__(self) -> None:
+        if self.flow_preset not in _PRESETS:
+            raise ValueError(f"flow_preset {self.flow_preset!r} not in {sorted(_PRESETS)}")
+        if self.mask_method not in _MASK_METHODS:
+            raise ValueError(f"mask_method {self.mask_method!r} not in {list(_MASK_METHODS)}")
+        if not 0.0 < self.flow_scale <= 1.0:
+            raise ValueError(f"flow_scale must be in (0, 1], got {self.flow_scale!r}")
+        if self.max_growth <= 1.0:
+            raise ValueError(f"max_growth must be > 1, got {self.max_growth!r}")
+        for name in ("grabcut_iters", "tiny_px", "min_area_px", "rigid_area_px", "search_px"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("min_fill", "min_inside", "mask_nms_iou"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        if not 0.0 <= self.color_tol_min <= self.color_tol_max:
+            raise ValueError(f"need 0 <= color_tol_min <= color_tol_max, got "
+                             f"{self.color_tol_min!r}, {self.color_tol_max!r}")
+
+
+@dataclass
+class _Object:
+    """One live object: tight ROI mask at integer origin (x0, y0) plus its motion/appearance state."""
+
+    local_id: int
+    x0: int
+    y0: int
+    mask: np.ndarray  # bool, tight crop
+    area: int
+    ext: np.ndarray  # float [x1, y1, x2, y2]: unclipped box estimate (may leave the image)
+    color: np.ndarray  # keyframe mean RGB under the mask
+    tol: float  # allowed colour drift
+    vel: np.ndarray  # last displacement (dx, dy)
+    rel: np.ndarray  # last displacement relative to the median flow under the object (own motion)
+    rigid: bool
+    pos: np.ndarray  # float origin of the rigid template (rigid objects)
+    template: np.ndarray  # bool, keyframe mask (rigid objects)
+    patch: np.ndarray  # float32 gray keyframe patch: template box + 1 px (appearance anchor)
+    weights: np.ndarray  # float32 {0, 1}: template mask (dilated by 1 px for flat objects: outline)
+
+
+def _ellipse(h: int, w: int) -> np.ndarray:
+    yy, xx = np.mgrid[0:h, 0:w]
+    cy, cx = (h - 1) / 2.0, (w - 1) / 2.0
+    ry, rx = max(h / 2.0, 0.5), max(w / 2.0, 0.5)
+    return ((yy - cy) / ry) ** 2 + ((xx - cx) / rx) ** 2 <= 1.0
+
+
+def _largest_filled(fg: np.ndarray) -> np.ndarray:
+    """Largest external contour of ``fg``, filled (drops specks, fills holes)."""
+    contours, _ = cv2.findContours(fg.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = np.zeros(fg.shape, np.uint8)
+    if contours:
+        best = max(contours, key=cv2.contourArea)
+        cv2.drawContours(out, [best], -1, 1, thickness=cv2.FILLED)
+    return out.astype(bool)
+
+
+def _tight(mask: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | None:
+    """Crop ``mask`` to its bounding box; None when empty."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    return mask[r0:r1, c0:c1], x0 + int(c0), y0 + int(r0)
+
+
+def _masked_ncc(window: np.ndarray, patch: np.ndarray, weights: np.ndarray) -> np.ndarray | None:
+    """Zero-mean normalised correlation of ``patch`` over ``window`` restricted to ``weights`` > 0.
+
+    Hand-written from three plain correlations because OpenCV's masked TM_CCOEFF_NORMED misplaces the
+    peak; None when the masked patch is flat.
+    """
+    n = float(weights.sum())
+    t = weights * (patch - float((patch * weights).sum()) / n)
+    t_energy = float((t * t).sum())
+    if n < 4 or t_energy < 4.0 * n:  # gray std under 2 levels: nothing to lock on to
+        return None
+    win = window.astype(np.float32)
+    num = cv2.matchTemplate(win, t, cv2.TM_CCORR)
+    s1 = cv2.matchTemplate(win, weights, cv2.TM_CCORR)
+    s2 = cv2.matchTemplate(win * win, weights, cv2.TM_CCORR)
+    var = np.maximum(s2 - s1 * s1 / n, 1e-6)
+    return num / np.sqrt(var * t_energy)
+
+
+def _mask_iou(a: _Object, b: _Object) -> float:
+    x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
+    x1 = min(a.x0 + a.mask.shape[1], b.x0 + b.mask.shape[1])
+    y1 = min(a.y0 + a.mask.shape[0], b.y0 + b.mask.shape[0])
+    if x1 <= x0 or y1 <= y0:
+        return 0.0
+    ia = a.mask[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
+    ib = b.mask[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]
+    inter = int(np.count_nonzero(ia & ib))
+    return inter / float(a.area + b.area - inter)
+
+
+class FlowSegmenter:
+    """Segmenter protocol on the CPU: keyframe colour/GrabCut masks, DIS-flow propagation."""
+
+    def __init__(self, config: FlowSegmenterConfig | None = None) -> None:
+        self.config = config or FlowSegmenterConfig()
+        self._dis = cv2.DISOpticalFlow_create(_PRESETS[self.config.flow_preset])
+        self._prev: np.ndarray | None = None  # previous grayscale frame (full size) ...
+        self._prev_small: np.ndarray | None = None  # ... and the same frame at flow scale
+        self._shape: tuple[int, int] | None = None
+        self._objects: list[_Object] = []
+        self.timings: dict[str, float] = {}  # last frame: flow_ms, warp_ms (for benchmarks)
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def state_frames(self) -> int:
+        return 0 if self._prev is None else 1
+
+    def reset(self) -> None:
+        self._prev = None
+        self._prev_small = None
+        self._shape = None
+        self._objects = []
+
+    def start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, np.ndarray]:
+        self._check_image(image, keyframe=True)
+        self.reset()
+        h, w = image.shape[:2]
+        self._shape = (h, w)
+        self._prev = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        self._prev_small = self._small(self._prev)
+        scored: list[tuple[float, _Object]] = []
+        for j, det in enumerate(prompts):
+            try:
+                box = check_box(det.box, (h, w), name=f"prompt {j} box")
+                score = float(det.score)
+            except (ValueError, TypeError, AttributeError) as exc:
+                log.debug("skipping prompt %d: %s", j, exc)
+                continue
+            obj = self._init_object(image, j + 1, box)
+            if obj is None:
+                log.debug("skipping prompt %d: box %r gives no mask", j, box)
+                continue
+            scored.append((score, obj))
+        self._objects = self._mask_nms(scored)
+        return self._full_masks()
+
+    def track(self, image: np.ndarray) -> dict[int, np.ndarray]:
+        if self._prev is None:
+            return {}
+        self._check_image(image, keyframe=False)
+        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        small = self._small(gray)
+        prev, prev_small = self._prev, self._prev_small
+        self._prev, self._prev_small = gray, small
+        if not self._objects:
+            self.timings = {"flow_ms": 0.0, "warp_ms": 0.0}
+            return {}
+        t0 = cv2.getTickCount()
+        flow = self._dis.calc(small, prev_small, None)  # current → previous (backward)
+        if self.config.flow_scale < 1.0:
+            h, w = self._shape
+            flow = cv2.resize(flow, (w, h), interpolation=cv2.INTER_LINEAR) / self.config.flow_scale
+        t1 = cv2.getTickCount()
+        self._objects = [o for o in self._objects if self._propagate(o, flow, prev, gray, image)]
+        t2 = cv2.getTickCount()
+        f = 1000.0 / cv2.getTickFrequency()
+        self.timings = {"flow_ms": (t1 - t0) * f, "warp_ms": (t2 - t1) * f}
+        return self._full_masks()
+
+    # ------------------------------------------------------------------ helpers
+    def _check_image(self, image: np.ndarray, keyframe: bool) -> None:
+        if not isinstance(image, np.ndarray):
+            raise ValueError(f"image must be a numpy array, got {type(image).__name__}")
+        if image.dtype != np.uint8:
+            raise ValueError(f"image dtype must be uint8, got {image.dtype}")
+        if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 2 or image.shape[1] < 2:
+            raise ValueError(f"image must be H x W x 3 RGB, got shape {image.shape}")
+        if not keyframe and image.shape[:2] != self._shape:
+            raise ValueError(f"image shape {image.shape[:2]} differs from the keyframe's {self._shape}")
+
+    def _small(self, gray: np.ndarray) -> np.ndarray:
+        s = self.config.flow_scale
+        return gray if s >= 1.0 else cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+
+    def _full_masks(self) -> dict[int, np.ndarray]:
+        h, w = self._shape
+        out = {}
+        for o in self._objects:
+            m = np.zeros((h, w), dtype=bool)
+            mh, mw = o.mask.shape
+            m[o.y0:o.y0 + mh, o.x0:o.x0 + mw] = o.mask
+            out[o.local_id] = m
+        return out
+
+    def _mask_nms(self, scored: list[tuple[float, _Object]]) -> list[_Object]:
+        thr = self.config.mask_nms_iou
+        if thr >= 1.0:
+            return [o for _, o in scored]
+        kept: list[_Object] = []
+        for _, obj in sorted(scored, key=lambda so: -so[0]):  # stable: ties keep prompt order
+            if all(_mask_iou(obj, k) <= thr for k in kept):
+                kept.append(obj)
+            else:
+                log.debug("mask-NMS drops local id %d", obj.local_id)
+        return sorted(kept, key=lambda o: o.local_id)
+
+    # ------------------------------------------------------------------ keyframe: box → mask
+    def _init_object(self, image: np.ndarray, local_id: int, box: tuple) -> _Object | None:
+        cfg = self.config
+        h, w = self._shape
+        bx0, by0 = max(0, math.floor(box[0])), max(0, math.floor(box[1]))
+        bx1, by1 = min(w, math.ceil(box[2])), min(h, math.ceil(box[3]))
+        bw, bh = bx1 - bx0, by1 - by0
+        if bw < 1 or bh < 1:
+            return None
+        pad_x, pad_y = max(3, int(cfg.roi_pad * bw)), max(3, int(cfg.roi_pad * bh))
+        rx0, ry0 = max(0, bx0 - pad_x), max(0, by0 - pad_y)
+        rx1, ry1 = min(w, bx1 + pad_x), min(h, by1 + pad_y)
+        roi = image[ry0:ry1, rx0:rx1]
+        inbox = np.zeros(roi.shape[:2], bool)
+        inbox[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = True
+        fallback = np.zeros(roi.shape[:2], bool)
+        fallback[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = (
+            np.ones((bh, bw), bool) if cfg.mask_method == "box" else _ellipse(bh, bw))
+        mask = None
+        if cfg.mask_method != "box" and min(bw, bh) >= cfg.tiny_px and (~inbox).any():
+            try:
+                mask = (self._grabcut(roi, inbox) if cfg.mask_method == "grabcut"
+                        else self._color_model(roi, inbox))
+            except cv2.error as exc:  # degenerate ROI for GrabCut: use the fallback
+                log.debug("local id %d: %s failed (%s), using ellipse", local_id, cfg.mask_method, exc)
+            if mask is not None and np.count_nonzero(mask) < cfg.min_fill * bw * bh:
+                mask = None
+        if mask is None:
+            mask = fallback
+        tight = _tight(mask, rx0, ry0)
+        if tight is None:
+            return None
+        m, x0, y0 = tight
+        area = int(np.count_nonzero(m))
+        color = image[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m].mean(axis=0)
+        ring = ~inbox
+        contrast = float(np.linalg.norm(color - roi[ring].mean(axis=0))) if ring.any() else 0.0
+        tol = float(np.clip(cfg.color_tol * contrast, cfg.color_tol_min, cfg.color_tol_max))
+        rigid = area < cfg.rigid_area_px
+        return _Object(local_id, x0, y0, m, area, np.array([bx0, by0, bx1, by1], float), color, tol,
+                       np.zeros(2), np.zeros(2), rigid, np.array([x0, y0], float), m,
+                       *self._anchor(m, x0, y0))
+
+    def _anchor(self, m: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, np.ndarray]:
+        """Keyframe gray patch around the mask (1 px border, edge-replicated) and its match weights."""
+        padded = cv2.copyMakeBorder(self._prev, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
+        patch = padded[y0:y0 + m.shape[0] + 2, x0:x0 + m.shape[1] + 2].astype(np.float32)
+        inner = np.pad(m, 1)
+        if float(patch[inner].std()) >= 4.0:  # textured object: match the object's own pixels only
+            return patch, inner.astype(np.float32)
+        ring = cv2.dilate(inner.astype(np.uint8), np.ones((3, 3), np.uint8))  # flat blob: its outline
+        return patch, ring.astype(np.float32)
+
+    def _color_model(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
+        """Foreground = colours more frequent inside the box than in the ring around it (8³ bins)."""
+        q = (roi >> 5).astype(np.int32)
+        idx = (q[..., 0] << 6) | (q[..., 1] << 3) | q[..., 2]
+        h_in = np.bincount(idx[inbox], minlength=512) / max(1, np.count_nonzero(inbox))
+        h_out = np.bincount(idx[~inbox], minlength=512) / max(1, np.count_nonzero(~inbox))
+        fg = (h_in[idx] > h_out[idx]) & inbox
+        fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+        return _largest_filled(fg.astype(bool)) & inbox
+
+    def _grabcut(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
+        ys, xs = np.nonzero(inbox)
+        rect = (int(xs[0]), int(ys[0]), int(xs[-1] - xs[0] + 1), int(ys[-1] - ys[0] + 1))
+        gc = np.zeros(roi.shape[:2], np.uint8)
+        bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        cv2.grabCut(np.ascontiguousarray(roi), gc, rect, bgd, fgd, self.config.grabcut_iters,
+                    cv2.GC_INIT_WITH_RECT)
+        fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+        return _largest_filled(fg) & inbox
+
+    # ------------------------------------------------------------------ propagation
+    def _propagate(self, o: _Object, flow: np.ndarray, prev: np.ndarray, gray: np.ndarray,
+                   image: np.ndarray) -> bool:
+        """Move ``o`` to the current frame in place; False when the object ends."""
+        cfg = self.config
+        h, w = self._shape
+        med = self._median_flow(o, flow)
+        d = self._match(o, gray, med + o.rel)
+        o.rel, o.vel = d - med, d
+        o.ext += np.array([d[0], d[1], d[0], d[1]])
+        ex = o.ext
+        ext_area = (ex[2] - ex[0]) * (ex[3] - ex[1])
+        inside = (max(0.0, min(ex[2], w) - max(ex[0], 0)) * max(0.0, min(ex[3], h) - max(ex[1], 0)))
+        if ext_area <= 0 or inside / ext_area < cfg.min_inside:
+            log.debug("local id %d leaves the image", o.local_id)
+            return False
+        if o.rigid:
+            o.pos += d
+            new = self._place(o.template, round(o.pos[0]), round(o.pos[1]))
+        else:
+            new = self._warp(o, flow, med, d)
+        if new is None:
+            log.debug("local id %d vanished", o.local_id)
+            return False
+        m, x0, y0 = new
+        area = int(np.count_nonzero(m))
+        if area < cfg.min_area_px or not 1.0 / cfg.max_growth <= area / o.area <= cfg.max_growth:
+            log.debug("local id %d area %d -> %d: ends", o.local_id, o.area, area)
+            return False
+        mean = image[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m].mean(axis=0)
+        drift = float(np.linalg.norm(mean - o.color))
+        if drift > o.tol:
+            log.debug("local id %d colour drift %.1f > %.1f: ends", o.local_id, drift, o.tol)
+            return False
+        o.mask, o.x0, o.y0, o.area = m, x0, y0, area
+        if x0 > 0 and y0 > 0 and x0 + m.shape[1] < w and y0 + m.shape[0] < h:
+            o.ext = np.array([x0, y0, x0 + m.shape[1], y0 + m.shape[0]], float)
+        return True
+
+    def _median_flow(self, o: _Object, flow: np.ndarray) -> np.ndarray:
+        """Median forward displacement of the dense flow where the mask lands (2 fixed-point steps)."""
+        h, w = self._shape
+        ys, xs = np.nonzero(o.mask)
+        ys, xs = ys + o.y0, xs + o.x0
+        d = o.vel.copy()
+        for _ in range(2):
+            sx = np.clip(np.rint(xs + d[0]).astype(np.intp), 0, w - 1)
+            sy = np.clip(np.rint(ys + d[1]).astype(np.intp), 0, h - 1)
+            d = -np.median(flow[sy, sx], axis=0)
+        return d
+
+    def _match(self, o: _Object, gray: np.ndarray, guess: np.ndarray) -> np.ndarray:
+        """Refine the displacement by matching the keyframe patch of the object around ``guess``.
+
+        DIS flow is smooth at the 8 px patch scale, so a 6–40 px object moving against the background
+        is dragged towards the background motion; normalised correlation on the ROI fixes that. The
+        keyframe patch is the anchor, so errors do not accumulate over the segment. Falls back to
+        ``guess`` when the patch is flat, the window leaves the image, or the peak is weak.
+        """
+        r = self.config.search_px
+        if r <= 0:
+            return guess
+        h, w = self._shape
+        ph, pw = o.patch.shape
+        cur = o.pos if o.rigid else np.array([o.x0, o.y0], float)  # where the anchor mask sits now
+        gx, gy = round(cur[0] + guess[0]) - 1, round(cur[1] + guess[1]) - 1  # patch has +1 px
+        sx0, sy0, sx1, sy1 = gx - r, gy - r, gx + pw + r, gy + ph + r
+        if sx0 < 0 or sy0 < 0 or sx1 > w or sy1 > h or pw < 5 or ph < 5:
+            return guess
+        res = _masked_ncc(gray[sy0:sy1, sx0:sx1], o.patch, o.weights)
+        if res is None:
+            return guess
+        _, peak, _, (ix, iy) = cv2.minMaxLoc(res)
+        if peak < self.config.match_min:
+            log.debug("local id %d: weak match %.2f, using flow", o.local_id, peak)
+            return guess
+        sub = np.zeros(2)
+        for axis, (i, n) in enumerate(((ix, res.shape[1]), (iy, res.shape[0]))):
+            if 0 < i < n - 1:  # parabola through the peak and its neighbours
+                a, b, c = ((res[iy, i - 1], res[iy, i], res[iy, i + 1]) if axis == 0
+                           else (res[i - 1, ix], res[i, ix], res[i + 1, ix]))
+                den = a - 2 * b + c
+                sub[axis] = 0.5 * (a - c) / den if den < 0 else 0.0
+        return np.array([sx0 + ix + sub[0] + 1, sy0 + iy + sub[1] + 1]) - cur
+
+    def _place(self, template: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | None:
+        """Clip ``template`` placed at (x0, y0) to the image; None when nothing is left."""
+        h, w = self._shape
+        th, tw = template.shape
+        cx0, cy0, cx1, cy1 = max(0, x0), max(0, y0), min(w, x0 + tw), min(h, y0 + th)
+        if cx1 <= cx0 or cy1 <= cy0:
+            return None
+        return _tight(template[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0], cx0, cy0)
+
+    def _warp(self, o: _Object, flow: np.ndarray, med: np.ndarray,
+              d: np.ndarray) -> tuple[np.ndarray, int, int] | None:
+        """Backward-warp the ROI mask with ``cv2.remap``: the flow's deformation, re-centred on ``d``."""
+        h, w = self._shape
+        mh, mw = o.mask.shape
+        pad = 2 + int(0.15 * max(mh, mw))
+        x0 = max(0, math.floor(o.x0 + d[0]) - pad)
+        y0 = max(0, math.floor(o.y0 + d[1]) - pad)
+        x1 = min(w, math.ceil(o.x0 + d[0]) + mw + pad)
+        y1 = min(h, math.ceil(o.y0 + d[1]) + mh + pad)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        f = flow[y0:y1, x0:x1]
+        shift = (med - d).astype(np.float32)  # flow = -med where the object is; move it to -d
+        map_x = f[..., 0] + (np.arange(x0 - o.x0, x1 - o.x0, dtype=np.float32) + shift[0])[None, :]
+        map_y = f[..., 1] + (np.arange(y0 - o.y0, y1 - o.y0, dtype=np.float32) + shift[1])[:, None]
+        warped = cv2.remap(o.mask.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        return _tight(warped > 0.5, x0, y0)
