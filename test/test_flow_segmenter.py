@@ -1,0 +1,265 @@
+"""FlowSegmenter on synthetic UAV-like clips: textured background with a slight pan, small textured objects."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import pytest
+
+from aerotrack_ros.backends import config_from_params, make_recognizer, make_segmenter
+from aerotrack_ros.backends.flow_segmenter import FlowSegmenter, FlowSegmenterConfig
+from aerotrack_ros.core.protocols import Segmenter
+from aerotrack_ros.core.types import Detection
+
+
+# ---------------------------------------------------------------------- synthetic clip generator
+@dataclass
+class Sprite:
+    """One moving object: texture + shape mask at a float top-left position moving by ``vel`` px/frame."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    texture: np.ndarray  # h x w x 3 uint8
+    shape: np.ndarray  # h x w bool
+    visible_until: int = 10**9  # frame index from which the object is no longer drawn
+
+
+@dataclass
+class Clip:
+    frames: list[np.ndarray]
+    masks: list[list[np.ndarray]]  # per frame, per sprite: visible bool mask (H x W)
+    sprites: list[Sprite] = field(default_factory=list)
+
+    def boxes(self, t: int) -> list[tuple[float, float, float, float] | None]:
+        out = []
+        for m in self.masks[t]:
+            ys, xs = np.nonzero(m)
+            out.append(None if ys.size == 0 else (xs.min(), ys.min(), xs.max() + 1.0, ys.max() + 1.0))
+        return out
+
+
+def make_sprite(rng: np.random.Generator, pos: tuple[float, float], speed: tuple[float, float] = (1, 3),
+                size: tuple[int, int] = (12, 40)) -> Sprite:
+    sh, sw = (int(v) for v in rng.integers(size[0], size[1] + 1, size=2))
+    yy, xx = np.mgrid[0:sh, 0:sw]
+    if rng.random() < 0.5:
+        shape = np.ones((sh, sw), bool)
+    else:
+        shape = ((yy - (sh - 1) / 2) / (sh / 2)) ** 2 + ((xx - (sw - 1) / 2) / (sw / 2)) ** 2 <= 1
+    base = rng.integers(40, 216, size=3)
+    texture = np.clip(base + rng.normal(0, 14, (sh, sw, 3)), 0, 255).astype(np.uint8)
+    ang = rng.uniform(0, 2 * math.pi)
+    spd = rng.uniform(*speed)
+    return Sprite(np.array(pos, float), np.array([spd * math.cos(ang), spd * math.sin(ang)]), texture, shape)
+
+
+def make_background(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """Smoothed colour noise (ground-like texture), values spread over 0..255."""
+    noise = rng.normal(0, 1, (h, w, 3)).astype(np.float32)
+    tex = cv2.GaussianBlur(noise, (0, 0), 3.0) + 0.5 * cv2.GaussianBlur(noise, (0, 0), 1.0)
+    tex = (tex - tex.mean()) / (tex.std() + 1e-6)
+    return np.clip(128 + 45 * tex, 0, 255).astype(np.uint8)
+
+
+def render(h: int, w: int, sprites: list[Sprite], n_frames: int, pan: tuple[float, float],
+           seed: int) -> Clip:
+    rng = np.random.default_rng(seed)
+    margin = math.ceil(max(abs(pan[0]), abs(pan[1])) * n_frames) + 4
+    world = make_background(rng, h + 2 * margin, w + 2 * margin)
+    frames, masks = [], []
+    for t in range(n_frames):
+        shift = np.float32([[1, 0, -(margin + pan[0] * t)], [0, 1, -(margin + pan[1] * t)]])
+        img = cv2.warpAffine(world, shift, (w, h), flags=cv2.INTER_LINEAR)
+        full = []
+        for s in sprites:
+            m = np.zeros((h, w), bool)
+            if t < s.visible_until:
+                x0, y0 = (round(v) for v in s.pos + s.vel * t)
+                sh, sw = s.shape.shape
+                cx0, cy0, cx1, cy1 = max(0, x0), max(0, y0), min(w, x0 + sw), min(h, y0 + sh)
+                if cx1 > cx0 and cy1 > cy0:
+                    sub = s.shape[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0]
+                    img[cy0:cy1, cx0:cx1][sub] = s.texture[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0][sub]
+                    m[cy0:cy1, cx0:cx1] = sub
+            for prev in full:  # later sprites are drawn on top: they occlude earlier ones
+                prev &= ~m
+            full.append(m)
+        frames.append(np.clip(img + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8))  # sensor noise
+        masks.append(full)
+    return Clip(frames, masks, sprites)
+
+
+def grid_clip(h: int = 240, w: int = 320, n: int = 8, n_frames: int = 26, seed: int = 0,
+              pan: tuple[float, float] = (0.4, 0.25), size: tuple[int, int] = (12, 40)) -> Clip:
+    """``n`` non-overlapping objects on a jittered grid, 1–3 px/frame, slight global pan."""
+    rng = np.random.default_rng(seed)
+    cols = math.ceil(math.sqrt(n * w / h))
+    rows = math.ceil(n / cols)
+    cells = rng.permutation(rows * cols)[:n]
+    sprites = []
+    for c in cells:
+        cy, cx = divmod(int(c), cols)
+        pos = ((cx + 0.5) * w / cols - 20 + rng.uniform(-5, 5), (cy + 0.5) * h / rows - 20 + rng.uniform(-5, 5))
+        sprites.append(make_sprite(rng, pos, size=size))
+    return render(h, w, sprites, n_frames, pan, seed + 1)
+
+
+def prompts(clip: Clip, t: int = 0) -> list[Detection]:
+    return [Detection(b, "car", 0.9) for b in clip.boxes(t)]
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.count_nonzero(a | b)
+    return np.count_nonzero(a & b) / union if union else 1.0
+
+
+def run(seg: FlowSegmenter, clip: Clip, dets: list[Detection]) -> list[dict[int, np.ndarray]]:
+    outs = [seg.start(clip.frames[0], dets)]
+    outs += [seg.track(f) for f in clip.frames[1:]]
+    return outs
+
+
+def mean_iou(out: dict[int, np.ndarray], truth: list[np.ndarray]) -> float:
+    return float(np.mean([iou(out[j + 1], m) if j + 1 in out else 0.0 for j, m in enumerate(truth)]))
+
+
+# ---------------------------------------------------------------------- tests
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_propagation_keeps_masks_on_objects(seed: int) -> None:
+    clip = grid_clip(h=360, w=480, n=8, seed=seed)
+    seg = FlowSegmenter()
+    outs = run(seg, clip, prompts(clip))
+    assert mean_iou(outs[0], clip.masks[0]) >= 0.85  # keyframe box → mask (GrabCut on ROI)
+    # objects still >= 80 % visible at the last frame must still be tracked, with their mask on them
+    kept = [k for k in range(8) if clip.masks[-1][k].sum() >= 0.8 * clip.masks[0][k].sum()]
+    assert len(kept) >= 5
+    ious = [iou(outs[-1][k + 1], clip.masks[-1][k]) if k + 1 in outs[-1] else 0.0 for k in kept]
+    assert np.mean(ious) >= 0.8, ious
+    # every returned mask is a full-frame bool array
+    assert all(m.dtype == bool and m.shape == (360, 480) for m in outs[-1].values())
+
+
+def test_protocol_and_state_frames() -> None:
+    clip = grid_clip(n=3, n_frames=3)
+    seg = FlowSegmenter()
+    assert isinstance(seg, Segmenter)
+    assert seg.state_frames == 0
+    assert seg.track(clip.frames[0]) == {}  # nothing started
+    assert set(seg.start(clip.frames[0], prompts(clip))) == {1, 2, 3}
+    assert seg.state_frames == 1
+    assert set(seg.track(clip.frames[1])) == {1, 2, 3}
+    assert seg.state_frames == 1
+    seg.reset()
+    assert seg.state_frames == 0 and seg.track(clip.frames[2]) == {}
+    # start() drops the previous segment: only the new prompts exist
+    assert set(seg.start(clip.frames[2], prompts(clip)[:1])) == {1}
+
+
+def test_object_leaving_the_image_ends() -> None:
+    rng = np.random.default_rng(3)
+    inside = make_sprite(rng, (100, 100), speed=(1, 1.5))
+    leaving = make_sprite(rng, (250, 60), speed=(1, 1))
+    leaving.vel = np.array([3.0, 0.0])  # exits the 320 px wide image within 25 frames
+    clip = render(240, 320, [inside, leaving], 26, (0.3, 0.2), seed=4)
+    outs = run(FlowSegmenter(), clip, prompts(clip))
+    gone = next(t for t, m in enumerate(clip.masks) if m[1].sum() < 0.5 * clip.masks[0][1].sum())
+    assert 2 in outs[gone - 3]  # tracked while mostly inside
+    assert all(2 not in o for o in outs[gone + 2:])  # ended once it is (mostly) out
+    assert 1 in outs[-1] and iou(outs[-1][1], clip.masks[-1][0]) >= 0.7
+
+
+def test_vanishing_object_ends() -> None:
+    clip0 = grid_clip(n=4, n_frames=1, seed=5)
+    sprites = clip0.sprites
+    sprites[2].visible_until = 10
+    clip = render(240, 320, sprites, 20, (0.4, 0.25), seed=6)
+    outs = run(FlowSegmenter(), clip, prompts(clip))
+    assert 3 in outs[9]
+    assert all(3 not in o for o in outs[12:])
+    assert {1, 2, 4} <= set(outs[-1])
+
+
+def test_occluded_object_ends_occluder_survives() -> None:
+    rng = np.random.default_rng(7)
+    under = make_sprite(rng, (140, 100), speed=(0.2, 0.2), size=(20, 20))
+    over = make_sprite(rng, (60, 95), speed=(1, 1), size=(30, 30))
+    for s, colour in ((under, (200, 70, 60)), (over, (50, 80, 200))):  # clearly different colours
+        s.texture = np.clip(s.texture.astype(int) - s.texture.mean(axis=(0, 1)) + colour, 0, 255).astype(np.uint8)
+    under.vel, over.vel = np.array([0.0, 0.0]), np.array([4.0, 0.0])  # covers `under` from ~frame 14
+    clip = render(240, 320, [under, over], 30, (0.0, 0.0), seed=8)
+    outs = run(FlowSegmenter(), clip, prompts(clip))
+    covered = next(t for t, m in enumerate(clip.masks) if m[0].sum() < 0.3 * clip.masks[0][0].sum())
+    assert 1 in outs[covered - 8]
+    assert all(1 not in o for o in outs[covered:])
+    assert 2 in outs[-1] and iou(outs[-1][2], clip.masks[-1][1]) >= 0.7
+
+
+def test_bad_prompts_are_skipped() -> None:
+    clip = grid_clip(n=2, n_frames=2)
+    good = prompts(clip)
+    bad = [Detection((float("nan"), 1, 5, 5), "car", 0.9), Detection((50, 50, 40, 60), "car", 0.9),
+           Detection((400, 300, 420, 320), "car", 0.9), Detection((1, 2, 3), "car", 0.9)]  # type: ignore[arg-type]
+    seg = FlowSegmenter()
+    out = seg.start(clip.frames[0], [bad[0], good[0], bad[1], bad[2], good[1], bad[3]])
+    assert set(out) == {2, 5}  # local id j + 1 belongs to prompts[j]
+    assert set(seg.track(clip.frames[1])) == {2, 5}
+
+
+def test_tiny_and_border_boxes_give_masks_inside_the_box() -> None:
+    img = grid_clip(n=1, n_frames=1).frames[0]
+    seg = FlowSegmenter()
+    out = seg.start(img, [Detection((50.2, 60.7, 57.9, 66.1), "person", 0.5),
+                          Detection((-5.0, -3.0, 30.0, 20.0), "car", 0.5)])
+    tiny = out[1]
+    ys, xs = np.nonzero(tiny)
+    assert 20 <= tiny.sum() <= 48 and xs.min() >= 50 and xs.max() <= 57 and ys.min() >= 60 and ys.max() <= 66
+    ys, xs = np.nonzero(out[2])
+    assert out[2].sum() > 0 and xs.max() < 30 and ys.max() < 20
+
+
+def test_wrong_images_raise_value_error() -> None:
+    clip = grid_clip(n=1, n_frames=1)
+    seg = FlowSegmenter()
+    with pytest.raises(ValueError, match="dtype"):
+        seg.start(clip.frames[0].astype(np.float32), prompts(clip))
+    with pytest.raises(ValueError, match="shape"):
+        seg.start(clip.frames[0][..., 0], prompts(clip))
+    with pytest.raises(ValueError, match="numpy"):
+        seg.start([[0]], prompts(clip))  # type: ignore[arg-type]
+    seg.start(clip.frames[0], prompts(clip))
+    with pytest.raises(ValueError, match="differs"):
+        seg.track(clip.frames[0][:100])
+
+
+def test_mask_nms_keeps_the_higher_score() -> None:
+    clip = grid_clip(n=2, n_frames=1)
+    b = clip.boxes(0)
+    dets = [Detection(b[0], "car", 0.4), Detection(b[0], "car", 0.9), Detection(b[1], "car", 0.5)]
+    assert set(FlowSegmenter().start(clip.frames[0], dets)) == {1, 2, 3}
+    assert set(FlowSegmenter(FlowSegmenterConfig(mask_nms_iou=0.5)).start(clip.frames[0], dets)) == {2, 3}
+
+
+@pytest.mark.parametrize("method", ["color", "box"])
+def test_other_mask_methods_track(method: str) -> None:
+    clip = grid_clip(h=360, w=480, n=8, seed=0, n_frames=11)
+    outs = run(FlowSegmenter(FlowSegmenterConfig(mask_method=method)), clip, prompts(clip))
+    assert mean_iou(outs[0], clip.masks[0]) >= (0.85 if method == "color" else 0.75)
+    assert mean_iou(outs[-1], clip.masks[-1]) >= (0.7 if method == "color" else 0.6)
+
+
+def test_registry_and_params() -> None:
+    seg = make_segmenter("flow", {"flow_preset": "fast", "min_area_px": 6.0, "mask_method": "color"})
+    assert isinstance(seg, FlowSegmenter) and seg.config.min_area_px == 6 and seg.config.flow_preset == "fast"
+    with pytest.raises(ValueError, match="max_grow"):
+        make_segmenter("flow", {"max_grow": 3})
+    with pytest.raises(ValueError, match="'flow'"):
+        make_segmenter("nope", {})
+    with pytest.raises(ValueError, match="yolo_world"):
+        make_recognizer("nope", {})
+    with pytest.raises(ValueError, match="flow_preset"):
+        config_from_params(FlowSegmenterConfig, {"flow_preset": "slow"})
+    with pytest.raises(ValueError, match="min_area_px"):
+        config_from_params(FlowSegmenterConfig, {"min_area_px": 2.5})
