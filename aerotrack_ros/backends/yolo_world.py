@@ -1,0 +1,81 @@
+"""YOLO-World Recognizer (optional, via ultralytics): ``set_classes(phrases)`` then one predict per keyframe.
+
+ultralytics is imported only on construction. Its ``set_classes`` needs OpenAI's ``clip`` package,
+which is not on PyPI; without either, construction fails with a one-line install hint.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from aerotrack_ros.backends.hf_common import check_image, check_phrases, resolve_device
+from aerotrack_ros.core.types import Detection
+
+logger = logging.getLogger(__name__)
+
+INSTALL_HINT = ("YOLO-World needs `pip install ultralytics` plus OpenAI's `clip` package "
+                "(installed from its source repository, not on PyPI), and a local .pt weights file")
+
+
+@dataclass
+class YoloWorldConfig:
+    """``recognizer.*`` parameters of the YOLO-World backend."""
+
+    model: str = "yolov8s-worldv2.pt"  # local weights file (ultralytics would otherwise download it)
+    device: str = "cpu"
+    half: bool = False
+    box_threshold: float = 0.003  # paper's YOLO-World score threshold, car row
+    image_size: int = 640
+
+    def __post_init__(self) -> None:
+        v = self.box_threshold
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
+            raise ValueError(f"recognizer.box_threshold must be a number in [0, 1], got {v!r}")
+        if isinstance(self.image_size, bool) or not isinstance(self.image_size, int) or self.image_size < 32:
+            raise ValueError(f"recognizer.image_size must be an integer >= 32, got {self.image_size!r}")
+
+
+class YoloWorldRecognizer:
+    """Open-vocabulary YOLO-World; label index → query phrase."""
+
+    Config: ClassVar[type[YoloWorldConfig]] = YoloWorldConfig
+
+    def __init__(self, config: YoloWorldConfig | None = None) -> None:
+        self.config = config if config is not None else YoloWorldConfig()
+        try:
+            from ultralytics import YOLOWorld
+        except ImportError as exc:
+            raise RuntimeError(f"ultralytics is not installed: {INSTALL_HINT}") from exc
+        self.device = resolve_device(self.config.device, "recognizer.device")
+        path = Path(self.config.model).expanduser()
+        if not path.is_file():
+            raise ValueError(f"recognizer.model={self.config.model!r}: no such weights file "
+                             f"(download it on a connected machine and set recognizer.model to its path)")
+        self.model: Any = YOLOWorld(str(path))
+        self._classes: list[str] | None = None
+
+    def detect(self, image: np.ndarray, phrases: Sequence[str], stamp: int) -> list[Detection]:
+        check_image(image)
+        phrases = check_phrases(phrases)
+        if phrases != self._classes:
+            try:
+                self.model.set_classes([" ".join(p.split()) for p in phrases])
+            except ImportError as exc:
+                raise RuntimeError(f"YOLO-World set_classes failed: {INSTALL_HINT}") from exc
+            self._classes = list(phrases)
+        # ultralytics expects BGR numpy images.
+        result = self.model.predict(image[:, :, ::-1], conf=self.config.box_threshold, imgsz=self.config.image_size,
+                                    device=str(self.device), half=self.config.half and self.device.type == "cuda",
+                                    verbose=False)[0]
+        boxes = result.boxes
+        out = []
+        for box, score, cls in zip(boxes.xyxy.cpu().numpy(), boxes.conf.cpu().numpy(), boxes.cls.cpu().numpy()):
+            out.append(Detection(tuple(float(v) for v in box), phrases[int(cls)], float(score)))
+        return out
