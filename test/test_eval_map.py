@@ -122,3 +122,17 @@ def test_mask_j_counts_missing_frames_as_zero() -> None:
     res = [_pred(1, 0.9, [SHIFT4, None]), _pred(1, 0.8, [(20, 5, 8, 8)] * 2)]
     row = evaluate(gt, res)["per_category"]["car"]
     assert row["MaskJ"] == pytest.approx(100 * ((3 / 7) / 2 + 1.0) / 2)
+
+
+def test_crowd_gt_matches_are_ignored() -> None:
+    # dets on a crowd GT region are neither TP nor FP, a crowd region may absorb several dets, and an
+    # unmatched crowd GT does not lower recall (YTVOSeval's gtIg / dtIg)
+    crowd = (20, 5, 8, 8)
+    gt = _gt([(1, [BOX]), (1, [crowd])], 1)
+    gt["annotations"][1]["iscrowd"] = 1
+    res = [_pred(1, 0.9, [crowd]), _pred(1, 0.85, [crowd]), _pred(1, 0.5, [BOX])]
+    assert evaluate(gt, res)["per_category"]["car"]["mAP"] == pytest.approx(100.0)
+    assert evaluate(gt, res[2:])["per_category"]["car"]["mAP"] == pytest.approx(100.0)
+    gt["annotations"][1]["iscrowd"] = 0  # a normal GT: the duplicate is a FP ranked before the last TP
+    assert evaluate(gt, res)["per_category"]["car"]["mAP"] == pytest.approx((51 * 1.0 + 50 * 2 / 3) / 101 * 100)
+    assert evaluate(gt, res[2:])["per_category"]["car"]["mAP"] == pytest.approx(51 / 101 * 100)
