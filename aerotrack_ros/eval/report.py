@@ -21,7 +21,8 @@ def format_table(metrics: dict) -> str:
     for i, (name, row) in enumerate(rows):
         if i == len(rows) - 1:
             lines.append("-" * len(head))
-        cells = "".join(f"{_cell(row.get(k)):>8}" for k in TABLE_KEYS)
+        empty = row["gt_tracks"] == 0 and row["pred_tracks"] == 0  # nothing to score: show "-" not 0
+        cells = "".join(f"{_cell(None if empty else row.get(k)):>8}" for k in TABLE_KEYS)
         lines.append(f"{name:<{width}}{cells}{row['gt_tracks']:>7}{row['pred_tracks']:>7}")
     return "\n".join(lines)
 
