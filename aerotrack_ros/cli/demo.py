@@ -1,0 +1,67 @@
+"""``aerotrack-demo``: the main job on the embedded default — a bundled bag through the replay engine.
+
+Writes to ``out/demo/`` (or ``--out``): the node's topics as MCAP, YouTube-VIS results, an overlay
+video, a PNG strip of overlay frames, and the metrics against the bag's ground truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from aerotrack_ros.bag import image_to_rgb, open_bag
+from aerotrack_ros.cli import replay
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_BAG = REPO / "bags" / "light_pan.mcap"
+
+
+def strip_png(out_mcap: Path, png: Path, n: int = 4) -> int:
+    """Tile ``n`` evenly spaced /aerotrack/overlay frames of the output bag into one PNG."""
+    with open_bag(out_mcap) as r:
+        frames = [image_to_rgb(m.msg) for m in r.messages([replay.TOPIC_OVERLAY])]
+    if not frames:
+        return 0
+    pick = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, min(n, len(frames)))]
+    cv2.imwrite(str(png), cv2.cvtColor(np.concatenate(pick, axis=1), cv2.COLOR_RGB2BGR))
+    return len(pick)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="aerotrack-demo", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bag", default=str(DEFAULT_BAG), help="input bag (default: bags/light_pan.mcap)")
+    ap.add_argument("--out", default="out/demo", help="output folder")
+    ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE")
+    args = ap.parse_args(argv)
+    bag = Path(args.bag)
+    if not bag.exists():
+        print(f"aerotrack-demo: error: bag {bag} not found (bundled bags live in bags/)", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    mcap, ytvis, video = out / "aerotrack_out.mcap", out / "results.json", out / "overlay.mp4"
+    overrides = [arg for p in args.params for arg in ("-p", p)]
+    code = replay.main([str(bag), "--output", str(mcap), "--ytvis", str(ytvis), "--overlay", str(video), *overrides])
+    if code not in (0, 4):  # 4 = some frames dropped (reported above); results are still written
+        return code
+    n = strip_png(mcap, out / "overlay_strip.png")
+    gt = bag.parent / (bag.name.removesuffix(".mcap") + ".gt.json")
+    if gt.exists():
+        from aerotrack_ros.eval import cli as eval_cli
+
+        print(f"\nevaluation against {gt}:")
+        eval_cli.main(["--gt", str(gt), "--results", str(ytvis), "--json", str(out / "METRICS.json")])
+        metrics = json.loads((out / "METRICS.json").read_text())["overall"]
+        print("overall: " + ", ".join(f"{k} {v:.1f}" for k, v in metrics.items() if isinstance(v, float)))
+    print(f"\nlook at: {video} (overlay video), {out / 'overlay_strip.png'} ({n} overlay frames), "
+          f"{ytvis}, {mcap}")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
