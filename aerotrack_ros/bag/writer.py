@@ -47,12 +47,13 @@ class BagWriter:
     """Write messages of any (standard or custom) type to ``path``.
 
     ``fmt="mcap"``: one bare ``.mcap`` file at ``path``; ``fmt="rosbag2"``: a rosbag2 directory at
-    ``path`` holding ``<name>_0.mcap`` and ``metadata.yaml`` (rosbags Writer, version 9).
+    ``path`` holding ``<name>.mcap`` and ``metadata.yaml`` (rosbags Writer, version 9).
+    ``compression``/``chunk_size`` apply to the bare MCAP (chunks of about ``chunk_size`` bytes).
     Usable as a context manager; ``close()`` is idempotent.
     """
 
     def __init__(self, path: str | Path, fmt: str = "mcap", typestore: Typestore | None = None,
-                 compression: str = "zstd", overwrite: bool = False) -> None:
+                 compression: str = "zstd", overwrite: bool = False, chunk_size: int = 1024 * 1024) -> None:
         if fmt not in FORMATS:
             raise BagError(f"unknown bag format {fmt!r} (use one of {', '.join(FORMATS)})")
         if compression not in ("zstd", "lz4", "none"):
@@ -70,7 +71,7 @@ class BagWriter:
         if fmt == "mcap":
             self._fh = open(self.path, "wb")  # noqa: SIM115 - closed in close()
             ctype = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-            self._mcap = McapFileWriter(self._fh, compression=ctype[compression])
+            self._mcap = McapFileWriter(self._fh, compression=ctype[compression], chunk_size=chunk_size)
             self._mcap.start(profile="ros2", library="aerotrack_ros")
             self._schemas: dict[str, int] = {}
         else:

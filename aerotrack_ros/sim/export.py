@@ -1,0 +1,70 @@
+"""Write a generated clip as a bag (images, emulated detections, query) plus its YouTube-VIS GT."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..bag import BagWriter, make_compressed_msg, make_detections_msg, make_image_msg, make_string_msg
+from .config import QUERY, ScenarioConfig
+from .detections import DetectorConfig, DetectorEmulator
+from .generator import generate
+from .gt import YtvisGT
+
+log = logging.getLogger(__name__)
+IMAGE_TOPIC = "/camera/image_raw"
+COMPRESSED_TOPIC = "/camera/image_raw/compressed"
+DETECTIONS_TOPIC = "/detections"
+QUERY_TOPIC = "/aerotrack/query"
+
+
+@dataclass(frozen=True)
+class BagOptions:
+    fmt: str = "mcap"  # mcap | rosbag2
+    compressed: str | None = None  # None = raw rgb8 Image; "jpeg" | "png" = CompressedImage
+    jpeg_quality: int = 85
+    frame_id: str = "camera"
+    query: str | None = QUERY  # None: no /aerotrack/query message
+    detections: bool = True
+    overwrite: bool = True
+
+
+def gt_path_for(out: str | Path) -> Path:
+    """``bags/x.mcap`` → ``bags/x.gt.json``; rosbag2 dir ``bags/x`` → ``bags/x.gt.json``."""
+    p = Path(out)
+    return p.with_name((p.name.removesuffix(".mcap")) + ".gt.json")
+
+
+def write_scenario_bag(scenario: ScenarioConfig, out: str | Path, opts: BagOptions | None = None,
+                       det: DetectorConfig | None = None) -> tuple[Path, Path]:
+    """Generate ``scenario`` into the bag ``out`` and its GT beside it; returns (bag path, GT path)."""
+    opts = opts or BagOptions()
+    det_cfg = det or DetectorConfig(seed=scenario.seed)
+    if opts.compressed not in (None, "jpeg", "png"):
+        raise ValueError(f"compressed must be None, 'jpeg' or 'png', got {opts.compressed!r}")
+    emulate = DetectorEmulator(det_cfg)
+    gt = YtvisGT(scenario, Path(out).name.removesuffix(".mcap"))
+    image_topic = COMPRESSED_TOPIC if opts.compressed else IMAGE_TOPIC
+    with BagWriter(out, opts.fmt, overwrite=opts.overwrite) as w:
+        ts = w.typestore
+        if opts.query is not None:
+            w.add_topic(QUERY_TOPIC, "std_msgs/msg/String")
+        w.add_topic(image_topic, "sensor_msgs/msg/CompressedImage" if opts.compressed else "sensor_msgs/msg/Image")
+        if opts.detections:
+            w.add_topic(DETECTIONS_TOPIC, "vision_msgs/msg/Detection2DArray")
+        if opts.query is not None:
+            w.write(QUERY_TOPIC, scenario.start_ns, make_string_msg(ts, opts.query))
+        for f in generate(scenario):
+            if opts.compressed:
+                msg = make_compressed_msg(ts, f.image_rgb, f.stamp_ns, opts.frame_id, opts.compressed, opts.jpeg_quality)
+            else:
+                msg = make_image_msg(ts, f.image_rgb, f.stamp_ns, opts.frame_id)
+            w.write(image_topic, f.stamp_ns, msg)
+            if opts.detections:
+                w.write(DETECTIONS_TOPIC, f.stamp_ns, make_detections_msg(ts, emulate(f), f.stamp_ns, opts.frame_id))
+            gt.add(f)
+    gpath = gt_path_for(out)
+    gt.write(gpath)
+    log.info("wrote %s and %s (%d frames, %d tracks)", out, gpath, gt.n, len(gt.tracks))
+    return Path(out), gpath
