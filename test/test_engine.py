@@ -245,3 +245,16 @@ def test_postprocess_order_filter_nms_max_budget() -> None:
 def test_recognizer_config_validation(kwargs, word) -> None:
     with pytest.raises(ValueError, match=word):
         RecognizerConfig(**kwargs)
+
+
+@pytest.mark.parametrize(("box", "word"), [
+    ((float("nan"), 0, 5, 5), "non-finite"), ((0, 0, float("inf"), 5), "non-finite"),
+    ((5, 5, 2, 9), "inverted"), ((3, 3, 3, 9), "zero area"), ((500, 500, 510, 510), "outside"),
+    ((1, 2, 3), "4 values"),
+])
+def test_check_box_names_the_offending_value(box, word) -> None:
+    from aerotrack_ros.core.types import check_box
+
+    with pytest.raises(ValueError, match=word):
+        check_box(box, (H, W))
+    assert check_box((1, 2, 3, 4), (H, W)) == (1.0, 2.0, 3.0, 4.0)
