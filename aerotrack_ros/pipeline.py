@@ -40,5 +40,11 @@ def build_pipeline(params: Mapping[str, Any] | Settings | None = None, threaded:
     if threaded is None:
         mode = str(settings.node.get("recognizer.threaded", "auto")).lower()
         threaded = settings.recognizer_backend != "detections" if mode == "auto" else mode in ("true", "1", "yes")
-    engine = AeroTrackEngine(rec, seg, settings.engine, settings.recognizer, settings.lia, threaded=threaded)
+    estimator = None
+    if settings.lia.camera_motion:  # OpenCV global motion; the numpy-only core only receives the callable
+        from aerotrack_ros.camera_motion import CameraMotionEstimator
+
+        estimator = CameraMotionEstimator()
+    engine = AeroTrackEngine(rec, seg, settings.engine, settings.recognizer, settings.lia, threaded=threaded,
+                             motion_estimator=estimator)
     return Pipeline(settings, rec, seg, engine)

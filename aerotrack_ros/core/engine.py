@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from aerotrack_ros.core.baselines import make_associator
 from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
@@ -33,6 +34,8 @@ from aerotrack_ros.core.types import Detection, FrameResult, Instance, Lifecycle
 log = logging.getLogger(__name__)
 
 MAX_IMAGE_PIXELS = 4096 * 4096
+# (previous image, image, this frame's masks by local id) -> 3x3 previous → current camera motion, or None
+MotionEstimator = Callable[[np.ndarray, np.ndarray, dict[int, np.ndarray]], "np.ndarray | None"]
 
 
 @dataclass
@@ -101,6 +104,7 @@ class AeroTrackEngine:
         recognizer_config: RecognizerConfig | None = None,
         lia_config: LIAConfig | None = None,
         threaded: bool = False,
+        motion_estimator: MotionEstimator | None = None,
     ) -> None:
         self.config = config or EngineConfig()
         self.recognizer_config = recognizer_config or RecognizerConfig()
@@ -116,6 +120,9 @@ class AeroTrackEngine:
         self._segment = -1  # index of the live segment; -1 before the first
         self._prompts: list[Detection] = []
         self._pending: _Pending | None = None
+        # lia.camera_motion: called per frame, its transform warps the LIA bank (aerotrack_ros.camera_motion)
+        self.motion_estimator = motion_estimator if self.lia_config.camera_motion else None
+        self._prev_image: np.ndarray | None = None
 
     # -- controls --------------------------------------------------------------------------------
     @property
@@ -141,7 +148,7 @@ class AeroTrackEngine:
         size = (int(image.shape[0]), int(image.shape[1]))
         if self._size is None:
             self._size = size
-            self.lia = LIA(self.lia_config, size)
+            self.lia = make_associator(self.lia_config, size)
         elif size != self._size:
             raise ValueError(
                 f"image size changed from {self._size[1]}x{self._size[0]} to {size[1]}x{size[0]}; "
@@ -161,7 +168,20 @@ class AeroTrackEngine:
                 self.stats.late_results_discarded += 1
                 self._pending = None
         masks = self._advance(image, i)
+        if self.motion_estimator is not None:
+            self._compensate(image, masks)
         return self._associate(masks, i, stamp, frame_id, keyframe)
+
+    def _compensate(self, image: np.ndarray, masks: dict[int, np.ndarray]) -> None:
+        prev, self._prev_image = self._prev_image, image
+        if prev is None or self.lia is None:
+            return
+        try:
+            h = self.motion_estimator(prev, image, masks)  # type: ignore[misc]
+            if h is not None:
+                self.lia.apply_motion(h)
+        except Exception as exc:  # noqa: BLE001 - a failed estimate costs this frame's compensation only
+            log.warning("camera motion estimate failed: %s; frame not compensated", exc)
 
     def _on_keyframe(self, i: int, image: np.ndarray, stamp: int) -> None:
         self.stats.keyframes += 1

@@ -14,9 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerotrack_ros.core.motion import KalmanBank, as_homography, warp_boxes
 from aerotrack_ros.core.types import Box
 
 _EPS = 1e-9
+ASSOCIATORS = ("lia", "iou_first", "greedy_iou")  # lia.method: the paper's LIA or a baseline (core/baselines.py)
 
 
 @dataclass
@@ -32,6 +34,13 @@ class LIAConfig:
     max_mask_area_ratio: float = 0.4
     lost_decay: float = 0.03
     active_bonus: float = 0.02
+    # Beyond the paper (all off = the paper's exact LIA): see core/motion.py and docs/lia_study.md.
+    method: str = "lia"  # lia | iou_first (Grounded-SAM-2 continuous-id rule) | greedy_iou (ByteTrack-style)
+    camera_motion: bool = False  # warp the bank by the frame-to-frame camera motion before gating
+    motion_model: bool = False  # constant-velocity Kalman prediction of every track's reference box
+    motion_process_noise: float = 0.5  # px/frame² acceleration std of the Kalman filter
+    motion_measurement_noise: float = 2.0  # px std of an observed box centre
+    gate_growth: float = 0.5  # motion_model: lost tracks' centre gate × (1 + gate_growth · missed)
 
     def __post_init__(self) -> None:
         def finite(name: str) -> float:
@@ -54,6 +63,14 @@ class LIAConfig:
             raise ValueError(f"lia.max_mask_area_ratio must be in (0, 1], got {self.max_mask_area_ratio!r}")
         if finite("lost_decay") < 0 or finite("active_bonus") < 0:
             raise ValueError("lia.lost_decay and lia.active_bonus must be >= 0")
+        if self.method not in ASSOCIATORS:
+            raise ValueError(f"lia.method must be one of {', '.join(ASSOCIATORS)}, got {self.method!r}")
+        for name in ("camera_motion", "motion_model"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"lia.{name} must be true or false, got {getattr(self, name)!r}")
+        if finite("motion_process_noise") < 0 or finite("motion_measurement_noise") <= 0 or finite("gate_growth") < 0:
+            raise ValueError("lia.motion_process_noise and lia.gate_growth must be >= 0, "
+                             "lia.motion_measurement_noise > 0")
 
     @classmethod
     def code_defaults(cls, **overrides: object) -> LIAConfig:
@@ -102,6 +119,8 @@ class LIA:
         self._holder: dict[int, int] = {}  # global id → local id holding it, current segment
         self._observed: set[int] = set()
         self.new_ids: set[int] = set()  # global ids issued by the last assign()
+        cfg = self.config
+        self._kf = KalmanBank(cfg.motion_process_noise, cfg.motion_measurement_noise) if cfg.motion_model else None
 
     # -- read-only views -------------------------------------------------------------------------
     @property
@@ -125,6 +144,29 @@ class LIA:
 
     def frames_seen(self, gid: int) -> int:
         return self._frames_seen.get(gid, 0)
+
+    # -- beyond the paper: camera motion and motion prediction ----------------------------------
+    def apply_motion(self, transform: object) -> None:
+        """Warp the bank (boxes and Kalman states) by the previous → current frame camera motion
+        (3x3 homography or 2x3 affine); call before this frame's ``assign``."""
+        h = as_homography(transform)
+        if self._gid.size:
+            self._box = warp_boxes(h, self._box)
+            if self._kf is not None:
+                self._kf.warp(h)
+
+    def _reference(self) -> np.ndarray:
+        """Reference boxes of the bank: last boxes, or with the motion model their predicted centres."""
+        if self._kf is None or not self._gid.size:
+            return self._box
+        half = 0.5 * (self._box[:, 2:] - self._box[:, :2])
+        c = self._kf.x[:, :2]
+        return np.concatenate([c - half, c + half], axis=1)
+
+    def _gate_scale(self, rows: np.ndarray) -> np.ndarray | None:
+        if self._kf is None:
+            return None
+        return 1.0 + self.config.gate_growth * np.where(self._lost[rows], self._missed[rows], 0)
 
     # -- Algorithm 1 -----------------------------------------------------------------------------
     def _valid(self, b: Box | None) -> bool:
@@ -153,6 +195,8 @@ class LIA:
         if segment != self._segment or self._ended:
             self._begin(segment)
         self.new_ids = set()
+        if self._kf is not None:
+            self._kf.predict()
         out: dict[int, int] = {}
         valid: dict[int, Box] = {}
         for local, b in boxes.items():
@@ -176,6 +220,7 @@ class LIA:
                 self._phi[local], self._holder[gid] = gid, local
             if self.config.enabled and fresh:
                 self._add_tracks([self._phi[lo] for lo in fresh], [valid[lo] for lo in fresh])
+        kf_rows: list[int] = []
         for local, b in valid.items():
             gid = self._phi[local]
             out[local] = gid
@@ -184,6 +229,11 @@ class LIA:
             if r is not None:  # Observe: refresh the box inside the segment, no ageing
                 self._box[r] = b
                 self._observed.add(gid)
+                if self._kf is not None and gid not in self.new_ids:
+                    kf_rows.append(r)
+        if kf_rows:
+            rows = np.asarray(kf_rows, dtype=np.int64)
+            self._kf.update(rows, 0.5 * (self._box[rows, :2] + self._box[rows, 2:]))  # type: ignore[union-attr]
         return out
 
     def _add_tracks(self, gids: list[int], boxes: list[Box]) -> None:
@@ -193,6 +243,9 @@ class LIA:
         self._box = np.concatenate([self._box, np.asarray(boxes, dtype=np.float64).reshape(-1, 4)])
         self._missed = np.concatenate([self._missed, np.zeros(len(gids), dtype=np.int64)])
         self._lost = np.concatenate([self._lost, np.zeros(len(gids), dtype=bool)])
+        if self._kf is not None:
+            nb = self._box[n:]
+            self._kf.add(0.5 * (nb[:, :2] + nb[:, 2:]))
 
     def _match(self, unassigned: list[int], valid: Mapping[int, Box], blocked: set[int]) -> list[tuple[int, int]]:
         """Gated, scored, greedy one-to-one matching of new local ids against the bank."""
@@ -203,15 +256,18 @@ class LIA:
         if rows.size == 0:
             return []
         b = np.array([valid[lo] for lo in unassigned], dtype=np.float64)
-        ui, ti = self._gated_pairs(b, self._box[rows])
+        r = self._reference()[rows]
+        scale = self._gate_scale(rows)
+        ui, ti = self._gated_pairs(b, r, scale)
         if ui.size == 0:
             return []
-        r = self._box[rows]
         bu, rt = b[ui], r[ti]
         area_b = (bu[:, 2] - bu[:, 0]) * (bu[:, 3] - bu[:, 1])
         area_r = (rt[:, 2] - rt[:, 0]) * (rt[:, 3] - rt[:, 1])
         amax = np.maximum(area_b, area_r)
         gate = np.maximum(1.0, cfg.gamma * np.sqrt(amax))
+        if scale is not None:
+            gate = gate * scale[ti]
         dist = 0.5 * np.hypot(bu[:, 0] + bu[:, 2] - rt[:, 0] - rt[:, 2], bu[:, 1] + bu[:, 3] - rt[:, 1] - rt[:, 3])
         iw = np.clip(np.minimum(bu[:, 2], rt[:, 2]) - np.maximum(bu[:, 0], rt[:, 0]), 0.0, None)
         ih = np.clip(np.minimum(bu[:, 3], rt[:, 3]) - np.maximum(bu[:, 1], rt[:, 1]), 0.0, None)
@@ -242,13 +298,14 @@ class LIA:
             pairs.append((lo, g))
         return pairs
 
-    def _gated_pairs(self, b: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _gated_pairs(self, b: np.ndarray, r: np.ndarray, scale: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """(local row, track row) pairs that pass the area-ratio and centre-distance gates.
 
         Locals are processed in chunks sorted by centre x; each chunk is only compared with the
         tracks whose centre x lies within the chunk's largest possible gate radius (the ratio gate
         bounds the track area by area(b) / rho_min), so the work stays near-linear for spread-out
-        scenes instead of local × bank.
+        scenes instead of local × bank. ``scale`` (motion model) widens each track's centre gate.
         """
         cfg = self.config
         area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
@@ -256,6 +313,8 @@ class LIA:
         cbx, cby = (b[:, 0] + b[:, 2]) * 0.5, (b[:, 1] + b[:, 3]) * 0.5
         crx, cry = (r[:, 0] + r[:, 2]) * 0.5, (r[:, 1] + r[:, 3]) * 0.5
         radius = np.maximum(1.0, cfg.gamma * np.sqrt(area_b * max(1.0, 1.0 / cfg.rho_min))) * (1 + _EPS)
+        if scale is not None:
+            radius = radius * float(scale.max())
         t_order = np.argsort(crx, kind="stable")
         crx_sorted = crx[t_order]
         l_order = np.argsort(cbx, kind="stable")
@@ -271,7 +330,8 @@ class LIA:
             # slightly loose here; the exact gates run on the survivors below
             ok = (ab >= (cfg.rho_min - _EPS) * ar) & (ab <= (cfg.rho_max + _EPS) * ar)
             d2 = (cbx[lc][:, None] - crx[tc][None, :]) ** 2 + (cby[lc][:, None] - cry[tc][None, :]) ** 2
-            ok &= d2 <= np.maximum(1.0, cfg.gamma**2 * np.maximum(ab, ar)) * (1 + _EPS)
+            lim = np.maximum(1.0, cfg.gamma**2 * np.maximum(ab, ar)) * (1 + _EPS)
+            ok &= d2 <= (lim if scale is None else lim * scale[tc][None, :] ** 2)
             iu, it = np.nonzero(ok)
             out_u.append(lc[iu])
             out_t.append(tc[it])
@@ -283,7 +343,8 @@ class LIA:
         ratio = ab / ar
         dist = np.hypot(cbx[ui] - crx[ti], cby[ui] - cry[ti])
         keep = (ratio >= cfg.rho_min) & (ratio <= cfg.rho_max)
-        keep &= dist <= np.maximum(1.0, cfg.gamma * np.sqrt(np.maximum(ab, ar)))
+        lim = np.maximum(1.0, cfg.gamma * np.sqrt(np.maximum(ab, ar)))
+        keep &= dist <= (lim if scale is None else lim * scale[ti])
         return ui[keep], ti[keep]
 
     def end_segment(self, segment: int) -> None:
@@ -302,6 +363,8 @@ class LIA:
                     self._frames_seen.pop(int(g), None)
                 self._gid, self._box = self._gid[keep], self._box[keep]
                 self._missed, self._lost = self._missed[keep], self._lost[keep]
+                if self._kf is not None:
+                    self._kf.keep(keep)
                 self._row = {int(g): i for i, g in enumerate(self._gid)}
         elif not self.config.enabled:
             self._frames_seen.clear()
