@@ -1,0 +1,187 @@
+"""``aerotrack-play``: publish a bag's messages with their recorded timing (a ``ros2 bag play`` stand-in).
+
+    aerotrack-play BAG [--topics T ...] [--rate R] [--wait-subscribers S] [--reliable]
+                       [--convert-detections | --no-convert-detections]
+
+Messages go out as the recorded raw CDR bytes with the recorded types. rclpy can only publish a
+type whose interface package is installed, so topics of other types are skipped with a warning,
+except vision_msgs/msg/Detection2DArray, which (when vision_msgs is not importable) is converted on
+the fly to aerotrack_msgs/msg/DetectionArray on the same topic (``--convert-detections``, the default
+then). Before publishing, waits (at most S seconds) until every topic has a subscriber.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
+
+from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
+from aerotrack_ros.messages import DETECTION_ARRAY_TYPE, DETECTION_TYPE, MessageFactory
+from aerotrack_ros.ros.msgtypes import (
+    AEROTRACK_DETECTIONS,
+    VISION_DETECTIONS,
+    rclpy_class,
+    vision_msgs_installed,
+)
+from aerotrack_ros.ros.qos import profile
+
+log = logging.getLogger("aerotrack_ros.play")
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+
+
+@dataclass
+class PlayTopic:
+    name: str
+    recorded_type: str
+    published_type: str
+    publisher: Any = None
+    convert: bool = False
+    sent: int = 0
+
+
+@dataclass
+class PlaySummary:
+    sent: dict[str, int] = field(default_factory=dict)
+    skipped_topics: dict[str, str] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="aerotrack-play", description=__doc__.split("\n\n")[0])
+    ap.add_argument("bag", help="bare .mcap file or rosbag2 directory")
+    ap.add_argument("--topics", nargs="+", metavar="T", help="only these topics (default: all)")
+    ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
+    ap.add_argument("--wait-subscribers", type=float, default=10.0, metavar="S",
+                    help="wait at most S seconds for a subscriber on every topic (default 10)")
+    ap.add_argument("--reliable", action="store_true",
+                    help="reliable QoS for images too (default: images best_effort like a camera, others reliable)")
+    ap.add_argument("--depth", type=int, default=100, help="publisher queue depth (default 100)")
+    conv = ap.add_mutually_exclusive_group()
+    conv.add_argument("--convert-detections", dest="convert", action="store_true", default=None,
+                      help=f"publish {VISION_DETECTIONS} as {AEROTRACK_DETECTIONS}")
+    conv.add_argument("--no-convert-detections", dest="convert", action="store_false")
+    return ap
+
+
+def plan_topics(recorded: dict[str, str], wanted: list[str] | None, convert: bool) -> tuple[list[PlayTopic], dict]:
+    """Which topics are published as what; ``ValueError`` for a requested topic not in the bag."""
+    skipped: dict[str, str] = {}
+    names = wanted or list(recorded)
+    missing = [t for t in names if t not in recorded]
+    if missing:
+        raise ValueError(f"topic(s) {', '.join(missing)} not in the bag (topics: {', '.join(recorded) or 'none'})")
+    plan = []
+    for name in names:
+        ty = recorded[name]
+        if ty == VISION_DETECTIONS and convert:
+            plan.append(PlayTopic(name, ty, AEROTRACK_DETECTIONS, convert=True))
+        elif rclpy_class(ty) is not None:
+            plan.append(PlayTopic(name, ty, ty))
+        else:
+            skipped[name] = f"{ty} is not installed for rclpy"
+    return plan, skipped
+
+
+class Converter:
+    """vision_msgs Detection2DArray CDR → aerotrack_msgs DetectionArray CDR (same header, boxes, labels)."""
+
+    def __init__(self) -> None:
+        self.factory = MessageFactory()
+        t = self.factory.store.types
+        self._Det, self._Arr = t[DETECTION_TYPE], t[DETECTION_ARRAY_TYPE]
+
+    def __call__(self, data: bytes) -> bytes:
+        msg = self.factory.store.deserialize_cdr(data, VISION_DETECTIONS)
+        stamp, dets = detections_from_msg(msg)
+        out = self._Arr(header=self.factory.header(stamp, str(msg.header.frame_id)), detections=[
+            self._Det(x1=d.box[0], y1=d.box[1], x2=d.box[2], y2=d.box[3], label=d.label, score=d.score)
+            for d in dets])
+        return self.factory.serialize(out, DETECTION_ARRAY_TYPE)
+
+
+def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
+    if not args.rate > 0:
+        raise ValueError(f"--rate must be > 0, got {args.rate}")
+    reader = open_bag(args.bag)
+    convert = (not vision_msgs_installed()) if args.convert is None else args.convert
+    plan, skipped = plan_topics(reader.list_topics(), args.topics, convert)
+    for name, why in skipped.items():
+        log.warning("skipping %s: %s", name, why)
+    if not plan:
+        raise ValueError("nothing to publish: no topic of an installed type")
+    for t in plan:
+        reliable = args.reliable or t.recorded_type not in IMAGE_TYPES
+        qos: QoSProfile = profile("reliable" if reliable else "best_effort", args.depth)
+        t.publisher = node.create_publisher(rclpy_class(t.published_type), t.name, qos)
+    by_name = {t.name: t for t in plan}
+    deadline = time.monotonic() + args.wait_subscribers
+    while time.monotonic() < deadline and not stop[0]:
+        if all(t.publisher.get_subscription_count() > 0 for t in plan):
+            break
+        time.sleep(0.05)
+    lonely = [t.name for t in plan if t.publisher.get_subscription_count() == 0]
+    if lonely:
+        log.warning("no subscriber on %s after %.1f s; publishing anyway", ", ".join(lonely), args.wait_subscribers)
+    convert_fn = Converter() if any(t.convert for t in plan) else None
+    summary = PlaySummary(skipped_topics=skipped)
+    t_wall0 = time.monotonic()
+    t_bag0: int | None = None
+    try:
+        for m in reader.messages(list(by_name), decode=False):
+            if stop[0]:
+                break
+            t = by_name[m.topic]
+            t_bag0 = m.log_time_ns if t_bag0 is None else t_bag0
+            due = t_wall0 + (m.log_time_ns - t_bag0) / 1e9 / args.rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            try:
+                data = convert_fn(m.data) if t.convert and convert_fn else m.data
+            except Exception as exc:  # noqa: BLE001 - a message that does not convert is skipped
+                log.warning("message on %s not converted: %s", m.topic, exc)
+                continue
+            t.publisher.publish(data)
+            t.sent += 1
+    finally:
+        for t in plan:  # reliable subscribers get everything before the publishers go
+            t.publisher.wait_for_all_acked(Duration(seconds=5))
+        summary.sent = {t.name: t.sent for t in plan}
+        summary.seconds = time.monotonic() - t_wall0
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    args = build_parser().parse_args(argv)
+    stop = [False]
+    rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.__setitem__(0, True))
+    node = rclpy.create_node("aerotrack_play")
+    try:
+        summary = play(args, node, stop)
+    except (ValueError, BagError, OSError) as exc:
+        print(f"aerotrack-play: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f"played {sum(summary.sent.values())} messages in {summary.seconds:.1f} s: "
+          + ", ".join(f"{k}={v}" for k, v in summary.sent.items()))
+    return 130 if stop[0] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
