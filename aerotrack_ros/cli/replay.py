@@ -126,7 +126,8 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     if not args.no_progress:
         from tqdm import tqdm
 
-        progress = tqdm(total=total, unit="frame", desc="replay", file=sys.stderr, dynamic_ncols=True)
+        progress = tqdm(total=total, unit="frame", desc="replay", file=sys.stderr, dynamic_ncols=True,
+                        mininterval=0.5 if sys.stderr.isatty() else 10.0)
 
     writer = BagWriter(args.output, fmt=args.format, typestore=factory.store, overwrite=True)
     writer.add_topic(TOPIC_INSTANCES, INSTANCES_TYPE)
