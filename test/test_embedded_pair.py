@@ -40,7 +40,7 @@ def make_clip(seed: int = 3):
                 o["vx"] *= -1
             if not 2 <= o["y"] <= H - h - 2:
                 o["vy"] *= -1
-            x, y = int(round(o["x"])), int(round(o["y"]))
+            x, y = round(o["x"]), round(o["y"])
             img[y : y + h, x : x + w] = o["tex"]
             fb.append((x, y, x + w, y + h))
         frames.append(img)

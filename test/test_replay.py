@@ -7,13 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_embedded_pair import make_clip
 
 from aerotrack_ros import rle
-from aerotrack_ros.bag import (BagWriter, make_compressed_msg, make_detections_msg, make_image_msg,
-                               make_string_msg, open_bag)
+from aerotrack_ros.bag import (
+    BagWriter,
+    make_compressed_msg,
+    make_detections_msg,
+    make_image_msg,
+    make_string_msg,
+    open_bag,
+)
 from aerotrack_ros.cli.replay import main
 from aerotrack_ros.core.types import Detection
-from test_embedded_pair import make_clip
 
 N = 60
 
