@@ -263,3 +263,15 @@ def test_registry_and_params() -> None:
         config_from_params(FlowSegmenterConfig, {"flow_preset": "slow"})
     with pytest.raises(ValueError, match="min_area_px"):
         config_from_params(FlowSegmenterConfig, {"min_area_px": 2.5})
+
+
+def test_box_prompt_segmenter_for_the_dataset_builder() -> None:
+    from aerotrack_ros.backends.flow_segmenter import box_prompt_segmenter
+
+    clip = grid_clip(n=4, n_frames=1)
+    boxes = [p.box for p in prompts(clip)] + [(-50.0, -50.0, -10.0, -10.0)]
+    masks = box_prompt_segmenter()(clip.frames[0], boxes)
+    assert len(masks) == len(boxes)
+    for m, truth in zip(masks[:-1], clip.masks[0], strict=True):
+        assert iou(m, truth) > 0.6
+    assert not masks[-1].any()  # a box outside the image gives an empty clipped rectangle

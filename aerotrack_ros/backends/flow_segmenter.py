@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -444,3 +444,30 @@ class FlowSegmenter:
         warped = cv2.remap(o.mask.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         return _tight(warped > 0.5, x0, y0)
+
+
+def box_prompt_segmenter(
+    config: FlowSegmenterConfig | None = None,
+) -> Callable[[np.ndarray, Sequence], list[np.ndarray]]:
+    """``segment(image_rgb, boxes) -> list[mask]`` for ``aerotrack-build-dataset --segmenter``.
+
+    Masks come from the keyframe path (box → mask) prompted with the GT boxes; a box the
+    segmenter rejects (degenerate, outside the image) gets its clipped rectangle.
+    """
+    seg = FlowSegmenter(config or FlowSegmenterConfig())
+
+    def segment(image: np.ndarray, boxes: Sequence) -> list[np.ndarray]:
+        masks = seg.start(image, [Detection(tuple(float(v) for v in b), "", 1.0) for b in boxes])
+        seg.reset()
+        h, w = image.shape[:2]
+        out = []
+        for j, b in enumerate(boxes):
+            m = masks.get(j + 1)
+            if m is None:
+                m = np.zeros((h, w), bool)
+                x1, y1 = max(0, math.floor(b[0])), max(0, math.floor(b[1]))
+                m[y1 : max(y1, min(h, math.ceil(b[3]))), x1 : max(x1, min(w, math.ceil(b[2])))] = True
+            out.append(m)
+        return out
+
+    return segment
