@@ -29,7 +29,7 @@ import rclpy
 from aerotrack_msgs.srv import SetQuery
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -345,8 +345,9 @@ class AeroTrackNode(LifecycleNode):
     def diagnostics_values(self) -> dict[str, object]:
         vals = self.counters.snapshot()
         with self._lock:
-            newest = next(reversed(self._image_stamps), None) if self._image_stamps else None
-            stale = [s for s in self._det_pending if newest is not None and s < newest - 2_000_000_000]
+            # images come in stamp order: a detection stamp older than the newest image never matches
+            newest = max(self._image_stamps) if self._image_stamps else None
+            stale = [s for s in self._det_pending if newest is not None and s < newest]
             for s in stale:
                 del self._det_pending[s]
         for _ in stale:
@@ -414,6 +415,8 @@ def run_node(params: Mapping[str, Any] | None = None, *, recognizer: Recognizer 
     try:
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:  # the context was shut down from outside
+        pass
     finally:
         node.shutdown()
         executor.shutdown()
