@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from aerotrack_ros.core.types import Detection, check_box
+from aerotrack_ros.core.types import Detection, check_box, check_image
 
 log = logging.getLogger(__name__)
 
@@ -223,12 +223,7 @@ class FlowSegmenter:
 
     # ------------------------------------------------------------------ helpers
     def _check_image(self, image: np.ndarray, keyframe: bool) -> None:
-        if not isinstance(image, np.ndarray):
-            raise ValueError(f"image must be a numpy array, got {type(image).__name__}")
-        if image.dtype != np.uint8:
-            raise ValueError(f"image dtype must be uint8, got {image.dtype}")
-        if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 2 or image.shape[1] < 2:
-            raise ValueError(f"image must be H x W x 3 RGB, got shape {image.shape}")
+        check_image(image)
         if not keyframe and image.shape[:2] != self._shape:
             raise ValueError(f"image shape {image.shape[:2]} differs from the keyframe's {self._shape}")
 

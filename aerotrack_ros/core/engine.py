@@ -29,7 +29,7 @@ from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
 from aerotrack_ros.core.scheduler import RecognizerJob, RecognizerResult, SyncRunner, ThreadedRunner
-from aerotrack_ros.core.types import Detection, FrameResult, Instance, LifecycleState
+from aerotrack_ros.core.types import Detection, FrameResult, Instance, LifecycleState, check_image
 
 log = logging.getLogger(__name__)
 
@@ -78,19 +78,6 @@ class _Pending:
     keyframe_index: int
     phrases: list[str]
     frames: deque = field(default_factory=deque)  # images since the keyframe, keyframe first
-
-
-def check_image(image: object) -> np.ndarray:
-    """Raise ``ValueError`` unless ``image`` is an RGB uint8 H x W x 3 array within the size cap."""
-    if not isinstance(image, np.ndarray):
-        raise ValueError(f"image must be a numpy array, got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise ValueError(f"image dtype must be uint8, got {image.dtype}")
-    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 1 or image.shape[1] < 1:
-        raise ValueError(f"image shape must be (H, W, 3), got {image.shape}")
-    if image.shape[0] * image.shape[1] > MAX_IMAGE_PIXELS:
-        raise ValueError(f"image of {image.shape[1]}x{image.shape[0]} exceeds the cap of {MAX_IMAGE_PIXELS} pixels")
-    return image
 
 
 class AeroTrackEngine:

@@ -9,6 +9,7 @@ from enum import Enum
 import numpy as np
 
 Box = tuple[float, float, float, float]  # x1, y1, x2, y2 in pixels, continuous coordinates
+MAX_IMAGE_PIXELS = 4096 * 4096
 
 
 class LifecycleState(str, Enum):
@@ -37,6 +38,19 @@ def check_box(box: Box, image_size: tuple[int, int] | None = None, name: str = "
         if x2 <= 0 or y2 <= 0 or x1 >= w or y1 >= h:
             raise ValueError(f"{name} {box!r} lies outside the {w}x{h} image")
     return (x1, y1, x2, y2)
+
+
+def check_image(image: object, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
+    """Raise ``ValueError`` unless ``image`` is an RGB uint8 H x W x 3 array within the size cap."""
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"image must be a numpy array, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise ValueError(f"image dtype must be uint8, got {image.dtype}")
+    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 1 or image.shape[1] < 1:
+        raise ValueError(f"image shape must be (H, W, 3), got {image.shape}")
+    if image.shape[0] * image.shape[1] > max_pixels:
+        raise ValueError(f"image of {image.shape[1]}x{image.shape[0]} exceeds the cap of {max_pixels} pixels")
+    return image
 
 
 @dataclass(frozen=True)
