@@ -33,7 +33,6 @@ from aerotrack_ros.core.types import Detection, FrameResult, Instance, Lifecycle
 
 log = logging.getLogger(__name__)
 
-MAX_IMAGE_PIXELS = 4096 * 4096
 # (previous image, image, this frame's masks by local id) -> 3x3 previous → current camera motion, or None
 MotionEstimator = Callable[[np.ndarray, np.ndarray, dict[int, np.ndarray]], "np.ndarray | None"]
 
