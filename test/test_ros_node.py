@@ -48,20 +48,26 @@ def test_node_play_record_equal_replay(tmp_path: Path) -> None:
     bag = write_bag(tmp_path / "in.mcap")
     params = ["query:=car", "keyframe_interval:=10"]
     domain, env = domain_env()
-    node = spawn(NODE, node_args(*params, "image_qos.reliability:=reliable", "recognizer.wait_s:=5.0",
-                                 "diagnostics_period:=0.5"), env, tmp_path / "node.log")
+    node = spawn(NODE, node_args(*params, "image_qos.reliability:=reliable", "image_qos.depth:=50",
+                                 "recognizer.wait_s:=5.0", "diagnostics_period:=0.5"), env, tmp_path / "node.log")
     rec = spawn("aerotrack_ros.ros.record", ["-o", str(tmp_path / "rec.mcap"), "/aerotrack/instances",
                                              "/diagnostics"], env, tmp_path / "rec.log")
     client = Client(domain)
     try:
         got = client.listen("/aerotrack/instances", InstanceArray)
+        live_diags = client.listen("/diagnostics", DiagnosticArray)
         wait_until(lambda: client.node.count_subscribers("/aerotrack/instances") >= 2
                    and client.node.count_publishers("/aerotrack/instances") >= 1, 30, "node and recorder")
+        wait_until(lambda: len(live_diags) > 0, 10, "the node's diagnostics (node and client matched)")
         play = spawn("aerotrack_ros.ros.play", [str(bag), "--reliable", "--wait-subscribers", "20"], env,
                      tmp_path / "play.log")
         assert play.wait(60) == 0, (tmp_path / "play.log").read_text()
         assert f"/camera/image_raw={N}" in (tmp_path / "play.log").read_text()
-        wait_until(lambda: len(got) >= N, 30, f"{N} instance arrays")
+        try:
+            wait_until(lambda: len(got) >= N, 30, f"{N} instance arrays")
+        except AssertionError:
+            print(len(got), [m.frame_index for m in got][:5], (tmp_path / "node.log").read_text())
+            raise
         time.sleep(0.5)
         assert stop(rec) == 0, (tmp_path / "rec.log").read_text()
     finally:
@@ -100,7 +106,8 @@ def test_query_topic_service_bad_inputs(tmp_path: Path, clip: tuple[list, list])
     frames, truth = clip
     domain, env = domain_env()
     node = spawn(NODE, node_args("query:=car", "keyframe_interval:=5", "image_qos.reliability:=reliable",
-                                 "recognizer.wait_s:=2.0", "max_image_pixels:=100000", "diagnostics_period:=0.3"),
+                                 "image_qos.depth:=50", "recognizer.wait_s:=2.0", "max_image_pixels:=100000",
+                                 "diagnostics_period:=0.3"),
                  env, tmp_path / "node.log")
     client = Client(domain)
     try:
@@ -172,7 +179,7 @@ def test_query_topic_service_bad_inputs(tmp_path: Path, clip: tuple[list, list])
     assert all(s == {"car"} for s in labels[:5]), labels[:5]
     assert all(s == {"truck"} for s in labels[5:10]), labels[5:10]  # topic query at keyframe 5
     assert all(s == {"car", "truck"} for s in labels[10:15]), labels[10:15]  # service query at keyframe 10
-    assert vals["skipped.size_mismatch"] == "2"  # step too small; data shorter than height * step
+    assert vals["skipped.size_mismatch"] == "2", vals  # step too small; data shorter than height * step
     for cause in ("unsupported_encoding", "empty_data", "too_large", "duplicate_stamp",
                   "out_of_order", "detections_unknown_stamp"):
         assert vals.get(f"skipped.{cause}") == "1", (cause, vals)

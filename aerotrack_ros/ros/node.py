@@ -194,10 +194,10 @@ class AeroTrackNode(LifecycleNode):
             else AEROTRACK_DETECTIONS
         cls = vision if self._det_type == VISION_DETECTIONS else rclpy_class(AEROTRACK_DETECTIONS)
         self._det_topic = topic
-        self._subs.append(self.create_subscription(cls, topic, self._on_detections, self._image_qos_reliable(),
+        self._subs.append(self.create_subscription(cls, topic, self._on_detections, self._detections_qos(),
                                                    raw=True))
 
-    def _image_qos_reliable(self) -> Any:
+    def _detections_qos(self) -> Any:
         return profile(self.value("image_qos.reliability"), max(50, int(self.value("image_qos.depth"))))
 
     def _stop_processing(self) -> None:
