@@ -137,11 +137,11 @@ def main() -> None:
     p.add_argument("--mode", choices=MODES, default="segmented")
     p.add_argument("--budget", type=int, default=8)
     p.add_argument("--budgets", default="2,8,32")
-    p.add_argument("--frames", type=int, default=50)
+    p.add_argument("--frames", type=int, default=40)
     p.add_argument("--delta", type=int, default=10)
     p.add_argument("--objects", type=int, default=96)
     p.add_argument("--image-size", type=int, default=128, help="tiny model input size (multiple of 32)")
-    p.add_argument("--cap-mb", type=float, default=300.0, help="simulated memory cap: RSS growth per run")
+    p.add_argument("--cap-mb", type=float, default=100.0, help="simulated memory cap: RSS growth per run")
     a = p.parse_args()
     if a.worker:
         worker(a)
@@ -161,8 +161,12 @@ def main() -> None:
                       f"objects {r['objects_in_session']:3d}  completed {r['completed']}", file=sys.stderr)
     largest = {m: max([r["budget"] for r in results if r["mode"] == m and r["completed"]], default=0)
                for m in MODES}
+    # A run aborts at the first frame over the cap, so "completes under cap C" == peak growth <= C for C <= cap.
+    by_cap = {str(c): {m: max([r["budget"] for r in results if r["mode"] == m and r["completed"]
+                               and r["peak_growth_mb"] <= c], default=0) for m in MODES}
+              for c in sorted({25.0, 50.0, 100.0, a.cap_mb}) if c <= a.cap_mb}
     summary = {"frames": a.frames, "delta": a.delta, "image_size": a.image_size, "cap_mb": a.cap_mb,
-               "largest_n_under_cap": largest,
+               "largest_n_under_cap": largest, "largest_n_by_cap_mb": by_cap,
                "ratio_segmented_over_native": round(largest["segmented"] / max(largest["native"], 1), 2),
                "wall_s": round(time.perf_counter() - t0, 1), "runs": results}
     out_dir = ROOT / "benchmarks" / "results"
