@@ -89,7 +89,7 @@ def stage_timings(frames: int) -> dict[str, object]:
                            "recognizer.max_detections": N_INST, "recognizer.nms_iou": 1.0},
                           segmenter=BoxSegmenter(), threaded=False)
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(201, 230))
+    rclpy.init(context=ctx, domain_id=random.randint(60, 101))
     node = rclpy.create_node("bench_stages", context=ctx)
     pub_i = node.create_publisher(InstanceArray, "/bench/instances", RELIABLE)
     pub_l = node.create_publisher(Image, "/bench/label_image", RELIABLE)
@@ -138,7 +138,7 @@ def live_latency(frames: int) -> dict[str, object]:
     img = rng.integers(0, 255, (H, W, 3), dtype=np.uint8)
     dets = boxes(rng)
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(201, 230))
+    rclpy.init(context=ctx, domain_id=random.randint(60, 101))
     client = rclpy.create_node("bench_client", context=ctx)
     lat: list[float] = []
     counts: list[int] = []

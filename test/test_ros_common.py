@@ -26,8 +26,12 @@ FACTORY = MessageFactory()
 
 
 def domain_env() -> tuple[int, dict[str, str]]:
-    """A random ROS_DOMAIN_ID (1-200) so parallel test runs do not hear each other."""
-    domain = random.randint(1, 200)
+    """A random ROS_DOMAIN_ID so parallel test runs do not hear each other.
+
+    1-101 only: on Linux, ids above 101 map DDS ports into the ephemeral range (ROS 2 docs), where
+    discovery can silently fail.
+    """
+    domain = random.randint(1, 101)
     return domain, {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
 
 

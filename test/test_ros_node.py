@@ -66,7 +66,7 @@ def test_node_play_record_equal_replay(tmp_path: Path) -> None:
         try:
             wait_until(lambda: len(got) >= N, 30, f"{N} instance arrays")
         except AssertionError:
-            print(len(got), [m.frame_index for m in got][:5], (tmp_path / "node.log").read_text())
+            print(len(got), (tmp_path / "play.log").read_text(), (tmp_path / "node.log").read_text())
             raise
         time.sleep(0.5)
         assert stop(rec) == 0, (tmp_path / "rec.log").read_text()
