@@ -130,7 +130,7 @@ def test_empty_prompts_and_bad_inputs(models, tmp_path) -> None:
         seg.start(img, [PROMPTS[0], Detection((50, 50, 40, 60), "car", 0.5)])
     with pytest.raises(ValueError, match="outside"):
         seg.start(img, [Detection((500, 500, 600, 600), "car", 0.5)])
-    with pytest.raises(ValueError, match="uint8"):
+    with pytest.raises(ValueError, match="shape"):
         seg.track(img[:, :, 0])
     with pytest.raises(ValueError, match="'sam3_tracker_video' checkpoint, expected 'sam2_video'"):
         Sam2Segmenter(Sam2SegmenterConfig(model=str(models["sam3t"]), local_files_only=True))

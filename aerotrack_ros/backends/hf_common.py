@@ -93,14 +93,10 @@ def load_pretrained(cls: Any, model: str, param: str, **kwargs: Any) -> Any:
 
 
 def check_image(image: Any, name: str = "image") -> None:
-    """Raise ``ValueError`` unless ``image`` is an RGB uint8 H x W x 3 numpy array."""
-    import numpy as np
+    """Raise ``ValueError`` unless ``image`` is an RGB uint8 H x W x 3 numpy array (core's check)."""
+    from aerotrack_ros.core.types import check_image as core_check_image
 
-    if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        desc = f"{type(image).__name__} {getattr(image, 'shape', '')} {getattr(image, 'dtype', '')}"
-        raise ValueError(f"{name} must be an RGB uint8 HxWx3 numpy array, got {desc}")
-    if image.shape[0] < 2 or image.shape[1] < 2:
-        raise ValueError(f"{name} is too small: {image.shape}")
+    core_check_image(image)
 
 
 def check_phrases(phrases: Any) -> list[str]:
