@@ -26,6 +26,11 @@ DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 STATE_CODE = {LifecycleState.NEW: 0, LifecycleState.ACTIVE: 1, LifecycleState.LOST: 2}
 
 
+def encode_instances(result: FrameResult) -> dict[int, dict]:
+    """Global id → COCO RLE of each instance's mask (scanning only its box), once per frame."""
+    return {inst.global_id: rle.encode(inst.mask, inst.box) for inst in result.instances}
+
+
 def msg_dirs() -> list[Path]:
     """Where the project's .msg files are: the source tree (editable install) or the installed share."""
     here = Path(__file__).resolve().parents[1] / "msg_defs" / "msg"
@@ -72,7 +77,7 @@ class MessageFactory:
         """InstanceArray; ``encoded`` may hold each global id's RLE when the caller has it already."""
         insts = []
         for inst in r.instances:
-            enc = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask)
+            enc = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask, inst.box)
             x1, y1, x2, y2 = inst.box
             insts.append(self._Instance(
                 global_id=int(inst.global_id), label=inst.label, score=float(inst.score),

@@ -6,12 +6,45 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 
-def encode(mask: np.ndarray) -> dict:
-    """Bool/uint8 H x W mask → ``{"size": [H, W], "counts": str}`` (COCO compressed RLE)."""
+def encode(mask: np.ndarray, box: tuple[float, float, float, float] | None = None) -> dict:
+    """Bool/uint8 H x W mask → ``{"size": [H, W], "counts": str}`` (COCO compressed RLE).
+
+    With ``box`` (x1, y1, x2, y2 covering every set pixel, e.g. the ValidBBox) only that region is
+    scanned: the runs are found in the box and placed in the full frame's column-major order, then
+    pycocotools compresses them. Same bytes as the full scan, ~20x faster for small objects.
+    """
     if mask.ndim != 2:
         raise ValueError(f"mask must be 2-D (H, W), got shape {mask.shape}")
-    rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8, copy=False)))
-    return {"size": [int(rle["size"][0]), int(rle["size"][1])], "counts": rle["counts"].decode("ascii")}
+    h, w = mask.shape
+    if box is None:
+        rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8, copy=False)))
+        return {"size": [h, w], "counts": rle["counts"].decode("ascii")}
+    x0, y0 = max(0, int(box[0])), max(0, int(box[1]))
+    x1, y1 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
+    rh = max(0, y1 - y0)
+    if rh == 0 or x1 <= x0:
+        s_full = e_full = np.empty(0, np.int64)
+    else:
+        # one zero row below the box keeps runs of adjacent columns apart
+        roi = np.zeros((x1 - x0, rh + 1), np.int8)
+        roi[:, :rh] = mask[y0:y1, x0:x1].T
+        d = np.diff(np.concatenate(([0], roi.ravel(), [0])))
+        starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)  # ends exclusive, in box order
+        s_full = (x0 + starts // (rh + 1)) * h + y0 + starts % (rh + 1)
+        e_full = (x0 + (ends - 1) // (rh + 1)) * h + y0 + (ends - 1) % (rh + 1) + 1
+    if s_full.size > 1:  # runs touching across a column boundary (box spans the full height)
+        join = s_full[1:] == e_full[:-1]
+        if join.any():
+            s_full = np.concatenate(([s_full[0]], s_full[1:][~join]))
+            e_full = np.concatenate((e_full[:-1][~join], [e_full[-1]]))
+    edges = np.empty(2 * s_full.size + 2, dtype=np.int64)
+    edges[0], edges[-1] = 0, h * w
+    edges[1:-1:2], edges[2:-1:2] = s_full, e_full
+    counts = np.diff(edges).tolist()
+    if len(counts) > 1 and counts[-1] == 0:  # pycocotools writes no trailing empty run
+        counts.pop()
+    rle = mask_utils.frPyObjects({"size": [h, w], "counts": counts}, h, w)
+    return {"size": [h, w], "counts": rle["counts"].decode("ascii")}
 
 
 def decode(rle: dict) -> np.ndarray:

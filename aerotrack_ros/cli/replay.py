@@ -21,10 +21,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from aerotrack_ros import rle
 from aerotrack_ros.bag import BagError, BagWriter, detections_from_msg, image_to_rgb, open_bag, stamp_to_ns
 from aerotrack_ros.core.types import FrameResult
-from aerotrack_ros.messages import DIAGNOSTICS_TYPE, IMAGE_TYPE, INSTANCES_TYPE, MessageFactory
+from aerotrack_ros.messages import (
+    DIAGNOSTICS_TYPE,
+    IMAGE_TYPE,
+    INSTANCES_TYPE,
+    MessageFactory,
+    encode_instances,
+)
 from aerotrack_ros.overlay import VideoSink, render
 from aerotrack_ros.params import load_params_file, parse_overrides, resolve
 from aerotrack_ros.pipeline import build_pipeline
@@ -150,7 +155,7 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
             summary.drop(f"frame {slot}: {exc}")
             log.warning("frame %d dropped: %s", slot, exc)
         if result is not None:
-            encoded = {inst.global_id: rle.encode(inst.mask) for inst in result.instances}
+            encoded = encode_instances(result)
             writer.write(TOPIC_INSTANCES, m.log_time_ns, factory.instances(result, encoded))
             writer.write(TOPIC_LABELS, m.log_time_ns, factory.label_image(result))
             if node["publish_overlay"] and (last_overlay is None or result.stamp - last_overlay >= overlay_period_ns):

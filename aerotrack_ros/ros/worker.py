@@ -17,10 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from aerotrack_ros import rle
 from aerotrack_ros.bag import image_to_rgb, stamp_to_ns
 from aerotrack_ros.core.types import FrameResult
-from aerotrack_ros.messages import IMAGE_TYPE, INSTANCES_TYPE, MessageFactory
+from aerotrack_ros.messages import IMAGE_TYPE, INSTANCES_TYPE, MessageFactory, encode_instances
 from aerotrack_ros.overlay import render
 from aerotrack_ros.pipeline import Pipeline
 from aerotrack_ros.ros.diagnostics import NodeCounters
@@ -184,7 +183,7 @@ class FrameWorker:
 
     def publish_result(self, rgb: np.ndarray, result: FrameResult) -> None:
         f = self.factory
-        encoded = {inst.global_id: rle.encode(inst.mask) for inst in result.instances}
+        encoded = encode_instances(result)
         self.publish("instances", f.serialize(f.instances(result, encoded), INSTANCES_TYPE))
         self.publish("label_image", f.serialize(f.label_image(result), IMAGE_TYPE))
         if (self.overlay_period_ns and self.want_overlay()

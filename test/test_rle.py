@@ -1,0 +1,36 @@
+"""RLE: the box-region encoder gives the same bytes as pycocotools' full scan."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aerotrack_ros import rle
+from aerotrack_ros.core.lia import valid_bbox
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_box_encoder_equals_full_scan(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 60)), int(rng.integers(1, 60))
+    m = np.zeros((h, w), bool)
+    y0, x0 = int(rng.integers(0, h)), int(rng.integers(0, w))
+    y1, x1 = int(rng.integers(y0, h + 1)), int(rng.integers(x0, w + 1))
+    m[y0:y1, x0:x1] = rng.random((y1 - y0, x1 - x0)) < rng.uniform(0.2, 1.0)
+    if seed % 5 == 0:
+        m[:, x0:x1] = True  # full-height columns: runs join across column boundaries
+    full = rle.encode(m)
+    box = valid_bbox(m, 1.0)
+    if box is not None:
+        assert rle.encode(m, box) == full
+    assert (rle.decode(full) == m).all()
+    assert rle.area(full) == int(m.sum())
+
+
+def test_empty_and_full_masks() -> None:
+    z = np.zeros((7, 5), bool)
+    assert rle.encode(z, (0, 0, 0, 0)) == rle.encode(z)
+    o = np.ones((7, 5), bool)
+    assert rle.encode(o, (0, 0, 5, 7)) == rle.encode(o)
+    with pytest.raises(ValueError, match="2-D"):
+        rle.encode(np.zeros((2, 2, 2), bool))
