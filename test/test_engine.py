@@ -258,3 +258,18 @@ def test_check_box_names_the_offending_value(box, word) -> None:
     with pytest.raises(ValueError, match=word):
         check_box(box, (H, W))
     assert check_box((1, 2, 3, 4), (H, W)) == (1.0, 2.0, 3.0, 4.0)
+
+
+def test_reconfigure_swaps_thresholds_and_refuses_structural_changes() -> None:
+    eng = AeroTrackEngine(ScriptedRecognizer(DETS), BoxSegmenter(), EngineConfig(query="car", keyframe_interval=5))
+    eng.push(frame(0))
+    # a 20x20 box on a 120x160 image is 2 % of it: a 1 % area cap makes it invalid from now on
+    eng.reconfigure(lia_config=LIAConfig(max_mask_area_ratio=0.01))
+    assert eng.push(frame(1)).instances == []
+    eng.reconfigure(lia_config=LIAConfig(), recognizer_config=RecognizerConfig(budget=0))
+    assert len(eng.push(frame(2)).instances) == 1  # the budget applies from the next keyframe
+    eng.push(frame(3))
+    eng.push(frame(4))
+    assert eng.push(frame(5)).instances == []
+    with pytest.raises(ValueError, match="lia.enabled"):
+        eng.reconfigure(lia_config=LIAConfig(enabled=False))

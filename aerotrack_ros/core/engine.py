@@ -121,6 +121,19 @@ class AeroTrackEngine:
         self._next_phrases = phrases
         return phrases
 
+    def reconfigure(self, recognizer_config: RecognizerConfig | None = None,
+                    lia_config: LIAConfig | None = None) -> None:
+        """Swap thresholds between frames: Recognizer ones apply from the next keyframe, LIA ones now.
+
+        ``ValueError`` for a structural LIA change (``enabled``, ``method``, motion switches).
+        """
+        if lia_config is not None:
+            if self.lia is not None:
+                self.lia.reconfigure(lia_config)
+            self.lia_config = lia_config
+        if recognizer_config is not None:
+            self.recognizer_config = recognizer_config
+
     def finish(self) -> None:
         """End the live segment (ages tracks) and stop the runner; call once after the last frame."""
         if self.lia is not None and self._segment >= 0:

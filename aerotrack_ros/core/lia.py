@@ -104,6 +104,7 @@ class LIA:
         h, w = image_size
         if h < 0 or w < 0:
             raise ValueError(f"image_size must be (H, W) >= 0, got {image_size!r}")
+        self._pixels = h * w
         self._area_cap = self.config.max_mask_area_ratio * h * w if h and w else math.inf
         # The bank, one row per track: global id, last valid box, missed segments, lost flag.
         self._gid = np.empty(0, dtype=np.int64)
@@ -121,6 +122,18 @@ class LIA:
         self.new_ids: set[int] = set()  # global ids issued by the last assign()
         cfg = self.config
         self._kf = KalmanBank(cfg.motion_process_noise, cfg.motion_measurement_noise) if cfg.motion_model else None
+
+    STRUCTURAL = ("enabled", "method", "camera_motion", "motion_model")
+
+    def reconfigure(self, config: LIAConfig) -> None:
+        """Swap thresholds between frames, keeping the bank; a structural change needs a new LIA."""
+        changed = [f for f in self.STRUCTURAL if getattr(config, f) != getattr(self.config, f)]
+        if changed:
+            raise ValueError(f"lia.{changed[0]} cannot change on a running stream (restart it)")
+        self.config = config
+        self._area_cap = config.max_mask_area_ratio * self._pixels if self._pixels else math.inf
+        if self._kf is not None:
+            self._kf.set_noise(config.motion_process_noise, config.motion_measurement_noise)
 
     # -- read-only views -------------------------------------------------------------------------
     @property

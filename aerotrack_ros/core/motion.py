@@ -60,14 +60,18 @@ class KalmanBank:
 
     def __init__(self, process_noise: float = 0.5, measurement_noise: float = 2.0,
                  initial_velocity_std: float = 10.0) -> None:
-        self.q = float(process_noise) ** 2
-        self.r = float(measurement_noise) ** 2
         self.v0 = float(initial_velocity_std) ** 2
         self.x = np.empty((0, 4), dtype=np.float64)
         self.p = np.empty((0, 4, 4), dtype=np.float64)
         f = np.eye(4)
         f[0, 2] = f[1, 3] = 1.0
         self._f = f
+        self.set_noise(process_noise, measurement_noise)
+
+    def set_noise(self, process_noise: float, measurement_noise: float) -> None:
+        """Acceleration std (px/frame²) and measurement std (px); filter states are kept."""
+        self.q = float(process_noise) ** 2
+        self.r = float(measurement_noise) ** 2
         g = np.array([[0.5, 0.0], [0.0, 0.5], [1.0, 0.0], [0.0, 1.0]])  # white-acceleration model
         self._qm = self.q * g @ g.T
 

@@ -37,7 +37,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
 
 from aerotrack_ros.bag import detections_from_msg
-from aerotrack_ros.core.lia import LIAConfig
+from aerotrack_ros.core.lia import LIA, LIAConfig
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
 from aerotrack_ros.messages import DIAGNOSTICS_TYPE, MessageFactory
@@ -56,7 +56,7 @@ NODE_DEFAULTS: dict[str, Any] = {"recognizer.wait_s": 0.5}
 RUNTIME_PARAMS = ({"query", "publish_overlay", "overlay_max_rate", "no_image_warn_s",
                    "recognizer.score_threshold", "recognizer.nms_iou", "recognizer.max_detections",
                    "recognizer.budget"}
-                  | {f"lia.{f.name}" for f in dataclasses.fields(LIAConfig) if f.name != "max_mask_area_ratio"})
+                  | {f"lia.{f.name}" for f in dataclasses.fields(LIAConfig) if f.name not in LIA.STRUCTURAL})
 WARN_PERIOD_S = 5.0
 
 
@@ -322,7 +322,7 @@ class AeroTrackNode(LifecycleNode):
             eng = self.pipeline.engine
             if "query" in changes:
                 eng.set_query(str(changes["query"]))
-            eng.recognizer_config, eng.lia_config = settings.recognizer, settings.lia
+            eng.reconfigure(settings.recognizer, settings.lia)
         return SetParametersResult(successful=True)
 
     # -- timers -----------------------------------------------------------------------------------

@@ -136,12 +136,7 @@ class FrameWorker:
             staged, self._staged = self._staged, {}
         if "query" in staged:
             self.engine.set_query(staged["query"])
-        if "recognizer" in staged:
-            self.engine.recognizer_config = staged["recognizer"]
-        if "lia" in staged:
-            self.engine.lia_config = staged["lia"]
-            if self.engine.lia is not None:
-                self.engine.lia.config = staged["lia"]
+        self.engine.reconfigure(recognizer_config=staged.get("recognizer"), lia_config=staged.get("lia"))
         if "overlay_max_rate" in staged:
             rate = float(staged["overlay_max_rate"])
             self.overlay_period_ns = int(1e9 / rate) if rate > 0 else 0
