@@ -38,8 +38,25 @@ CORE_PARAMS: dict[str, tuple[Any, str]] = {
     "segmenter.backend": ("flow", "flow (embedded CPU default) | sam2 | sam3"),
     "segmenter.model": ("", "local path or hub id of the Segmenter model ('' = the backend's own)"),
 }
+_LIA_DOC = {
+    "enabled": "false = the paper's w/o-LIA ablation (a fresh id per segment and local id)",
+    "tau_life": "min association score S (after lost decay) to match a track",
+    "gamma": "centre gate: distance <= max(1, gamma * sqrt(max box area))",
+    "rho_min": "area(box) / area(track box) gate, lower end",
+    "rho_max": "area(box) / area(track box) gate, upper end",
+    "t_lost": "segments a lost track stays matchable before it expires",
+    "max_mask_area_ratio": "ValidBBox: a mask or box above this share of H*W is invalid",
+    "lost_decay": "score decay per missed segment of a lost track",
+    "active_bonus": "ranking bonus of active tracks (not used for the threshold)",
+    "method": "lia (paper) | iou_first (Grounded-SAM-2 rule) | greedy_iou (ByteTrack-style) baselines",
+    "camera_motion": "warp the bank by the estimated camera motion before gating (beyond the paper)",
+    "motion_model": "constant-velocity Kalman prediction of lost tracks, gates widen (beyond the paper)",
+    "motion_process_noise": "motion model: acceleration std, px/frame^2",
+    "motion_measurement_noise": "motion model: box-centre measurement std, px",
+    "gate_growth": "motion model: centre gate x (1 + gate_growth * missed segments) for lost tracks",
+}
 CORE_PARAMS.update({
-    f"lia.{f.name}": (f.default, "LIA (REFERENCE.md)") for f in dataclasses.fields(LIAConfig)
+    f"lia.{f.name}": (f.default, _LIA_DOC.get(f.name, "LIA (REFERENCE.md)")) for f in dataclasses.fields(LIAConfig)
 })
 
 NODE_PARAMS: dict[str, tuple[Any, str]] = {

@@ -1,29 +1,59 @@
-# ROS 2 parameters file for the AeroTrack node (node name `aerotrack`).
+# ROS 2 parameters file for the AeroTrack node (node name `aerotrack`); every tunable parameter.
 #   .venv/bin/aerotrack-node --ros-args --params-file config/aerotrack.yaml -p query:="car, person"
 #   .venv/bin/aerotrack-replay IN.mcap --output OUT.mcap --ytvis R.json --params-file config/aerotrack.yaml
-# Nested keys are flattened by ROS into dotted names (recognizer.backend, lia.gamma, ...).
-# Names and defaults: CONTRACTS.md section 2.
+# Nested keys are flattened by ROS into dotted names (recognizer.backend, lia.gamma, ...); the same names
+# work as -p name:=value on every CLI and as keys of aerotrack_ros.pipeline.build_pipeline(...).
+# Table behind this file: aerotrack_ros/params.py (test/test_config.py keeps the two equal).
 aerotrack:
   ros__parameters:
-    query: ""                           # comma-separated phrases, e.g. "car, red truck, person"
-    image_topic: /camera/image_raw      # sensor_msgs/Image or CompressedImage input
-    keyframe_interval: 25               # Delta: frames between Recognizer runs (segment length)
+    query: ""                                 # comma-separated phrases, e.g. 'car, red truck, person'
+    keyframe_interval: 25                     # Δ: frames between Recognizer runs (segment length)
+    image_topic: /camera/image_raw            # input images (Image, or CompressedImage on a .../compressed topic)
+    image_transport: auto                     # auto (by topic name / recorded type) | raw | compressed
+    query_topic: /aerotrack/query             # std_msgs/String query input
+    publish_overlay: true                     # publish ~/overlay (rgb8)
+    overlay_max_rate: 5.0                     # overlay rate limit, Hz
+    queue_size: 8                             # frames waiting for processing; beyond it the oldest is dropped (counted)
+    auto_start: true                          # configure and activate on start-up
+    diagnostics_period: 1.0                   # seconds between /diagnostics messages
+    max_image_pixels: 16777216                # images above this many pixels are rejected (counted)
+    no_image_warn_s: 5.0                      # WARN when no image arrived for this long
     recognizer:
-      backend: detections               # detections | grounding_dino | owlv2 | sam3 | yolo_world | ...
-      detections_topic: /detections     # Detection2DArray / aerotrack_msgs DetectionArray (backend detections)
-      model: ""                         # local path or hub id; "" = the backend's own default
-      score_threshold: 0.25             # drop candidates scoring below this
-      nms_iou: 0.25                     # spatial dedup: suppress boxes overlapping a better one above this IoU
-      max_detections: 80                # candidates kept per keyframe before the budget
-      budget: 60                        # target budget N of prompts handed to the Segmenter
+      backend: detections                     # detections | grounding_dino | owlv2 | sam3 | yolo_world
+      preset: ""                              # apply the paper's per-category row (person, car, truck, ...); explicit values win
+      score_threshold: 0.25                   # confidence filter
+      nms_iou: 0.25                           # spatial de-duplication: box NMS IoU
+      max_detections: 80                      # candidates kept by score before the budget
+      budget: 60                              # target budget N: prompts handed to the Segmenter
+      max_latency_frames: 25                  # a Recognizer result later than this many frames is discarded
+      model: ""                               # local path or hub id of the Recognizer model ('' = the backend's own)
+      threaded: auto                          # auto | true | false: run the Recognizer in a worker thread
+      detections_topic: /detections           # backend detections: vision_msgs/Detection2DArray or aerotrack_msgs/DetectionArray
+      wait_s: 0.5                             # backend detections: how long a keyframe waits for its detections (node; replay uses 0)
+      max_stamps: 512                         # backend detections: detection stamps kept (bounded memory)
     segmenter:
-      backend: flow                     # flow = embedded CPU default | sam2 | sam3 | ...
-      model: ""                         # local path or hub id; "" = the backend's own default
+      backend: flow                           # flow (embedded CPU default) | sam2 | sam3
+      model: ""                               # local path or hub id of the Segmenter model ('' = the backend's own)
+      # segmenter.<field>: the flow back-end's fields (aerotrack_ros/backends/flow_segmenter.py)
     lia:
-      enabled: true                     # false = the paper's w/o-LIA ablation
-      tau_life: 0.10                    # min association score S to match a track
-      gamma: 2.5                        # centre-distance gate: gamma * sqrt(max box area)
-      rho_min: 0.30                     # area(box) / area(track box) gate, lower end
-      rho_max: 4.5                      # area(box) / area(track box) gate, upper end
-      t_lost: 1                         # missed segments a lost track stays matchable
-      max_mask_area_ratio: 0.4          # ValidBBox: mask/box area above this share of H*W is invalid
+      enabled: true                           # false = the paper's w/o-LIA ablation (a fresh id per segment and local id)
+      tau_life: 0.1                           # min association score S (after lost decay) to match a track
+      gamma: 2.5                              # centre gate: distance <= max(1, gamma * sqrt(max box area))
+      rho_min: 0.3                            # area(box) / area(track box) gate, lower end
+      rho_max: 4.5                            # area(box) / area(track box) gate, upper end
+      t_lost: 1                               # segments a lost track stays matchable before it expires
+      max_mask_area_ratio: 0.4                # ValidBBox: a mask or box above this share of H*W is invalid
+      lost_decay: 0.03                        # score decay per missed segment of a lost track
+      active_bonus: 0.02                      # ranking bonus of active tracks (not used for the threshold)
+      method: lia                             # lia (paper) | iou_first (Grounded-SAM-2 rule) | greedy_iou (ByteTrack-style) baselines
+      camera_motion: false                    # warp the bank by the estimated camera motion before gating (beyond the paper)
+      motion_model: false                     # constant-velocity Kalman prediction of lost tracks, gates widen (beyond the paper)
+      motion_process_noise: 0.5               # motion model: acceleration std, px/frame^2
+      motion_measurement_noise: 2.0           # motion model: box-centre measurement std, px
+      gate_growth: 0.5                        # motion model: centre gate x (1 + gate_growth * missed segments) for lost tracks
+    image_qos:
+      reliability: best_effort                # best_effort (sensor data) | reliable
+      depth: 5                                # image subscription queue depth
+    output_qos:
+      reliability: reliable                   # reliability of the published topics
+      depth: 10                               # depth of the published topics

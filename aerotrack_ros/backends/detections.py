@@ -24,7 +24,7 @@ class DetectionsRecognizerConfig:
     """``recognizer.*`` parameters of the ``detections`` backend."""
 
     detections_topic: str = "/detections"
-    wait_s: float = 0.0  # how long detect() waits for the keyframe's detections to arrive (live node)
+    wait_s: float = 0.5  # how long detect() waits for the keyframe's detections to arrive (live node)
     max_stamps: int = 512  # stamps kept; older ones are evicted (memory stays bounded)
 
     def __post_init__(self) -> None:

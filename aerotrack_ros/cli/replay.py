@@ -91,6 +91,8 @@ def _pick_image_topic(topics: dict[str, str], wanted: str) -> str:
 def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     params: dict[str, Any] = load_params_file(args.params_file) if args.params_file else {}
     params.update(parse_overrides(args.params))
+    if params.get("recognizer.backend", "detections") == "detections":
+        params["recognizer.wait_s"] = 0.0  # offline, the lookahead has read the detections near each frame
     settings = resolve(params)
     reader = open_bag(args.input)
     topics = reader.list_topics()
