@@ -49,9 +49,18 @@ class FlowSegmenterConfig:
     rigid_area_px: int = 1600  # masks smaller than this move rigidly (shape kept), larger are warped
     search_px: int = 4  # template-match search radius around the flow prediction (0 = flow only)
     match_min: float = 0.5  # template-match peak (normalised correlation) below this → median flow
+    max_accel_px: float = 1.0  # own-motion change accepted from one match (px/frame²)
+    rel_decay: float = 0.8  # own-motion factor per frame without a confident match
+    rel_gain: float = 0.5  # own-motion smoothing: share of a confident match's correction taken
+    template_rate: float = 0.2  # confident match: blend the appearance patch this far to the new one
+    template_min: float = 0.7  # ... when its peak is at least this
+    template_min_area: int = 0  # ... and the object has at least this many pixels
     color_tol: float = 0.5  # max colour drift as a fraction of the keyframe object/background contrast
     color_tol_min: float = 12.0  # colour drift bounds (RGB L2, 0..255 units)
     color_tol_max: float = 45.0
+    color_locked: float = 1.3  # drift tolerance factor while the appearance match is confident
+    color_strikes: int = 2  # consecutive frames over the tolerance that end the object ...
+    color_hard: float = 1.5  # ... or one frame over this many times the tolerance
 
     def __post_init__(self) -> None:
         if self.flow_preset not in _PRESETS:
@@ -62,12 +71,17 @@ class FlowSegmenterConfig:
             raise ValueError(f"flow_scale must be in (0, 1], got {self.flow_scale!r}")
         if self.max_growth <= 1.0:
             raise ValueError(f"max_growth must be > 1, got {self.max_growth!r}")
-        for name in ("grabcut_iters", "tiny_px", "min_area_px", "rigid_area_px", "search_px"):
+        for name in ("grabcut_iters", "tiny_px", "min_area_px", "rigid_area_px", "search_px", "max_accel_px",
+                     "template_min_area"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("min_fill", "min_inside", "mask_nms_iou"):
+        for name in ("min_fill", "min_inside", "mask_nms_iou", "rel_decay", "rel_gain", "template_rate",
+                     "template_min"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        if self.color_strikes < 1 or self.color_locked < 1.0 or self.color_hard < 1.0:
+            raise ValueError(f"need color_strikes >= 1, color_locked >= 1, color_hard >= 1, got "
+                             f"{self.color_strikes!r}, {self.color_locked!r}, {self.color_hard!r}")
         if not 0.0 <= self.color_tol_min <= self.color_tol_max:
             raise ValueError(f"need 0 <= color_tol_min <= color_tol_max, got "
                              f"{self.color_tol_min!r}, {self.color_tol_max!r}")
@@ -92,6 +106,7 @@ class _Object:
     template: np.ndarray  # bool, keyframe mask (rigid objects)
     patch: np.ndarray  # float32 gray keyframe patch: template box + 1 px (appearance anchor)
     weights: np.ndarray  # float32 {0, 1}: template mask (dilated by 1 px for flat objects: outline)
+    strikes: int = 0  # consecutive frames with the colour over the tolerance
 
 
 def _ellipse(h: int, w: int) -> np.ndarray:
@@ -333,8 +348,13 @@ class FlowSegmenter:
         cfg = self.config
         h, w = self._shape
         med = self._median_flow(o, flow)
-        d = self._match(o, gray, med + o.rel)
-        o.rel, o.vel = d - med, d
+        d, locked = self._match(o, gray, med + o.rel)
+        if locked:  # own motion from a confident match, limited to a plausible acceleration
+            step = np.clip(d - med - o.rel, -cfg.max_accel_px, cfg.max_accel_px)
+            o.rel = o.rel + cfg.rel_gain * step
+        else:  # unverified: the prediction is not evidence of own motion, let it fade
+            o.rel = o.rel * cfg.rel_decay
+        o.vel = d
         o.ext += np.array([d[0], d[1], d[0], d[1]])
         ex = o.ext
         ext_area = (ex[2] - ex[0]) * (ex[3] - ex[1])
@@ -357,8 +377,10 @@ class FlowSegmenter:
             return False
         mean = image[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m].mean(axis=0)
         drift = float(np.linalg.norm(mean - o.color))
-        if drift > o.tol:
-            log.debug("local id %d colour drift %.1f > %.1f: ends", o.local_id, drift, o.tol)
+        tol = o.tol * (cfg.color_locked if locked else 1.0)  # a confident match vouches for the object
+        o.strikes = o.strikes + 1 if drift > tol else 0
+        if drift > cfg.color_hard * tol or o.strikes >= cfg.color_strikes:
+            log.debug("local id %d colour drift %.1f > %.1f: ends", o.local_id, drift, tol)
             return False
         o.mask, o.x0, o.y0, o.area = m, x0, y0, area
         if x0 > 0 and y0 > 0 and x0 + m.shape[1] < w and y0 + m.shape[0] < h:
@@ -377,31 +399,36 @@ class FlowSegmenter:
             d = -np.median(flow[sy, sx], axis=0)
         return d
 
-    def _match(self, o: _Object, gray: np.ndarray, guess: np.ndarray) -> np.ndarray:
+    def _match(self, o: _Object, gray: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, bool]:
         """Refine the displacement by matching the keyframe patch of the object around ``guess``.
 
         DIS flow is smooth at the 8 px patch scale, so a 6–40 px object moving against the background
         is dragged towards the background motion; normalised correlation on the ROI fixes that. The
         keyframe patch is the anchor, so errors do not accumulate over the segment. Falls back to
-        ``guess`` when the patch is flat, the window leaves the image, or the peak is weak.
+        ``guess`` (second value False) when the patch is flat, the window leaves the image, or the
+        peak is weak or on the border of the search window (the true peak may lie outside it).
         """
         r = self.config.search_px
         if r <= 0:
-            return guess
+            return guess, False
         h, w = self._shape
         ph, pw = o.patch.shape
         cur = o.pos if o.rigid else np.array([o.x0, o.y0], float)  # where the anchor mask sits now
         gx, gy = round(cur[0] + guess[0]) - 1, round(cur[1] + guess[1]) - 1  # patch has +1 px
         sx0, sy0, sx1, sy1 = gx - r, gy - r, gx + pw + r, gy + ph + r
         if sx0 < 0 or sy0 < 0 or sx1 > w or sy1 > h or pw < 5 or ph < 5:
-            return guess
+            return guess, False
         res = _masked_ncc(gray[sy0:sy1, sx0:sx1], o.patch, o.weights)
         if res is None:
-            return guess
+            return guess, False
         _, peak, _, (ix, iy) = cv2.minMaxLoc(res)
-        if peak < self.config.match_min:
-            log.debug("local id %d: weak match %.2f, using flow", o.local_id, peak)
-            return guess
+        if peak < self.config.match_min or ix in (0, res.shape[1] - 1) or iy in (0, res.shape[0] - 1):
+            log.debug("local id %d: weak or border match %.2f, using flow", o.local_id, peak)
+            return guess, False
+        a = self.config.template_rate
+        if a > 0 and peak >= self.config.template_min and o.area >= self.config.template_min_area:  # follow slow appearance change (turning, shading) of a confidently matched object
+            now = gray[sy0 + iy:sy0 + iy + ph, sx0 + ix:sx0 + ix + pw].astype(np.float32)
+            o.patch = cv2.addWeighted(o.patch, 1.0 - a, now, a, 0.0)
         sub = np.zeros(2)
         for axis, (i, n) in enumerate(((ix, res.shape[1]), (iy, res.shape[0]))):
             if 0 < i < n - 1:  # parabola through the peak and its neighbours
@@ -409,7 +436,7 @@ class FlowSegmenter:
                            else (res[i - 1, ix], res[i, ix], res[i + 1, ix]))
                 den = a - 2 * b + c
                 sub[axis] = 0.5 * (a - c) / den if den < 0 else 0.0
-        return np.array([sx0 + ix + sub[0] + 1, sy0 + iy + sub[1] + 1]) - cur
+        return np.array([sx0 + ix + sub[0] + 1, sy0 + iy + sub[1] + 1]) - cur, True
 
     def _place(self, template: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | None:
         """Clip ``template`` placed at (x0, y0) to the image; None when nothing is left."""
