@@ -37,7 +37,8 @@ class FlowSegmenterConfig:
 
     flow_preset: str = "ultrafast"  # DIS preset: ultrafast | fast | medium
     flow_scale: float = 1.0  # flow computed on the image resized by this factor (0 < s <= 1)
-    mask_method: str = "grabcut"  # keyframe box → mask: grabcut | color | box
+    mask_method: str = "color"  # keyframe box → mask: color | grabcut | box (color: best on the bundled bags)
+    color_ratio: float = 3.0  # colour mask: in-box / ring colour frequency needed for foreground
     grabcut_iters: int = 2  # GrabCut iterations (on the padded ROI only)
     roi_pad: float = 0.5  # keyframe ROI padding around the box, fraction of the box size
     tiny_px: int = 10  # boxes with a side below this get the inscribed ellipse, no colour model
@@ -49,8 +50,10 @@ class FlowSegmenterConfig:
     rigid_area_px: int = 1600  # masks smaller than this move rigidly (shape kept), larger are warped
     search_px: int = 4  # template-match search radius around the flow prediction (0 = flow only)
     match_min: float = 0.5  # template-match peak (normalised correlation) below this → median flow
+    match_core: float = 0.1  # match weights: the mask eroded by this fraction of its smaller side
+    match_prior: float = 0.25  # NCC penalty at search_px from the prediction (quadratic; 0 = none)
     max_accel_px: float = 1.0  # own-motion change accepted from one match (px/frame²)
-    rel_decay: float = 0.8  # own-motion factor per frame without a confident match
+    rel_decay: float = 0.95  # own-motion factor per frame without a confident match
     rel_gain: float = 0.5  # own-motion smoothing: share of a confident match's correction taken
     template_rate: float = 0.2  # confident match: blend the appearance patch this far to the new one
     template_min: float = 0.7  # ... when its peak is at least this
@@ -69,13 +72,16 @@ class FlowSegmenterConfig:
             raise ValueError(f"mask_method {self.mask_method!r} not in {list(_MASK_METHODS)}")
         if not 0.0 < self.flow_scale <= 1.0:
             raise ValueError(f"flow_scale must be in (0, 1], got {self.flow_scale!r}")
+        if self.color_ratio <= 0:
+            raise ValueError(f"color_ratio must be > 0, got {self.color_ratio!r}")
         if self.max_growth <= 1.0:
             raise ValueError(f"max_growth must be > 1, got {self.max_growth!r}")
         for name in ("grabcut_iters", "tiny_px", "min_area_px", "rigid_area_px", "search_px", "max_accel_px",
+                     "match_prior",
                      "template_min_area"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("min_fill", "min_inside", "mask_nms_iou", "rel_decay", "rel_gain", "template_rate",
+        for name in ("min_fill", "min_inside", "mask_nms_iou", "rel_decay", "match_core", "rel_gain", "template_rate",
                      "template_min"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
@@ -177,6 +183,7 @@ class FlowSegmenter:
         self._prev_small: np.ndarray | None = None  # ... and the same frame at flow scale
         self._shape: tuple[int, int] | None = None
         self._objects: list[_Object] = []
+        self._prior_map: np.ndarray | None = None  # cached match-map penalty (depends on search_px only)
         self.timings: dict[str, float] = {}  # last frame: flow_ms, warp_ms (for benchmarks)
 
     # ------------------------------------------------------------------ protocol
@@ -316,18 +323,20 @@ class FlowSegmenter:
         padded = cv2.copyMakeBorder(self._prev, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
         patch = padded[y0:y0 + m.shape[0] + 2, x0:x0 + m.shape[1] + 2].astype(np.float32)
         inner = np.pad(m, 1)
-        if float(patch[inner].std()) >= 4.0:  # textured object: match the object's own pixels only
-            return patch, inner.astype(np.float32)
+        if float(patch[inner].std()) >= 4.0:  # textured object: match the object's own pixels only ...
+            k = int(self.config.match_core * min(m.shape))  # ... its core: mask edges may hold background
+            core = cv2.erode(inner.astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8)) if k else inner
+            return patch, (core if np.count_nonzero(core) >= 16 else inner).astype(np.float32)
         ring = cv2.dilate(inner.astype(np.uint8), np.ones((3, 3), np.uint8))  # flat blob: its outline
         return patch, ring.astype(np.float32)
 
     def _color_model(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
-        """Foreground = colours more frequent inside the box than in the ring around it (8³ bins)."""
+        """Foreground = colours ``color_ratio`` times more frequent inside the box than in the ring (8³ bins)."""
         q = (roi >> 5).astype(np.int32)
         idx = (q[..., 0] << 6) | (q[..., 1] << 3) | q[..., 2]
         h_in = np.bincount(idx[inbox], minlength=512) / max(1, np.count_nonzero(inbox))
         h_out = np.bincount(idx[~inbox], minlength=512) / max(1, np.count_nonzero(~inbox))
-        fg = (h_in[idx] > h_out[idx]) & inbox
+        fg = (h_in[idx] > self.config.color_ratio * h_out[idx]) & inbox
         fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
         return _largest_filled(fg.astype(bool)) & inbox
 
@@ -421,7 +430,11 @@ class FlowSegmenter:
         res = _masked_ncc(gray[sy0:sy1, sx0:sx1], o.patch, o.weights)
         if res is None:
             return guess, False
-        _, peak, _, (ix, iy) = cv2.minMaxLoc(res)
+        if self.config.match_prior > 0:  # motion prior: far from the prediction needs a clearly better match
+            _, _, _, (ix, iy) = cv2.minMaxLoc(res - self._prior(r, res.shape))
+            peak = float(res[iy, ix])
+        else:
+            _, peak, _, (ix, iy) = cv2.minMaxLoc(res)
         if peak < self.config.match_min or ix in (0, res.shape[1] - 1) or iy in (0, res.shape[0] - 1):
             log.debug("local id %d: weak or border match %.2f, using flow", o.local_id, peak)
             return guess, False
@@ -437,6 +450,14 @@ class FlowSegmenter:
                 den = a - 2 * b + c
                 sub[axis] = 0.5 * (a - c) / den if den < 0 else 0.0
         return np.array([sx0 + ix + sub[0] + 1, sy0 + iy + sub[1] + 1]) - cur, True
+
+    def _prior(self, r: int, shape: tuple[int, int]) -> np.ndarray:
+        """Quadratic penalty on the match map: ``match_prior`` at distance ``r`` from the prediction."""
+        if self._prior_map is None or self._prior_map.shape != shape:
+            yy, xx = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float32)
+            cy, cx = (shape[0] - 1) / 2.0, (shape[1] - 1) / 2.0
+            self._prior_map = self.config.match_prior * ((yy - cy) ** 2 + (xx - cx) ** 2) / float(r * r)
+        return self._prior_map
 
     def _place(self, template: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | None:
         """Clip ``template`` placed at (x0, y0) to the image; None when nothing is left."""
