@@ -122,7 +122,14 @@ def plot(results: list[dict], fixed_n: int, path: Path) -> None:
         for r in rs:
             if r["budget"] == fixed_n:
                 b.plot(r["rss_growth_mb"], label=mode)
-    a.set(xlabel="target budget N", ylabel="peak RSS growth (MB)", xscale="log", title="peak memory vs N")
+    a.set(xlabel="target budget N", ylabel="peak RSS growth (MB)", title="peak memory vs N")
+    a.set_xscale("log", base=2)
+    budgets = sorted({r["budget"] for r in results})
+    a.set_xticks(budgets, [str(n) for n in budgets])
+    a.minorticks_off()
+    for r in results:
+        if not r["completed"]:
+            a.plot(r["budget"], r["peak_growth_mb"], "kx", ms=9)
     b.set(xlabel="frame", ylabel="RSS growth (MB)", title=f"per-frame RSS, N={fixed_n}")
     a.legend()
     b.legend()
