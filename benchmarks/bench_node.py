@@ -28,10 +28,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 
-from aerotrack_ros import rle
 from aerotrack_ros.bag import image_to_rgb, make_image_msg
 from aerotrack_ros.core.types import Detection
-from aerotrack_ros.messages import IMAGE_TYPE, INSTANCES_TYPE, MessageFactory
+from aerotrack_ros.messages import IMAGE_TYPE, INSTANCES_TYPE, MessageFactory, encode_instances
 from aerotrack_ros.pipeline import build_pipeline
 from aerotrack_ros.ros.node import run_node
 
@@ -106,7 +105,7 @@ def stage_timings(frames: int) -> dict[str, object]:
         t2 = time.perf_counter()
         result = pipe.engine.push(rgb, stamp, "cam")
         t3 = time.perf_counter()
-        enc = {x.global_id: rle.encode(x.mask) for x in result.instances}
+        enc = encode_instances(result)  # what the node does
         t4 = time.perf_counter()
         b_inst = f.serialize(f.instances(result, enc), INSTANCES_TYPE)
         b_lab = f.serialize(f.label_image(result), IMAGE_TYPE)
