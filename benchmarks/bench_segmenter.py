@@ -71,9 +71,9 @@ def main() -> None:
     cv2.setNumThreads(1)
     sweep = [measure(n) for n in (10, 25, 50, 100)]
     main_run = next(r for r in sweep if r["objects"] == 50)
-    color = measure(50, FlowSegmenterConfig(mask_method="color"))
+    grabcut = measure(50, FlowSegmenterConfig(mask_method="grabcut"))
     result = {**main_run, "size": [H, W], "frames": FRAMES, "delta": DELTA, "threads": 1,
-              "mask_method": FlowSegmenterConfig().mask_method, "sweep": sweep, "color_mask_50": color}
+              "mask_method": FlowSegmenterConfig().mask_method, "sweep": sweep, "grabcut_mask_50": grabcut}
     out_dir = ROOT / "benchmarks" / "results"
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "segmenter.json").write_text(json.dumps(result, indent=2))
