@@ -275,3 +275,18 @@ def test_box_prompt_segmenter_for_the_dataset_builder() -> None:
     for m, truth in zip(masks[:-1], clip.masks[0], strict=True):
         assert iou(m, truth) > 0.6
     assert not masks[-1].any()  # a box outside the image gives an empty clipped rectangle
+
+
+@pytest.mark.parametrize("bad", [{"color_strikes": 0}, {"color_locked": 0.5}, {"color_hard": 0.9},
+                                 {"template_rate": 1.5}, {"rel_decay": -0.1}, {"match_prior": -1.0},
+                                 {"color_ratio": 0.0}, {"match_core": 2.0}])
+def test_bad_tracking_params_raise(bad: dict) -> None:
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        FlowSegmenterConfig(**bad)
+
+
+def test_fast_object_stays_locked_with_colour_masks() -> None:
+    """An object moving 2.4 px/frame against the pan (seed 2, object 4): the match keeps it, no colour end."""
+    clip = grid_clip(h=360, w=480, n=8, seed=2)
+    outs = run(FlowSegmenter(FlowSegmenterConfig(mask_method="color")), clip, prompts(clip))
+    assert 4 in outs[-1] and iou(outs[-1][4], clip.masks[-1][3]) >= 0.8
