@@ -143,6 +143,8 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
         writer.add_topic(TOPIC_OVERLAY, IMAGE_TYPE)
     writer.add_topic(TOPIC_DIAG, DIAGNOSTICS_TYPE)
 
+    first_logs: list[int] = []
+
     def process(slot: int, m: Any) -> None:
         nonlocal last_overlay, last_diag, sink
         result: FrameResult | None = None
@@ -166,7 +168,8 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
                              factory.image(render(rgb, result), "rgb8", result.stamp, result.frame_id))
             if args.overlay:
                 if sink is None:
-                    sink = VideoSink(args.overlay, 1e9 / max(1, _frame_period_ns(m)), result.image_size)
+                    period = first_logs[1] - first_logs[0] if len(first_logs) > 1 else 0
+                    sink = VideoSink(args.overlay, 1e9 / period if period > 0 else 30.0, result.image_size)
                 sink.write(render(rgb, result))
             if last_diag is None or result.stamp - last_diag >= diag_period_ns:
                 last_diag = result.stamp
@@ -177,11 +180,6 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
             results.add(slot, None)
         if progress is not None:
             progress.update(1)
-
-    prev_log: list[int] = []
-
-    def _frame_period_ns(m: Any) -> int:
-        return (prev_log[1] - prev_log[0]) if len(prev_log) > 1 else int(1e9 / 30)
 
     pending: deque = deque()
     slot = 0
@@ -201,8 +199,8 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
             else:
                 if args.max_frames and slot >= args.max_frames:
                     break
-                if len(prev_log) < 2:
-                    prev_log.append(m.log_time_ns)
+                if len(first_logs) < 2:
+                    first_logs.append(m.log_time_ns)  # the video's frame rate
                 pending.append((slot, m))
                 slot += 1
                 summary.frames_in += 1
