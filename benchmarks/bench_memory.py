@@ -1,7 +1,8 @@
 """Memory stress benchmark (paper: segmented vs native SAM3) with a tiny random SAM2.1 video model on CPU.
 
-A dense synthetic clip (objects with lifetimes moving across the frame; or ``bags/dense*`` when present)
-is fed through the Segmenter with oracle box prompts every Δ frames, for target budgets N:
+The dense bundled bag ``bags/dense.mcap`` (≥ 120 visible vehicles; or a synthetic clip of moving boxes)
+is fed through the Segmenter with its ground-truth boxes as oracle prompts every Δ frames, for target
+budgets N:
 - segmented: reset per segment + in-segment pruning (this project's default);
 - segmented_unpruned: reset per segment, session keeps every frame (the released code);
 - native: one session, never reset or pruned; at each keyframe only never-seen objects are added.
@@ -61,6 +62,28 @@ def synthetic_clip(n_frames: int, n_objects: int, h: int = 120, w: int = 160, se
     return frames, boxes
 
 
+DENSE_BAG = ROOT / "bags" / "dense.mcap"
+
+
+def bag_clip(n_frames: int, path: Path = DENSE_BAG):
+    """The dense bundled bag's images and, as oracle prompts, its ground-truth boxes per frame."""
+    from aerotrack_ros.bag import image_to_rgb, open_bag
+
+    gt = json.loads(path.with_name(path.name.removesuffix(".mcap") + ".gt.json").read_text())
+    with open_bag(path) as r:
+        topic = next(t for t, ty in r.list_topics().items() if ty.startswith("sensor_msgs/msg/"))
+        frames = [image_to_rgb(m.msg) for _, m in zip(range(n_frames), r.messages([topic]))]
+    boxes = []
+    for t in range(len(frames)):
+        cur = {}
+        for a in gt["annotations"]:
+            b = a["bboxes"][t]
+            if b is not None:
+                cur[a["id"]] = (float(b[0]), float(b[1]), float(b[0] + b[2]), float(b[1] + b[3]))
+        boxes.append(cur)
+    return frames, boxes
+
+
 def worker(args: argparse.Namespace) -> None:
     import torch
 
@@ -68,7 +91,10 @@ def worker(args: argparse.Namespace) -> None:
     from aerotrack_ros.core.types import Detection
 
     torch.set_num_threads(2)
-    frames, boxes = synthetic_clip(args.frames, args.objects)
+    if args.clip == "dense":
+        frames, boxes = bag_clip(args.frames)
+    else:
+        frames, boxes = synthetic_clip(args.frames, args.objects)
     seg = Sam2Segmenter(Sam2Segmenter.Config(
         model=args.model, local_files_only=True, mask_nms_iou=1.0,
         prune_history=args.mode == "segmented", reset_per_segment=args.mode != "native"))
@@ -104,7 +130,8 @@ def worker(args: argparse.Namespace) -> None:
 
 def run_one(model: str, mode: str, budget: int, a: argparse.Namespace) -> dict:
     cmd = [sys.executable, __file__, "--worker", "--model", model, "--mode", mode, "--budget", str(budget),
-           "--frames", str(a.frames), "--delta", str(a.delta), "--objects", str(a.objects), "--cap-mb", str(a.cap_mb)]
+           "--frames", str(a.frames), "--delta", str(a.delta), "--objects", str(a.objects), "--cap-mb", str(a.cap_mb),
+           "--clip", a.clip]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=900)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -146,7 +173,9 @@ def main() -> None:
     p.add_argument("--budgets", default="2,8,32")
     p.add_argument("--frames", type=int, default=40)
     p.add_argument("--delta", type=int, default=10)
-    p.add_argument("--objects", type=int, default=96)
+    p.add_argument("--objects", type=int, default=96, help="objects of the synthetic clip")
+    p.add_argument("--clip", choices=("dense", "synthetic"), default="dense" if DENSE_BAG.exists() else "synthetic",
+                   help="bags/dense.mcap (GT boxes as oracle prompts) or a synthetic clip")
     p.add_argument("--image-size", type=int, default=128, help="tiny model input size (multiple of 32)")
     p.add_argument("--cap-mb", type=float, default=100.0, help="simulated memory cap: RSS growth per run")
     a = p.parse_args()
@@ -172,7 +201,7 @@ def main() -> None:
     by_cap = {str(c): {m: max([r["budget"] for r in results if r["mode"] == m and r["completed"]
                                and r["peak_growth_mb"] <= c], default=0) for m in MODES}
               for c in sorted({25.0, 50.0, 100.0, a.cap_mb}) if c <= a.cap_mb}
-    summary = {"frames": a.frames, "delta": a.delta, "image_size": a.image_size, "cap_mb": a.cap_mb,
+    summary = {"clip": a.clip, "frames": a.frames, "delta": a.delta, "image_size": a.image_size, "cap_mb": a.cap_mb,
                "largest_n_under_cap": largest, "largest_n_by_cap_mb": by_cap,
                "ratio_segmented_over_native": round(largest["segmented"] / max(largest["native"], 1), 2),
                "wall_s": round(time.perf_counter() - t0, 1), "runs": results}
