@@ -190,7 +190,9 @@ class AeroTrackNode(LifecycleNode):
         topic = self.pipeline.settings.recognizer_params["detections_topic"]  # type: ignore[union-attr]
         advertised = dict(self.get_topic_names_and_types()).get(topic, [])
         vision = rclpy_class(VISION_DETECTIONS)
-        self._det_type = VISION_DETECTIONS if (vision is not None and VISION_DETECTIONS in advertised) \
+        # vision_msgs (the common detector output) when it is installed, unless the topic already
+        # carries the project's own DetectionArray; DDS matches by type, so one type per topic
+        self._det_type = VISION_DETECTIONS if (vision is not None and AEROTRACK_DETECTIONS not in advertised) \
             else AEROTRACK_DETECTIONS
         cls = vision if self._det_type == VISION_DETECTIONS else rclpy_class(AEROTRACK_DETECTIONS)
         self._det_topic = topic
