@@ -33,15 +33,22 @@ def render(image_rgb: np.ndarray, result: FrameResult, alpha: float = 0.45) -> n
         contours, _ = cv2.findContours(inst.mask[y1:y2, x1:x2].astype(np.uint8), cv2.RETR_EXTERNAL,
                                        cv2.CHAIN_APPROX_SIMPLE, offset=(x1, y1))
         cv2.drawContours(out, contours, -1, c, 1, cv2.LINE_AA)
-        tag = f"#{inst.global_id} {inst.label}"
-        ty = y1 - 3 if y1 > 12 else y2 + 11
-        cv2.putText(out, tag, (x1, ty), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 2, cv2.LINE_AA)
-        cv2.putText(out, tag, (x1, ty), cv2.FONT_HERSHEY_SIMPLEX, 0.35, c, 1, cv2.LINE_AA)
+        _label(out, f"#{inst.global_id} {inst.label}", (x1, y1 - 3 if y1 > 12 else y2 + 11), 0.35, c)
     status = (f"frame {result.frame_index}  segment {result.segment_index}{'  KEYFRAME' if result.keyframe else ''}"
               f"  instances {len(result.instances)}  lost {result.lost_tracks}")
-    cv2.putText(out, status, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(out, status, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    _label(out, status, (6, 16), 0.45, (255, 255, 255))
     return out
+
+
+def _label(img: np.ndarray, text: str, org: tuple[int, int], scale: float, colour: tuple[int, int, int]) -> None:
+    """Text on a dark box (an outline drawn with a thicker stroke would shift OpenCV's glyphs)."""
+    (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    x, y = max(0, min(org[0], img.shape[1] - w - 2)), org[1]  # keep tags at the right edge readable
+    x0, y0 = max(0, x - 1), max(0, y - h - 2)
+    x1, y1 = min(img.shape[1], x + w + 1), min(img.shape[0], y + base)
+    if x1 > x0 and y1 > y0:
+        img[y0:y1, x0:x1] = (img[y0:y1, x0:x1] * 0.35).astype(np.uint8)
+    cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
 
 
 class VideoSink:
