@@ -96,7 +96,11 @@ def test_node_receives_detection2darray_from_play(tmp_path: Path) -> None:
         assert play.wait(60) == 0, (tmp_path / "play.log").read_text()
         play_log = (tmp_path / "play.log").read_text()
         assert f"/detections={N}" in play_log and "no subscriber" not in play_log, play_log
-        wait_until(lambda: len(got) >= N, 30, f"{N} instance arrays")
+        try:
+            wait_until(lambda: len(got) >= N, 30, f"{N} instance arrays")
+        except AssertionError:  # show what each side saw (e.g. a DDS domain shared with another run)
+            print(len(got), play_log, (tmp_path / "node.log").read_text())
+            raise
         wait_until(lambda: diag_values(diags[-1])["frames_out"] == str(N), 10, "diagnostics of every frame")
         vals = diag_values(diags[-1])
     finally:
