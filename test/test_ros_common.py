@@ -16,9 +16,10 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from aerotrack_ros.bag import make_compressed_msg, make_image_msg
+from aerotrack_ros.bag import make_compressed_msg, make_detections_msg, make_image_msg
 from aerotrack_ros.core.types import Detection
 from aerotrack_ros.messages import MessageFactory
+from aerotrack_ros.ros.msgtypes import AEROTRACK_DETECTIONS, VISION_DETECTIONS, rclpy_class
 
 ROOT = Path(__file__).resolve().parents[1]
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
@@ -121,7 +122,15 @@ def jpeg_bytes(img: np.ndarray, stamp: int, corrupt: bool = False) -> bytes:
     return FACTORY.serialize(msg, "sensor_msgs/msg/CompressedImage")
 
 
+def det_class() -> type:
+    """The detections type the node subscribes to when nothing is advertised yet: vision_msgs if importable."""
+    return rclpy_class(VISION_DETECTIONS) or rclpy_class(AEROTRACK_DETECTIONS)  # type: ignore[return-value]
+
+
 def detections_bytes(dets: list[Detection], stamp: int) -> bytes:
+    """CDR of ``det_class()``'s type."""
+    if rclpy_class(VISION_DETECTIONS) is not None:
+        return FACTORY.serialize(make_detections_msg(FACTORY.store, dets, stamp, "cam"), VISION_DETECTIONS)
     t = FACTORY.store.types
     arr = t["aerotrack_msgs/msg/DetectionArray"](header=FACTORY.header(stamp, "cam"), detections=[
         t["aerotrack_msgs/msg/Detection"](x1=d.box[0], y1=d.box[1], x2=d.box[2], y2=d.box[3], label=d.label,

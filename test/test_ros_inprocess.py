@@ -6,7 +6,7 @@ import threading
 import time
 
 import pytest
-from aerotrack_msgs.msg import DetectionArray, InstanceArray
+from aerotrack_msgs.msg import InstanceArray
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -14,6 +14,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from test_embedded_pair import make_clip
 from test_ros_common import (
     Client,
+    det_class,
     detections_bytes,
     diag_values,
     domain_env,
@@ -68,7 +69,7 @@ def send(client: Client, clip: tuple[list, list], n: int, period: float, topic: 
          jpeg: bool = False) -> list[float]:
     frames, truth = clip
     img_pub = client.publisher(topic, CompressedImage if jpeg else Image)
-    det_pub = client.publisher("/detections", DetectionArray)
+    det_pub = client.publisher("/detections", det_class())
     wait_until(lambda: img_pub.get_subscription_count() and det_pub.get_subscription_count(), 20, "discovery")
     times = []
     for i in range(n):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from aerotrack_msgs.msg import DetectionArray, InstanceArray
+from aerotrack_msgs.msg import InstanceArray
 from aerotrack_msgs.srv import SetQuery
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import Image
@@ -16,6 +16,7 @@ from test_embedded_pair import make_clip
 from test_replay import N, write_bag
 from test_ros_common import (
     Client,
+    det_class,
     detections_bytes,
     diag_values,
     domain_env,
@@ -59,7 +60,7 @@ def test_node_play_record_equal_replay(tmp_path: Path) -> None:
         wait_until(lambda: client.node.count_subscribers("/aerotrack/instances") >= 2
                    and client.node.count_publishers("/aerotrack/instances") >= 1, 30, "node and recorder")
         wait_until(lambda: len(live_diags) > 0, 10, "the node's diagnostics (node and client matched)")
-        play = spawn("aerotrack_ros.ros.play", [str(bag), "--reliable", "--wait-subscribers", "20"], env,
+        play = spawn("aerotrack_ros.ros.play", [str(bag), "--reliable", "--wait-subscribers", "20", "--settle", "5"], env,
                      tmp_path / "play.log")
         assert play.wait(60) == 0, (tmp_path / "play.log").read_text()
         assert f"/camera/image_raw={N}" in (tmp_path / "play.log").read_text()
@@ -194,4 +195,4 @@ def make_big() -> np.ndarray:
 
 
 def client_det_class() -> type:
-    return DetectionArray
+    return det_class()

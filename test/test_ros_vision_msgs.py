@@ -91,7 +91,7 @@ def test_node_receives_detection2darray_from_play(tmp_path: Path) -> None:
         subs = client.node.get_subscriptions_info_by_topic("/detections")
         assert [s.topic_type for s in subs] == [VISION], subs
         assert str(subs[0].topic_type_hash) == UPSTREAM_HASH  # the hash the node announces on the wire
-        play = spawn("aerotrack_ros.ros.play", [str(bag), "--reliable", "--wait-subscribers", "20"], env,
+        play = spawn("aerotrack_ros.ros.play", [str(bag), "--reliable", "--wait-subscribers", "20", "--settle", "5"], env,
                      tmp_path / "play.log")
         assert play.wait(60) == 0, (tmp_path / "play.log").read_text()
         play_log = (tmp_path / "play.log").read_text()

@@ -1,6 +1,6 @@
 """``aerotrack-play``: publish a bag's messages with their recorded timing (a ``ros2 bag play`` stand-in).
 
-    aerotrack-play BAG [--topics T ...] [--rate R] [--wait-subscribers S] [--reliable]
+    aerotrack-play BAG [--topics T ...] [--rate R] [--wait-subscribers S] [--settle S] [--reliable]
                        [--convert-detections | --no-convert-detections]
 
 Messages go out as the recorded raw CDR bytes with the recorded types. rclpy can only publish a
@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
     ap.add_argument("--wait-subscribers", type=float, default=10.0, metavar="S",
                     help="wait at most S seconds for a subscriber on every topic (default 10)")
+    ap.add_argument("--settle", type=float, default=1.0, metavar="S",
+                    help="after the subscribers are matched, wait S seconds more so that they match the "
+                         "publishers too (default 1)")
     ap.add_argument("--reliable", action="store_true",
                     help="reliable QoS for images too (default: images best_effort like a camera, others reliable)")
     ap.add_argument("--depth", type=int, default=100, help="publisher queue depth (default 100)")
@@ -133,6 +136,11 @@ def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
     lonely = [t.name for t in plan if t.publisher.get_subscription_count() == 0]
     if lonely:
         log.warning("no subscriber on %s after %.1f s; publishing anyway", ", ".join(lonely), args.wait_subscribers)
+    # Matching is not symmetric in time: a subscriber may learn of these publishers seconds after
+    # they learnt of it (a lost discovery announcement is resent ~3 s later), and drops what comes first.
+    settle_end = time.monotonic() + args.settle
+    while time.monotonic() < settle_end and not stop[0]:
+        time.sleep(0.05)
     convert_fn = Converter() if any(t.convert for t in plan) else None
     summary = PlaySummary(skipped_topics=skipped)
     t_wall0 = time.monotonic()
