@@ -177,3 +177,49 @@ def test_lifecycle_and_runtime_parameters(clip: tuple[list, list]) -> None:
         ex.shutdown()
         node.destroy_node()
         client.close()
+
+
+def test_detections_subscription_follows_the_published_type(clip: tuple[list, list]) -> None:
+    """The node subscribes vision_msgs when installed; a DetectionArray publisher makes it switch."""
+    from aerotrack_msgs.msg import DetectionArray
+
+    from aerotrack_ros.ros.msgtypes import rclpy_class
+
+    if rclpy_class("vision_msgs/msg/Detection2DArray") is None:
+        pytest.skip("vision_msgs is not built into this venv")
+    domain, _ = domain_env()
+    client = Client(domain)
+    camera = Client(domain, "aerotrack_test_camera")  # own participant: one type per topic in each
+    try:
+        got = client.listen("/aerotrack/instances", InstanceArray)
+        stop = start_node(client, BASE)
+
+        def sub_types() -> list[str]:
+            return [i.topic_type for i in client.node.get_subscriptions_info_by_topic("/detections")]
+
+        wait_until(lambda: sub_types() == ["vision_msgs/msg/Detection2DArray"], 10, "a Detection2DArray subscription")
+        frames, truth = clip
+        img_pub = camera.publisher("/camera/image_raw", Image)
+        det_pub = camera.publisher("/detections", DetectionArray)
+        wait_until(lambda: sub_types() == ["aerotrack_msgs/msg/DetectionArray"], 10, "the switch to DetectionArray")
+        wait_until(lambda: img_pub.get_subscription_count() and det_pub.get_subscription_count(), 20, "discovery")
+        dets = [Detection(tuple(float(v) for v in b), "car", 0.9) for b in truth[0]]
+        det_pub.publish(DetectionArray(header=rclpy_header(STAMP0), detections=[
+            rclpy_class("aerotrack_msgs/msg/Detection")(x1=d.box[0], y1=d.box[1], x2=d.box[2], y2=d.box[3],
+                                                        label=d.label, score=d.score) for d in dets]))
+        time.sleep(0.2)
+        img_pub.publish(image_bytes(frames[0], STAMP0))
+        wait_until(lambda: len(got) == 1, 10, "one output")
+        assert len(got[0].instances) == len(truth[0])  # the DetectionArray reached the Recognizer
+        stop.set()
+        stop.join()
+    finally:
+        camera.close()
+        client.close()
+
+
+def rclpy_header(stamp: int):
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+
+    return Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id="cam")

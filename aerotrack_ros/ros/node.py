@@ -186,18 +186,32 @@ class AeroTrackNode(LifecycleNode):
         self.get_logger().info(f"active: {self.value('image_topic')} [{msgtype}] -> {self.get_name()}/instances")
         return TransitionCallbackReturn.SUCCESS
 
-    def _subscribe_detections(self) -> None:
+    def _subscribe_detections(self, msgtype: str | None = None) -> None:
         topic = self.pipeline.settings.recognizer_params["detections_topic"]  # type: ignore[union-attr]
         advertised = dict(self.get_topic_names_and_types()).get(topic, [])
         vision = rclpy_class(VISION_DETECTIONS)
         # vision_msgs (the common detector output) when it is installed, unless the topic already
         # carries the project's own DetectionArray; DDS matches by type, so one type per topic
-        self._det_type = VISION_DETECTIONS if (vision is not None and AEROTRACK_DETECTIONS not in advertised) \
-            else AEROTRACK_DETECTIONS
-        cls = vision if self._det_type == VISION_DETECTIONS else rclpy_class(AEROTRACK_DETECTIONS)
+        if msgtype is None:
+            msgtype = VISION_DETECTIONS if (vision is not None and AEROTRACK_DETECTIONS not in advertised) \
+                else AEROTRACK_DETECTIONS
+        self._det_type = msgtype
         self._det_topic = topic
-        self._subs.append(self.create_subscription(cls, topic, self._on_detections, self._detections_qos(),
-                                                   raw=True))
+        self._det_sub = self.create_subscription(rclpy_class(msgtype), topic, self._on_detections,
+                                                 self._detections_qos(), raw=True)
+        self._subs.append(self._det_sub)
+
+    def _follow_detections_type(self) -> None:
+        """Re-subscribe when the detections topic is published only with the other accepted type."""
+        if self.count_publishers(self._det_topic) == 0 or self._det_sub.get_publisher_count() > 0:
+            return
+        advertised = dict(self.get_topic_names_and_types()).get(self._det_topic, [])
+        other = AEROTRACK_DETECTIONS if self._det_type == VISION_DETECTIONS else VISION_DETECTIONS
+        if other in advertised and rclpy_class(other) is not None:
+            self.get_logger().info(f"{self._det_topic} is published as {other}: subscribing with that type")
+            self._subs.remove(self._det_sub)
+            self.destroy_subscription(self._det_sub)
+            self._subscribe_detections(other)
 
     def _detections_qos(self) -> Any:
         return profile(self.value("image_qos.reliability"), max(50, int(self.value("image_qos.depth"))))
@@ -335,6 +349,8 @@ class AeroTrackNode(LifecycleNode):
             hint = silent_topic_hint(self, self.value("image_topic"), self._image_qos, self._image_msgtype)
             self.warn_throttled("noimage", f"no image on {self.value('image_topic')} for "
                                            f"{time.monotonic() - last:.0f} s: {hint}")
+        if self.pipeline is not None and self.pipeline.settings.recognizer_backend == "detections":
+            self._follow_detections_type()
         if self.pipeline is not None and self.pipeline.settings.recognizer_backend == "detections" \
                 and self._det_type == AEROTRACK_DETECTIONS:
             advertised = dict(self.get_topic_names_and_types()).get(self._det_topic, [])
