@@ -88,7 +88,6 @@ class FrameResult:
     segment_index: int
     instances: list[Instance] = field(default_factory=list)
     lost_tracks: int = 0
-    dropped: str | None = None  # reason, when the frame could not be processed (still reported)
 
     def label_image(self) -> np.ndarray:
         """uint16 image, pixel = global id of the instance covering it (0 = background).
