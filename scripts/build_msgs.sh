@@ -8,20 +8,10 @@
 # (hash stamp in .venv/share/aerotrack_msgs/) and still imports.
 set -euo pipefail
 
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-VENV="${AEROTRACK_VENV:-$ROOT/.venv}"
-SRC="$ROOT/msg_defs"
-PY="$VENV/bin/python"
-FORCE=0
-[[ "${1:-}" == "--force" ]] && FORCE=1
-
-log() { echo "[build_msgs] $*"; }
-die() { echo "[build_msgs] ERROR: $*" >&2; exit 1; }
-
-[[ -x "$PY" ]] || die "no venv python at $PY (run scripts/setup.sh first)"
+TAG=build_msgs
 # shellcheck source=interface_build.sh
-source "$ROOT/scripts/interface_build.sh"
-
+source "$(dirname "${BASH_SOURCE[0]}")/interface_build.sh" "$@"
+SRC="$ROOT/msg_defs"
 # Hash of everything that defines the package, plus the interpreter it is built for.
 HASH="$( (cd "$SRC" && find CMakeLists.txt package.xml msg srv -type f | LC_ALL=C sort | xargs sha256sum
           "$PY" -c 'import sys; print(sys.version)') | sha256sum | cut -d' ' -f1)"

@@ -9,17 +9,10 @@
 # the installed copy was built from identical generated sources (hash stamp) and still imports.
 set -euo pipefail
 
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-VENV="${AEROTRACK_VENV:-$ROOT/.venv}"
+TAG=build_vision_msgs
+# shellcheck source=interface_build.sh
+source "$(dirname "${BASH_SOURCE[0]}")/interface_build.sh" "$@"
 SRC="$ROOT/build/vision_msgs_src"
-PY="$VENV/bin/python"
-FORCE=0
-[[ "${1:-}" == "--force" ]] && FORCE=1
-
-log() { echo "[build_vision_msgs] $*"; }
-die() { echo "[build_vision_msgs] ERROR: $*" >&2; exit 1; }
-
-[[ -x "$PY" ]] || die "no venv python at $PY (run scripts/setup.sh first)"
 
 # A real vision_msgs (not the one this script installs into the venv) wins.
 FOUND="$(cd / && "$PY" -c 'import vision_msgs.msg as m; print(m.__file__)' 2>/dev/null || true)"
@@ -28,9 +21,6 @@ if [[ -n "$FOUND" && "$(realpath "$FOUND")" != "$VENV_REAL"/* ]]; then
     log "vision_msgs already importable from $FOUND, not building"
     exit 0
 fi
-
-# shellcheck source=interface_build.sh
-source "$ROOT/scripts/interface_build.sh"
 
 "$PY" "$ROOT/scripts/gen_vision_msgs.py" "$SRC" >/dev/null || die "could not generate $SRC"
 HASH="$( (cd "$SRC" && find . -type f | LC_ALL=C sort | xargs sha256sum

@@ -1,9 +1,20 @@
-# Shared by build_msgs.sh and build_vision_msgs.sh (source it): build one ROS 2 interface package
-# with CMake into the venv prefix, following /work/shared/ROS_NOTES.md ("A custom interface package").
+# Shared by build_msgs.sh and build_vision_msgs.sh: build one ROS 2 interface package with CMake
+# into the venv prefix, following /work/shared/ROS_NOTES.md ("A custom interface package").
 #
+#   TAG=build_x; source "$(dirname "${BASH_SOURCE[0]}")/interface_build.sh" "$@"   # sets ROOT VENV PY FORCE
 #   build_interface NAME SRC_DIR HASH IMPORT_STMT
 # Skips the build when the stamp in .venv/share/NAME/ equals HASH and IMPORT_STMT still runs.
-# Needs: ROOT, VENV, PY, FORCE, and the functions log / die, defined by the caller.
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${AEROTRACK_VENV:-$ROOT/.venv}"
+PY="$VENV/bin/python"
+FORCE=0
+[[ "${1:-}" == "--force" ]] && FORCE=1
+
+log() { echo "[$TAG] $*"; }
+die() { echo "[$TAG] ERROR: $*" >&2; exit 1; }
+
+[[ -x "$PY" ]] || die "no venv python at $PY (run scripts/setup.sh first)"
 
 interface_imports() {  # IMPORT_STMT
     (cd / && env -u PYTHONPATH "$PY" -c "$1" >/dev/null 2>&1)
