@@ -31,18 +31,25 @@ from aerotrack_ros.ros.node import AeroTrackNode, run_node
 STAMP0, DT = 1_000_000_000, 33_333_333
 
 
-class SlowRecognizer:
-    """TEST DOUBLE: the real DetectionsRecognizer, made ``delay`` seconds slower per keyframe."""
+class GatedRecognizer:
+    """TEST DOUBLE: the real DetectionsRecognizer behind a gate the test opens (time is controlled, not slept).
 
-    def __init__(self, delay: float) -> None:
+    ``entered`` is set when a keyframe's ``detect`` starts; it then blocks until ``release`` is set.
+    """
+
+    def __init__(self) -> None:
         self.inner = DetectionsRecognizer(DetectionsRecognizerConfig(wait_s=1.0))
-        self.delay = delay
+        self.entered = threading.Event()
+        self.release = threading.Event()
+        self.calls = 0
 
     def add(self, stamp: int, dets: list[Detection]) -> None:
         self.inner.add(stamp, dets)
 
     def detect(self, image, phrases, stamp):  # the Recognizer protocol
-        time.sleep(self.delay)
+        self.calls += 1
+        self.entered.set()
+        assert self.release.wait(120), "the test never opened the gate"
         return self.inner.detect(image, phrases, stamp)
 
 
@@ -65,57 +72,111 @@ def start_node(client: Client, params: dict, **kw: object) -> threading.Event:
     return stop
 
 
+class Camera:
+    """Image and detections publishers of one test (created once, matched before the first frame)."""
+
+    def __init__(self, client: Client, clip: tuple[list, list], topic: str = "/camera/image_raw",
+                 jpeg: bool = False) -> None:
+        self.clip, self.jpeg = clip, jpeg
+        self.img_pub = client.publisher(topic, CompressedImage if jpeg else Image)
+        self.det_pub = client.publisher("/detections", det_class())
+        wait_until(lambda: self.img_pub.get_subscription_count() and self.det_pub.get_subscription_count(), 20,
+                   "discovery")
+
+    def send(self, first: int, n: int, period: float = 0.0, each: object = None) -> None:
+        """Publish frames ``first`` .. ``first + n - 1`` with their detections; ``each(i)`` after each one."""
+        frames, truth = self.clip
+        for i in range(first, first + n):
+            stamp = STAMP0 + i * DT
+            self.det_pub.publish(detections_bytes([Detection(tuple(map(float, b)), "car", 0.9) for b in truth[i]],
+                                                  stamp))
+            self.img_pub.publish(jpeg_bytes(frames[i], stamp) if self.jpeg else image_bytes(frames[i], stamp))
+            if each is not None:
+                each(i)  # type: ignore[operator]
+            time.sleep(period)
+
+
 def send(client: Client, clip: tuple[list, list], n: int, period: float, topic: str = "/camera/image_raw",
-         jpeg: bool = False) -> list[float]:
-    frames, truth = clip
-    img_pub = client.publisher(topic, CompressedImage if jpeg else Image)
-    det_pub = client.publisher("/detections", det_class())
-    wait_until(lambda: img_pub.get_subscription_count() and det_pub.get_subscription_count(), 20, "discovery")
-    times = []
-    for i in range(n):
-        stamp = STAMP0 + i * DT
-        det_pub.publish(detections_bytes([Detection(tuple(map(float, b)), "car", 0.9) for b in truth[i]], stamp))
-        t0 = time.perf_counter()
-        img_pub.publish(jpeg_bytes(frames[i], stamp) if jpeg else image_bytes(frames[i], stamp))
-        times.append(time.perf_counter() - t0)
-        time.sleep(period)
-    return times
+         jpeg: bool = False) -> None:
+    Camera(client, clip, topic, jpeg).send(0, n, period)
 
 
-@pytest.mark.parametrize("threaded", [False, True])
-def test_slow_recognizer_never_blocks_input(clip: tuple[list, list], threaded: bool) -> None:
+def last_diag(diags: list) -> dict[str, str]:
+    return diag_values(diags[-1]) if diags else {}
+
+
+def test_blocked_inline_recognizer_drops_oldest_and_counts_every_frame(clip: tuple[list, list]) -> None:
+    """Inline Recognizer stuck on keyframe 0: input is still taken (never waits for processing); the
+    3-deep queue keeps the newest frames, drops the oldest and counts each drop; in = out + dropped."""
     domain, _ = domain_env()
     client = Client(domain)
-    n = 90
+    gate = GatedRecognizer()
+    n, depth = 20, 3
     try:
         got = client.listen("/aerotrack/instances", InstanceArray)
         diags = client.listen("/diagnostics", DiagnosticArray)
-        stop = start_node(client, {**BASE, "queue_size": 3, "recognizer.threaded": str(threaded).lower()},
-                          recognizer=SlowRecognizer(0.3))
-        times = send(client, clip, n, 0.01 if not threaded else 1 / 30)
-        wait_until(lambda: diags and diag_values(diags[-1])["frames_in"] == str(n), 5, "all frames received")
-        received_at = diag_values(diags[-1])
-        wait_until(lambda: diags and int(diag_values(diags[-1])["frames_out"])
-                   + int(diag_values(diags[-1]).get("dropped.queue_full", 0)) == n, 20, "every frame accounted for")
-        time.sleep(0.5)
-        vals = diag_values(diags[-1])
-        rss = [float(diag_values(d)["rss_mb"]) for d in diags]
+        stop = start_node(client, {**BASE, "queue_size": depth, "recognizer.threaded": "false"}, recognizer=gate)
+        cam = Camera(client, clip)
+        cam.send(0, 1)
+        assert gate.entered.wait(20), "keyframe 0 never reached the Recognizer"
+        cam.send(1, n - 1)  # processing is blocked for all of these
+        wait_until(lambda: last_diag(diags).get("frames_in") == str(n), 20, "all frames received")
+        blocked = last_diag(diags)
+        gate.release.set()
+        wait_until(lambda: last_diag(diags).get("frames_out") == str(1 + depth), 20, "the queued frames out")
+        time.sleep(0.3)
+        vals = last_diag(diags)
         stop.set()
         stop.join()
     finally:
+        gate.release.set()
         client.close()
-    assert max(times) < 0.05  # publishing never waits for the node
-    out = int(vals["frames_out"])
-    assert len(got) == out
+    assert blocked["frames_out"] == "0"  # nothing came out while the inline Recognizer held the thread
+    assert int(blocked["dropped.queue_full"]) == n - 1 - depth  # exactly what a 3-deep drop-oldest queue allows
+    assert int(vals["frames_out"]) == len(got) == 1 + depth
+    assert int(vals["frames_out"]) + int(vals["dropped.queue_full"]) == n  # every frame out or a counted drop
+    stamps = [stamp_ns(m.header) for m in got]  # the keyframe, then the newest frames (oldest were dropped)
+    assert stamps == [STAMP0] + [STAMP0 + i * DT for i in range(n - depth, n)]
+    assert gate.calls == 1
+
+
+def test_blocked_threaded_recognizer_never_blocks_processing(clip: tuple[list, list]) -> None:
+    """Threaded Recognizer stuck on keyframe 0: every frame is still processed and published (lock-step,
+    so no timing is involved); once released, its result is applied late (catch-up) and instances appear."""
+    domain, _ = domain_env()
+    client = Client(domain)
+    gate = GatedRecognizer()
+    held = 12
+    try:
+        got = client.listen("/aerotrack/instances", InstanceArray)
+        diags = client.listen("/diagnostics", DiagnosticArray)
+        stop = start_node(client, {**BASE, "queue_size": 3, "recognizer.threaded": "true"}, recognizer=gate)
+
+        def out(i: int) -> None:
+            wait_until(lambda: len(got) == i + 1, 20, f"output of frame {i}")
+
+        cam = Camera(client, clip)
+        cam.send(0, held, each=out)  # the Recognizer is blocked the whole time
+        assert gate.entered.is_set() and not gate.release.is_set()
+        gate.release.set()
+        sent = held
+        while sent < 40 and not any(m.instances for m in got):
+            cam.send(sent, 1, each=out)
+            sent += 1
+        wait_until(lambda: last_diag(diags).get("frames_out") == str(sent), 20, "diagnostics of every frame")
+        vals = last_diag(diags)
+        stop.set()
+        stop.join()
+    finally:
+        gate.release.set()
+        client.close()
+    assert len(got) == sent and "dropped.queue_full" not in vals
+    assert not any(m.instances for m in got[:held])  # no segment yet: the stream was not held up for it
+    assert int(vals["late_results"]) >= 1 and int(vals["keyframes_skipped_busy"]) >= 1
+    first = next(k for k, m in enumerate(got) if m.instances)
+    assert first >= held and {i.label for i in got[first].instances} == {"car"}  # keyframe 0's, applied late
     stamps = [stamp_ns(m.header) for m in got]
-    assert stamps == sorted(set(stamps)) and set(stamps) <= {STAMP0 + i * DT for i in range(n)}
-    if not threaded:  # the inline Recognizer stalls processing: the queue overflows, oldest dropped, counted
-        assert int(vals["dropped.queue_full"]) == n - out > 0
-        assert int(received_at["frames_out"]) < n  # all input was taken while processing lagged behind
-    else:  # the worker thread keeps processing going: every frame out, results applied late (catch-up)
-        assert out == n and "dropped.queue_full" not in vals
-        assert int(vals["late_results"]) >= 1
-    assert max(rss) - rss[len(rss) // 4] < 60  # bounded memory (MB) while frames keep coming
+    assert stamps == [STAMP0 + i * DT for i in range(sent)]
 
 
 def test_compressed_input_and_corrupt_jpeg(clip: tuple[list, list]) -> None:
