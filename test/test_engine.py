@@ -30,7 +30,7 @@ class ScriptedRecognizer:
     def detect(self, image, phrases, stamp):
         self.calls.append((stamp, list(phrases)))
         if self.gate is not None:
-            self.gate.wait(5)
+            assert self.gate.wait(60), "the test never opened the gate"
         time.sleep(self.delay_s)
         return [d for d in self.dets if d.label in phrases]
 
@@ -140,11 +140,8 @@ def test_late_result_catch_up_policy() -> None:
     gate = threading.Event()
     rec, seg = ScriptedRecognizer(DETS, gate=gate), BoxSegmenter()
     eng = AeroTrackEngine(rec, seg, EngineConfig(query="car", keyframe_interval=10), threaded=True)
-    out = []
-    t0 = time.perf_counter()
-    for i in range(3):
-        out.append(eng.push(frame(i)))
-    assert time.perf_counter() - t0 < 1.0  # push never waited for the blocked recognizer
+    out = [eng.push(frame(i)) for i in range(3)]
+    assert eng.runner.busy and not gate.is_set()  # push returned while the recognizer was still blocked
     assert all(not r.instances for r in out)  # no segment yet
     gate.set()
     assert eng.runner.wait(5)  # the worker finishes
