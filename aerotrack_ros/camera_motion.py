@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from aerotrack_ros.core.types import CropMask
+
 log = logging.getLogger(__name__)
 
 
@@ -54,7 +56,7 @@ class CameraMotionEstimator:
         return g
 
     def __call__(self, prev: np.ndarray, image: np.ndarray,
-                 masks: dict[int, np.ndarray] | None = None) -> np.ndarray | None:
+                 masks: dict[int, CropMask | np.ndarray] | None = None) -> np.ndarray | None:
         cfg = self.config
         if prev.shape != image.shape:
             raise ValueError(f"camera motion: image shapes differ, {prev.shape} vs {image.shape}")
@@ -65,7 +67,9 @@ class CameraMotionEstimator:
         if masks:
             fg = np.zeros((h, w), np.uint8)
             for m in masks.values():
-                if m is not None and m.shape == (h, w):
+                if isinstance(m, CropMask):
+                    m.paint(fg, 1)
+                elif m is not None and m.shape == (h, w):
                     fg |= m.astype(np.uint8)
             if fg.any():
                 fg = cv2.resize(fg, (g0.shape[1], g0.shape[0]), interpolation=cv2.INTER_NEAREST)

@@ -27,8 +27,8 @@ STATE_CODE = {LifecycleState.NEW: 0, LifecycleState.ACTIVE: 1, LifecycleState.LO
 
 
 def encode_instances(result: FrameResult) -> dict[int, dict]:
-    """Global id → COCO RLE of each instance's mask (scanning only its box), once per frame."""
-    return {inst.global_id: rle.encode(inst.mask, inst.box) for inst in result.instances}
+    """Global id → COCO RLE of each instance's mask (from its crop), once per frame."""
+    return {inst.global_id: rle.encode(inst.mask) for inst in result.instances}
 
 
 def msg_dirs() -> list[Path]:
@@ -77,7 +77,7 @@ class MessageFactory:
         """InstanceArray; ``encoded`` may hold each global id's RLE when the caller has it already."""
         insts = []
         for inst in r.instances:
-            enc = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask, inst.box)
+            enc = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask)
             x1, y1, x2, y2 = inst.box
             insts.append(self._Instance(
                 global_id=int(inst.global_id), label=inst.label, score=float(inst.score),

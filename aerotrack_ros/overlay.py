@@ -20,19 +20,22 @@ def id_colour(gid: int) -> tuple[int, int, int]:
 def render(image_rgb: np.ndarray, result: FrameResult, alpha: float = 0.45) -> np.ndarray:
     """RGB image with every instance of ``result`` drawn on it, plus a status line."""
     out = image_rgb.copy()
-    if result.instances:
-        tint = np.zeros_like(out)
-        cover = np.zeros(out.shape[:2], bool)
-        for inst in result.instances:
-            tint[inst.mask] = id_colour(inst.global_id)
-            cover |= inst.mask
-        out[cover] = (out[cover] * (1 - alpha) + tint[cover] * alpha).astype(np.uint8)
+    # tint inside each mask's crop only (overlaps: the later instance's colour, blended once)
+    for inst in result.instances:
+        m = inst.mask
+        if m.area:
+            h, w = m.crop.shape
+            region = out[m.y0 : m.y0 + h, m.x0 : m.x0 + w]
+            src = image_rgb[m.y0 : m.y0 + h, m.x0 : m.x0 + w][m.crop]
+            region[m.crop] = (src * (1 - alpha) + np.asarray(id_colour(inst.global_id)) * alpha).astype(np.uint8)
     for inst in result.instances:
         c = id_colour(inst.global_id)
-        x1, y1, x2, y2 = (round(v) for v in inst.box)
-        contours, _ = cv2.findContours(inst.mask[y1:y2, x1:x2].astype(np.uint8), cv2.RETR_EXTERNAL,
-                                       cv2.CHAIN_APPROX_SIMPLE, offset=(x1, y1))
-        cv2.drawContours(out, contours, -1, c, 1, cv2.LINE_AA)
+        x1, y1, _, y2 = (round(v) for v in inst.box)
+        m = inst.mask
+        if m.area:
+            contours, _ = cv2.findContours(m.crop.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE,
+                                           offset=(m.x0, m.y0))
+            cv2.drawContours(out, contours, -1, c, 1, cv2.LINE_AA)
         _label(out, f"#{inst.global_id} {inst.label}", (x1, y1 - 3 if y1 > 12 else y2 + 11), 0.35, c)
     status = (f"frame {result.frame_index}  segment {result.segment_index}{'  KEYFRAME' if result.keyframe else ''}"
               f"  instances {len(result.instances)}  lost {result.lost_tracks}")

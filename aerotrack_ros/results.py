@@ -53,7 +53,7 @@ class YtvisResults:
         for inst in result.instances:
             t = self._tracks.setdefault((inst.global_id, inst.label), _Track(inst.label))
             t.scores.append(float(inst.score))
-            t.segs[slot] = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask, inst.box)
+            t.segs[slot] = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask)
 
     def to_json(self) -> list[dict]:
         out = []

@@ -5,14 +5,22 @@ from __future__ import annotations
 import numpy as np
 from pycocotools import mask as mask_utils
 
+from aerotrack_ros.core.types import CropMask
 
-def encode(mask: np.ndarray, box: tuple[float, float, float, float] | None = None) -> dict:
-    """Bool/uint8 H x W mask → ``{"size": [H, W], "counts": str}`` (COCO compressed RLE).
 
-    With ``box`` (x1, y1, x2, y2 covering every set pixel, e.g. the ValidBBox) only that region is
-    scanned: the runs are found in the box and placed in the full frame's column-major order, then
-    pycocotools compresses them. Same bytes as the full scan, ~20x faster for small objects.
+def encode(mask: np.ndarray | CropMask, box: tuple[float, float, float, float] | None = None) -> dict:
+    """Mask → ``{"size": [H, W], "counts": str}`` (COCO compressed RLE).
+
+    ``mask``: a :class:`CropMask` (only its crop is scanned) or a bool/uint8 H x W array. For an array,
+    ``box`` (x1, y1, x2, y2 covering every set pixel, e.g. the ValidBBox) restricts the scan to that
+    region. The runs are found in the region and placed in the full frame's column-major order, then
+    pycocotools compresses them: the same bytes as pycocotools' full-frame scan, ~20x faster for small
+    objects (hand-written because pycocotools only encodes whole frames).
     """
+    if isinstance(mask, CropMask):
+        h, w = mask.image_size
+        return _encode_region(mask.crop, mask.x0, mask.y0, h, w) if mask.area else _encode_region(
+            np.zeros((0, 0), bool), 0, 0, h, w)
     if mask.ndim != 2:
         raise ValueError(f"mask must be 2-D (H, W), got shape {mask.shape}")
     h, w = mask.shape
@@ -21,13 +29,19 @@ def encode(mask: np.ndarray, box: tuple[float, float, float, float] | None = Non
         return {"size": [h, w], "counts": rle["counts"].decode("ascii")}
     x0, y0 = max(0, int(box[0])), max(0, int(box[1]))
     x1, y1 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
-    rh = max(0, y1 - y0)
+    return _encode_region(mask[y0:y1, x0:x1] if y1 > y0 and x1 > x0 else np.zeros((0, 0), bool), x0, y0, h, w)
+
+
+def _encode_region(region: np.ndarray, x0: int, y0: int, h: int, w: int) -> dict:
+    """RLE of an H x W frame that is empty except for ``region`` (bool rh x rw) at column x0, row y0."""
+    rh = region.shape[0]
+    x1 = x0 + region.shape[1]
     if rh == 0 or x1 <= x0:
         s_full = e_full = np.empty(0, np.int64)
     else:
         # one zero row below the box keeps runs of adjacent columns apart
         roi = np.zeros((x1 - x0, rh + 1), np.int8)
-        roi[:, :rh] = mask[y0:y1, x0:x1].T
+        roi[:, :rh] = region.T
         d = np.diff(np.concatenate(([0], roi.ravel(), [0])))
         starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)  # ends exclusive, in box order
         s_full = (x0 + starts // (rh + 1)) * h + y0 + starts % (rh + 1)

@@ -29,7 +29,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from aerotrack_ros.core.baselines import box_iou, make_associator
+from aerotrack_ros.core.baselines import make_associator
+from aerotrack_ros.core.boxes import box_iou_matrix
 from aerotrack_ros.core.lia import LIAConfig
 from aerotrack_ros.eval.hota import SeqData, hota_combine, hota_sequence, identity_counts, idf1
 
@@ -132,7 +133,7 @@ def seq_data(frames: Frames, pred: list[dict[int, np.ndarray]]) -> SeqData:
         g_ids.append(np.array([gmap.setdefault(i, len(gmap)) for i in gk], dtype=int))
         p_ids.append(np.array([pmap.setdefault(i, len(pmap)) for i in pk], dtype=int))
         if gk and pk:
-            sims.append(box_iou(np.array([gt[i] for i in gk]), np.array([pr[i] for i in pk])))
+            sims.append(box_iou_matrix(np.array([gt[i] for i in gk]), np.array([pr[i] for i in pk])))
         else:
             sims.append(np.zeros((len(gk), len(pk))))
     return SeqData(g_ids, p_ids, sims, len(gmap), len(pmap))

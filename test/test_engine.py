@@ -270,3 +270,81 @@ def test_reconfigure_swaps_thresholds_and_refuses_structural_changes() -> None:
     assert eng.push(frame(5)).instances == []
     with pytest.raises(ValueError, match="lia.enabled"):
         eng.reconfigure(lia_config=LIAConfig(enabled=False))
+
+
+def test_bad_stamp_leaves_state_untouched() -> None:
+    eng = AeroTrackEngine(ScriptedRecognizer(DETS), BoxSegmenter(), EngineConfig(query="car", keyframe_interval=5))
+    for bad in (None, -1, 1.5, "7", True):
+        with pytest.raises(ValueError, match="stamp"):
+            eng.push(frame(0), bad)
+    assert eng.stats.frames == 0
+    r = eng.push(frame(0), 0)
+    assert r.frame_index == 0 and r.keyframe and len(r.instances) == 1
+
+
+def test_failed_keyframe_ends_the_segment_and_ages_tracks_as_released() -> None:
+    """A Recognizer error on a keyframe: the live segment ends (tracks age), no instances until the next
+    keyframe that succeeds (the released code skips the segment)."""
+
+    class FailsOnce(ScriptedRecognizer):
+        def detect(self, image, phrases, stamp):
+            if len(self.calls) == 1:
+                self.calls.append((stamp, list(phrases)))
+                raise RuntimeError("model exploded")
+            return super().detect(image, phrases, stamp)
+
+    eng = AeroTrackEngine(FailsOnce(DETS), BoxSegmenter(), EngineConfig(query="car", keyframe_interval=3))
+    out = [eng.push(frame(i)) for i in range(9)]
+    assert [len(r.instances) for r in out] == [1, 1, 1, 0, 0, 0, 1, 1, 1]
+    assert out[3].lost_tracks == 0 and out[5].lost_tracks == 0  # aged at the segment boundary: active → lost
+    assert eng.stats.recognizer_errors == 1 and eng.stats.segments == 3
+    assert out[3].segment_index == 1 and out[6].segment_index == 2
+    assert out[6].instances[0].global_id == out[0].instances[0].global_id  # re-found after one missed segment
+    assert eng.stats.recognizer_failed_in_a_row == 0
+
+
+def test_recognizer_timeout_abandons_the_keyframe_inline_and_threaded() -> None:
+    for threaded in (False, True):
+        gate = threading.Event()
+        rec = ScriptedRecognizer(DETS, gate=gate)
+        eng = AeroTrackEngine(rec, BoxSegmenter(), EngineConfig(query="car", keyframe_interval=3,
+                                                                recognizer_timeout_s=0.2), threaded=threaded)
+        out = [eng.push(frame(0))]  # inline: this push waits the 0.2 s, then abandons the keyframe
+        if threaded:  # the worker is polled at every frame: one frame after the deadline sees the timeout
+            time.sleep(0.3)
+            out.append(eng.push(frame(1)))
+        assert eng.stats.recognizer_timeouts == 1, threaded
+        assert eng.stats.recognizer_errors == 1 and "timeout_s" in eng.stats.last_error
+        assert eng.runner.hung and eng.runner.busy  # the abandoned call is never run twice at once
+        n = len(out)
+        for i in range(n, n + 6):
+            out.append(eng.push(frame(i)))
+        assert eng.stats.keyframes_skipped_busy >= 1 and all(not r.instances for r in out)
+        gate.set()
+        assert wait_for(lambda: not eng.runner.hung)  # noqa: B023
+        k = len(out)
+        while not out[-1].instances:  # the next keyframe is served again
+            out.append(eng.push(frame(len(out))))
+            if threaded and eng.runner.busy:
+                assert eng.runner.wait(30)  # let the worker run: no race with a tight push loop
+            assert len(out) < k + 10
+        eng.finish()
+
+
+def wait_for(pred, timeout: float = 30.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_reset_stream_clears_the_bank_and_never_reuses_ids() -> None:
+    eng = AeroTrackEngine(ScriptedRecognizer(DETS), BoxSegmenter(), EngineConfig(query="car", keyframe_interval=3))
+    a = [eng.push(frame(i), 10 + i) for i in range(4)]
+    eng.reset_stream()
+    b = [eng.push(frame(i), i) for i in range(4)]
+    assert b[0].frame_index == 0 and b[0].keyframe and eng.stats.streams == 2
+    assert b[0].instances[0].global_id > a[-1].instances[0].global_id
+    assert b[0].segment_index > a[-1].segment_index

@@ -363,3 +363,24 @@ def test_vectorised_equals_literal_reference(seed: int) -> None:
         a.end_segment(seg)
         ref.end_segment(seg)
         assert sorted(a.active_ids + a.lost_ids) == sorted(ref.bank)
+
+
+def test_assign_refuses_malformed_input_and_keeps_state() -> None:
+    lia = LIA(LIAConfig(), image_size=(100, 100))
+    assert lia.assign(1, {1: (10.0, 10.0, 20.0, 20.0)}) == {1: 1}
+    for bad in ({1: "10,10,20"}, {1: ("1", "2", "3", "4")}, {None: (1.0, 1.0, 5.0, 5.0)},
+                {"a": (1.0, 1.0, 5.0, 5.0)}, {1: (1.0, 2.0, 3.0)}, {1: (1.0, None, 3.0, 4.0)}):
+        with pytest.raises(ValueError):
+            lia.assign(1, bad)
+    with pytest.raises(ValueError, match="must not decrease"):
+        lia.assign(0, {1: (10.0, 10.0, 20.0, 20.0)})
+    with pytest.raises(ValueError, match="must not decrease"):
+        lia.end_segment(0)
+    assert lia.assign(1, {1: (11.0, 10.0, 21.0, 20.0), 2: None, 3: (5.0, 5.0, 5.0, 9.0)}) == {1: 1, 2: -1, 3: -1}
+    assert lia.track(1)["box"] == (11.0, 10.0, 21.0, 20.0)
+
+
+@pytest.mark.parametrize("name", ["enabled", "camera_motion", "motion_model"])
+def test_switches_must_be_booleans(name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        LIAConfig(**{name: "no"})

@@ -34,3 +34,26 @@ def test_empty_and_full_masks() -> None:
     assert rle.encode(o, (0, 0, 5, 7)) == rle.encode(o)
     with pytest.raises(ValueError, match="2-D"):
         rle.encode(np.zeros((2, 2, 2), bool))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_crop_mask_encoder_equals_full_scan(seed: int) -> None:
+    """Masks travel as (box, crop): the RLE from the crop is pycocotools' full-frame RLE, byte for byte."""
+    from aerotrack_ros.core.types import CropMask
+
+    rng = np.random.default_rng(100 + seed)
+    h, w = int(rng.integers(1, 80)), int(rng.integers(1, 80))
+    ch, cw = int(rng.integers(1, 30)), int(rng.integers(1, 30))
+    crop = rng.random((ch, cw)) < rng.uniform(0.1, 1.0)
+    x0, y0 = int(rng.integers(-10, w)), int(rng.integers(-10, h))  # may stick out of the image: cut
+    cm = CropMask.from_crop(crop, x0, y0, (h, w))
+    full = np.zeros((h, w), bool)
+    ys, xs = np.nonzero(crop)
+    keep = (ys + y0 >= 0) & (ys + y0 < h) & (xs + x0 >= 0) & (xs + x0 < w)
+    full[ys[keep] + y0, xs[keep] + x0] = True
+    assert (cm.full() == full).all() and cm.area == int(full.sum())
+    assert rle.encode(cm) == rle.encode(full)
+    assert cm.box == valid_bbox(full, 1.0)
+    assert valid_bbox(cm, 1.0) == valid_bbox(full, 1.0)
+    assert valid_bbox(cm, 0.01) == valid_bbox(full, 0.01)
+    assert CropMask.from_full(full).box == cm.box

@@ -17,18 +17,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from aerotrack_ros.core.boxes import box_iou_matrix
 from aerotrack_ros.core.lia import LIA, LIAConfig
 from aerotrack_ros.core.types import Box
-
-
-def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pairwise IoU (len(a), len(b)) of x1 y1 x2 y2 boxes on continuous coordinates."""
-    iw = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None)
-    ih = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None)
-    inter = iw * ih
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    return inter / (area_a[:, None] + area_b[None, :] - inter)
 
 
 class _PrevSegmentMatcher(LIA):
@@ -38,7 +29,7 @@ class _PrevSegmentMatcher(LIA):
         if blocked:
             rows = rows[~np.isin(self._gid[rows], np.fromiter(blocked, dtype=np.int64))]
         b = np.array([valid[lo] for lo in unassigned], dtype=np.float64).reshape(-1, 4)
-        iou = box_iou(b, self._reference()[rows]) if rows.size else np.zeros((len(b), 0))
+        iou = box_iou_matrix(b, self._reference()[rows]) if rows.size else np.zeros((len(b), 0))
         return rows, np.asarray(unassigned, dtype=np.int64), iou
 
 

@@ -13,37 +13,52 @@ the LIA segment boundary falls at j. With the inline runner j = k, which is exac
 schedule. A result later than ``max_latency_frames`` is discarded (``late_results_discarded``); a
 keyframe that finds the worker still busy is skipped (``keyframes_skipped_busy``). A new query
 takes effect at the next keyframe.
+
+A keyframe whose Recognizer failed (raised, or ran past ``recognizer.timeout_s``) is treated as the
+released code treats a keyframe without detections: the live segment ends (every LIA track ages),
+and the new segment carries no instances until the next keyframe.
 """
 
 from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from aerotrack_ros.core.baselines import make_associator
+from aerotrack_ros.core.errors import BadStamp, SizeChanged
 from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
 from aerotrack_ros.core.scheduler import RecognizerJob, RecognizerResult, SyncRunner, ThreadedRunner
-from aerotrack_ros.core.types import Detection, FrameResult, Instance, LifecycleState, check_image
+from aerotrack_ros.core.types import (
+    CropMask,
+    Detection,
+    FrameResult,
+    Instance,
+    LifecycleState,
+    as_crop_mask,
+    check_image,
+)
 
 log = logging.getLogger(__name__)
 
 # (previous image, image, this frame's masks by local id) -> 3x3 previous → current camera motion, or None
-MotionEstimator = Callable[[np.ndarray, np.ndarray, dict[int, np.ndarray]], "np.ndarray | None"]
+MotionEstimator = Callable[[np.ndarray, np.ndarray, dict[int, CropMask]], "np.ndarray | None"]
 
 
 @dataclass
 class EngineConfig:
-    """Engine parameters: ``query``, ``keyframe_interval`` (Δ), ``recognizer.max_latency_frames``."""
+    """Engine parameters: ``query``, ``keyframe_interval`` (Δ), ``recognizer.max_latency_frames``,
+    ``recognizer.timeout_s`` (0 = no limit)."""
 
     query: str = ""
     keyframe_interval: int = 25
     max_latency_frames: int = 25
+    recognizer_timeout_s: float = 0.0
 
     def __post_init__(self) -> None:
         k = self.keyframe_interval
@@ -52,6 +67,9 @@ class EngineConfig:
         m = self.max_latency_frames
         if isinstance(m, bool) or not isinstance(m, int) or m < 0:
             raise ValueError(f"recognizer.max_latency_frames must be an integer >= 0, got {m!r}")
+        t = self.recognizer_timeout_s
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not t >= 0 or t == float("inf"):
+            raise ValueError(f"recognizer.timeout_s must be a finite number >= 0, got {t!r}")
         if self.query.strip(" ,"):
             parse_query(self.query)
 
@@ -65,8 +83,11 @@ class EngineStats:
     late_results: int = 0  # results applied after their keyframe (catch-up)
     late_results_discarded: int = 0
     keyframes_skipped_busy: int = 0
-    recognizer_errors: int = 0
+    recognizer_errors: int = 0  # failed keyframes (exceptions and timeouts)
+    recognizer_timeouts: int = 0
+    recognizer_failed_in_a_row: int = 0  # consecutive failed keyframes (0 after a success)
     segmenter_errors: int = 0
+    streams: int = 1  # 1 + stream restarts (reset_stream)
     invalid_detections: int = 0
     last_recognizer_latency_s: float = 0.0
     last_error: str = ""
@@ -96,7 +117,8 @@ class AeroTrackEngine:
         self.recognizer_config = recognizer_config or RecognizerConfig()
         self.lia_config = lia_config or LIAConfig()
         self.segmenter = segmenter
-        self.runner = ThreadedRunner(recognizer) if threaded else SyncRunner(recognizer)
+        timeout = self.config.recognizer_timeout_s
+        self.runner = ThreadedRunner(recognizer, timeout) if threaded else SyncRunner(recognizer, timeout)
         self.stats = EngineStats()
         self._phrases: list[str] = parse_query(self.config.query) if self.config.query.strip(" ,") else []
         self._next_phrases: list[str] | None = None
@@ -109,6 +131,7 @@ class AeroTrackEngine:
         # lia.camera_motion: called per frame, its transform warps the LIA bank (aerotrack_ros.camera_motion)
         self.motion_estimator = motion_estimator if self.lia_config.camera_motion else None
         self._prev_image: np.ndarray | None = None
+        self._next_gid = 1  # first global id of the next associator (reset_stream keeps ids unique)
 
     # -- controls --------------------------------------------------------------------------------
     @property
@@ -140,16 +163,37 @@ class AeroTrackEngine:
             self.lia.end_segment(self._segment)
         self.runner.close()
 
+    def reset_stream(self) -> None:
+        """Start a new stream (a looped bag, a clock reset): the live segment ends, the LIA bank is
+        cleared (tracks of before cannot be matched to a scene that jumped) but global ids keep counting
+        up, so an id is never issued twice; the keyframe grid restarts at the next frame, which may
+        have another size. The runner stays; a result of the old stream still in flight is ignored."""
+        if self.lia is not None and self._segment >= 0:
+            self.lia.end_segment(self._segment)
+        next_gid = self.lia.next_id if self.lia is not None else 1
+        self.lia, self._size = None, None
+        self._next_gid = next_gid
+        self._index = 0
+        self._prompts, self._pending, self._prev_image = [], None, None
+        self.segmenter.reset()
+        self.stats.streams += 1
+
     # -- one frame -------------------------------------------------------------------------------
     def push(self, image: np.ndarray, stamp: int = 0, frame_id: str = "") -> FrameResult:
-        """Process one RGB uint8 frame; raises ``ValueError`` (state untouched) for a bad frame."""
+        """Process one RGB uint8 frame stamped ``stamp`` (int ns >= 0).
+
+        Raises an ``InputError`` (a ``ValueError``; state untouched) for a bad frame or stamp.
+        """
         check_image(image)
+        if isinstance(stamp, bool) or not isinstance(stamp, (int, np.integer)) or stamp < 0:
+            raise BadStamp(f"stamp must be an integer number of nanoseconds >= 0, got {stamp!r}")
         size = (int(image.shape[0]), int(image.shape[1]))
         if self._size is None:
             self._size = size
             self.lia = make_associator(self.lia_config, size)
+            self.lia.next_id = self._next_gid
         elif size != self._size:
-            raise ValueError(
+            raise SizeChanged(
                 f"image size changed from {self._size[1]}x{self._size[0]} to {size[1]}x{size[0]}; "
                 "a stream must keep one size"
             )
@@ -158,7 +202,7 @@ class AeroTrackEngine:
         self.stats.frames += 1
         keyframe = i % self.config.keyframe_interval == 0
         if keyframe:
-            self._on_keyframe(i, image, stamp)
+            self._on_keyframe(self.stats.frames - 1, image, stamp)
         elif self._pending is not None:
             self._pending.frames.append(image)
             if len(self._pending.frames) > self.config.max_latency_frames + 1:
@@ -166,12 +210,20 @@ class AeroTrackEngine:
                             self._pending.keyframe_index, self.config.max_latency_frames)
                 self.stats.late_results_discarded += 1
                 self._pending = None
-        masks = self._advance(image, i)
+        masks = self._masks(self._advance(image, i))
         if self.motion_estimator is not None:
             self._compensate(image, masks)
         return self._associate(masks, i, stamp, frame_id, keyframe)
 
-    def _compensate(self, image: np.ndarray, masks: dict[int, np.ndarray]) -> None:
+    def _masks(self, raw: dict[int, object]) -> dict[int, CropMask]:
+        """Segmenter output (CropMask or full-frame arrays) as CropMasks; a malformed one fails the segment."""
+        assert self._size is not None
+        try:
+            return {int(lo): as_crop_mask(m, self._size) for lo, m in raw.items()}
+        except (ValueError, TypeError) as exc:
+            return self._segmenter_failed(exc)  # type: ignore[return-value]
+
+    def _compensate(self, image: np.ndarray, masks: dict[int, CropMask]) -> None:
         prev, self._prev_image = self._prev_image, image
         if prev is None or self.lia is None:
             return
@@ -183,6 +235,8 @@ class AeroTrackEngine:
             log.warning("camera motion estimate failed: %s; frame not compensated", exc)
 
     def _on_keyframe(self, i: int, image: np.ndarray, stamp: int) -> None:
+        """``i``: the keyframe's index over all streams (the job's key, so a result of an earlier
+        stream can never be taken for this one's)."""
         self.stats.keyframes += 1
         if self._next_phrases is not None:
             self._phrases, self._next_phrases = self._next_phrases, None
@@ -194,7 +248,7 @@ class AeroTrackEngine:
         if self._phrases:
             self.runner.submit(RecognizerJob(i, image, list(self._phrases), stamp))
 
-    def _advance(self, image: np.ndarray, i: int) -> dict[int, np.ndarray]:
+    def _advance(self, image: np.ndarray, i: int) -> dict[int, object]:
         """Masks of frame ``i``: from a new segment if a keyframe result landed, else propagated."""
         pending = self._pending
         result: RecognizerResult | None = None
@@ -212,20 +266,28 @@ class AeroTrackEngine:
         self._pending = None
         return self._start_segment(result, pending, i)
 
-    def _start_segment(self, result: RecognizerResult, pending: _Pending, i: int) -> dict[int, np.ndarray]:
+    def _start_segment(self, result: RecognizerResult, pending: _Pending, i: int) -> dict[int, object]:
         assert self.lia is not None and self._size is not None
-        if result.error is not None:
-            self.stats.recognizer_errors += 1
-            self.stats.last_error = result.error
-            return self._track(pending.frames[-1])
         self.stats.last_recognizer_latency_s = result.latency_s
-        prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
-        self.stats.invalid_detections += rejected
+        if result.error is not None:  # as released: the segment ends, tracks age, no prompts until the next keyframe
+            self.stats.recognizer_errors += 1
+            self.stats.recognizer_timeouts += int(result.timed_out)
+            self.stats.recognizer_failed_in_a_row += 1
+            self.stats.last_error = result.error
+            prompts: list[Detection] = []
+        else:
+            if pending.phrases:
+                self.stats.recognizer_failed_in_a_row = 0
+            prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
+            self.stats.invalid_detections += rejected
         if self._segment >= 0:
             self.lia.end_segment(self._segment)
         self._segment += 1
         self.stats.segments += 1
         self._prompts = prompts
+        if not prompts:
+            self.segmenter.reset()
+            return {}
         frames = list(pending.frames)
         if len(frames) > 1:
             self.stats.late_results += 1
@@ -239,7 +301,7 @@ class AeroTrackEngine:
             return self._segmenter_failed(exc)
         return masks
 
-    def _track(self, image: np.ndarray) -> dict[int, np.ndarray]:
+    def _track(self, image: np.ndarray) -> dict[int, object]:
         if self._segment < 0 or not self._prompts:
             return {}
         try:
@@ -247,7 +309,7 @@ class AeroTrackEngine:
         except Exception as exc:  # noqa: BLE001
             return self._segmenter_failed(exc)
 
-    def _segmenter_failed(self, exc: Exception) -> dict[int, np.ndarray]:
+    def _segmenter_failed(self, exc: Exception) -> dict[int, object]:
         log.warning("segmenter failed: %s; segment %d ends early", exc, self._segment)
         self.stats.segmenter_errors += 1
         self.stats.last_error = f"{type(exc).__name__}: {exc}"
@@ -256,7 +318,7 @@ class AeroTrackEngine:
         return {}
 
     def _associate(
-        self, masks: dict[int, np.ndarray], i: int, stamp: int, frame_id: str, keyframe: bool
+        self, masks: dict[int, CropMask], i: int, stamp: int, frame_id: str, keyframe: bool
     ) -> FrameResult:
         assert self.lia is not None and self._size is not None
         ratio = self.lia_config.max_mask_area_ratio
@@ -279,13 +341,10 @@ class AeroTrackEngine:
             keyframe=keyframe,
             segment_index=max(self._segment, 0),
             instances=instances,
+            active_tracks=len(self.lia.active_ids),
             lost_tracks=len(self.lia.lost_ids),
         )
 
     @property
     def segment_index(self) -> int:
         return self._segment
-
-    @property
-    def prompts(self) -> Sequence[Detection]:
-        return tuple(self._prompts)

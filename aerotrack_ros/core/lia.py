@@ -14,8 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerotrack_ros.core.boxes import Box, areas, as_boxes, valid_rows
 from aerotrack_ros.core.motion import KalmanBank, as_homography, warp_boxes
-from aerotrack_ros.core.types import Box
+from aerotrack_ros.core.types import CropMask
 
 _EPS = 1e-9
 ASSOCIATORS = ("lia", "iou_first", "greedy_iou")  # lia.method: the paper's LIA or a baseline (core/baselines.py)
@@ -43,6 +44,10 @@ class LIAConfig:
     gate_growth: float = 0.5  # motion_model: lost tracks' centre gate × (1 + gate_growth · missed)
 
     def __post_init__(self) -> None:
+        for name in ("enabled", "camera_motion", "motion_model"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"lia.{name} must be true or false, got {getattr(self, name)!r}")
+
         def finite(name: str) -> float:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -65,9 +70,6 @@ class LIAConfig:
             raise ValueError("lia.lost_decay and lia.active_bonus must be >= 0")
         if self.method not in ASSOCIATORS:
             raise ValueError(f"lia.method must be one of {', '.join(ASSOCIATORS)}, got {self.method!r}")
-        for name in ("camera_motion", "motion_model"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"lia.{name} must be true or false, got {getattr(self, name)!r}")
         if finite("motion_process_noise") < 0 or finite("motion_measurement_noise") <= 0 or finite("gate_growth") < 0:
             raise ValueError("lia.motion_process_noise and lia.gate_growth must be >= 0, "
                              "lia.motion_measurement_noise > 0")
@@ -82,8 +84,17 @@ class LIAConfig:
         return cls(**values)
 
 
-def valid_bbox(mask: np.ndarray, max_mask_area_ratio: float) -> Box | None:
-    """ValidBBox: box of a mask, or ``None`` for an empty or over-large mask (pixel or box area)."""
+def valid_bbox(mask: np.ndarray | CropMask, max_mask_area_ratio: float) -> Box | None:
+    """ValidBBox: box of a mask, or ``None`` for an empty or over-large mask (pixel or box area).
+
+    ``mask``: a :class:`CropMask` (the engine's form: no pixel scan) or a full-frame H x W bool array.
+    """
+    if isinstance(mask, CropMask):
+        h, w = mask.image_size
+        box = mask.box
+        if box is None or max((box[2] - box[0]) * (box[3] - box[1]), mask.area) > max_mask_area_ratio * h * w:
+            return None
+        return box
     h, w = mask.shape
     cap = max_mask_area_ratio * h * w
     cols = np.flatnonzero(mask.any(axis=0))
@@ -158,6 +169,17 @@ class LIA:
     def frames_seen(self, gid: int) -> int:
         return self._frames_seen.get(gid, 0)
 
+    @property
+    def next_id(self) -> int:
+        """The global id the next new track gets (ids are never reused)."""
+        return self._next_gid
+
+    @next_id.setter
+    def next_id(self, value: int) -> None:
+        if isinstance(value, bool) or not isinstance(value, int) or value < self._next_gid:
+            raise ValueError(f"next_id can only move forward (now {self._next_gid}), got {value!r}")
+        self._next_gid = value
+
     # -- beyond the paper: camera motion and motion prediction ----------------------------------
     def apply_motion(self, transform: object) -> None:
         """Warp the bank (boxes and Kalman states) by the previous → current frame camera motion
@@ -182,13 +204,36 @@ class LIA:
         return 1.0 + self.config.gate_growth * np.where(self._lost[rows], self._missed[rows], 0)
 
     # -- Algorithm 1 -----------------------------------------------------------------------------
-    def _valid(self, b: Box | None) -> bool:
-        if b is None or len(b) != 4:
-            return False
-        x1, y1, x2, y2 = (float(v) for v in b)
-        if not all(math.isfinite(v) for v in (x1, y1, x2, y2)) or x2 <= x1 or y2 <= y1:
-            return False
-        return (x2 - x1) * (y2 - y1) <= self._area_cap
+    def _split_valid(self, boxes: Mapping[int, Box | None]) -> tuple[list[int], np.ndarray, list[int]]:
+        """(local ids with a valid box, their boxes (n, 4), local ids without); ``ValueError`` for bad input."""
+        if not isinstance(boxes, Mapping):
+            raise ValueError(f"boxes must map local id -> (x1, y1, x2, y2) or None, got {type(boxes).__name__}")
+        given: list[int] = []
+        rows: list[object] = []
+        none: list[int] = []
+        for local, b in boxes.items():
+            if isinstance(local, bool) or not isinstance(local, (int, np.integer)):
+                raise ValueError(f"local ids must be integers, got {local!r}")
+            if b is None:
+                none.append(int(local))
+                continue
+            given.append(int(local))
+            rows.append(b)
+        raw = np.asarray(rows) if rows else np.empty((0, 4))
+        if raw.dtype.kind not in "iuf" or raw.ndim != 2 or raw.shape[1] != 4:
+            bad = next((b for b in rows if isinstance(b, (str, bytes)) or np.asarray(b).dtype.kind not in "iuf"
+                        or np.shape(b) != (4,)), rows[0] if rows else None)
+            raise ValueError(f"boxes must be 4 numbers (x1, y1, x2, y2) per local id, got {bad!r}")
+        arr = as_boxes(raw)
+        ok = valid_rows(arr) & (areas(arr) <= self._area_cap) if arr.size else np.zeros(0, bool)
+        return [lo for lo, k in zip(given, ok) if k], arr[ok], none + [lo for lo, k in zip(given, ok) if not k]
+
+    def _check_segment(self, segment: int) -> None:
+        if isinstance(segment, bool) or not isinstance(segment, (int, np.integer)) or segment < 0:
+            raise ValueError(f"segment must be an integer >= 0, got {segment!r}")
+        if self._segment is not None and segment < self._segment:
+            raise ValueError(f"segment {segment} is older than the current segment {self._segment}; "
+                             "segments must not decrease")
 
     def _begin(self, segment: int) -> None:
         if self._segment is not None and segment != self._segment and not self._ended:
@@ -204,19 +249,20 @@ class LIA:
         return g
 
     def assign(self, segment: int, boxes: Mapping[int, Box | None]) -> dict[int, int]:
-        """Associate one frame's local ids; returns local id → global id (-1 where no valid box)."""
+        """Associate one frame's local ids; returns local id → global id (-1 where no valid box).
+
+        ``ValueError`` (state untouched) for non-integer local ids, boxes that are not 4 numbers, or a
+        segment older than the current one.
+        """
+        self._check_segment(segment)
+        locals_ok, arr, invalid = self._split_valid(boxes)
         if segment != self._segment or self._ended:
             self._begin(segment)
         self.new_ids = set()
         if self._kf is not None:
             self._kf.predict()
-        out: dict[int, int] = {}
-        valid: dict[int, Box] = {}
-        for local, b in boxes.items():
-            if self._valid(b):
-                valid[local] = tuple(float(v) for v in b)  # type: ignore[assignment]
-            else:
-                out[local] = -1
+        out: dict[int, int] = {lo: -1 for lo in invalid}
+        valid: dict[int, Box] = {lo: tuple(map(float, b)) for lo, b in zip(locals_ok, arr.tolist())}  # type: ignore[misc]
         unassigned = [lo for lo in valid if lo not in self._phi]
         if unassigned:
             if self.config.enabled:
@@ -362,6 +408,7 @@ class LIA:
 
     def end_segment(self, segment: int) -> None:
         """Segment end: observed → active (missed 0); unobserved → missed += 1, lost or expired."""
+        self._check_segment(segment)
         if segment == self._segment and self._ended:
             return
         if segment != self._segment:  # a segment that never saw assign() (no local ids) ends too

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerotrack_ros.core.boxes import box_iou_matrix, clip_to_image, valid_rows
 from aerotrack_ros.core.types import Detection
 
 log = logging.getLogger(__name__)
@@ -81,19 +82,6 @@ def parse_query(query: str) -> list[str]:
     return phrases
 
 
-def box_iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """IoU between every box of ``a`` (n, 4) and ``b`` (m, 4), x1y1x2y2 continuous coordinates."""
-    ix1 = np.maximum(a[:, None, 0], b[None, :, 0])
-    iy1 = np.maximum(a[:, None, 1], b[None, :, 1])
-    ix2 = np.minimum(a[:, None, 2], b[None, :, 2])
-    iy2 = np.minimum(a[:, None, 3], b[None, :, 3])
-    inter = np.clip(ix2 - ix1, 0, None) * np.clip(iy2 - iy1, 0, None)
-    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    union = area_a[:, None] + area_b[None, :] - inter
-    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
-
-
 def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
     """Greedy box NMS; returns kept indices by descending score (stable for ties).
 
@@ -113,20 +101,6 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarr
     return order[np.asarray(keep, dtype=np.int64)]
 
 
-def _clean(det: Detection, image_size: tuple[int, int] | None) -> Detection | None:
-    """Clip a candidate to the image; ``None`` for non-finite, inverted, empty or off-image boxes."""
-    x1, y1, x2, y2 = (float(v) for v in det.box)
-    if not all(math.isfinite(v) for v in (x1, y1, x2, y2, float(det.score))):
-        return None
-    if image_size is not None:
-        h, w = image_size
-        x1, x2 = min(max(x1, 0.0), float(w)), min(max(x2, 0.0), float(w))
-        y1, y2 = min(max(y1, 0.0), float(h)), min(max(y2, 0.0), float(h))
-    if x2 <= x1 or y2 <= y1:
-        return None
-    return Detection((x1, y1, x2, y2), det.label, float(det.score))
-
-
 def postprocess(
     candidates: Sequence[Detection],
     config: RecognizerConfig,
@@ -137,15 +111,20 @@ def postprocess(
     Candidates with invalid boxes (NaN/inf, inverted, zero-area, entirely outside the image) are
     dropped and counted; partly-outside boxes are clipped. NMS is class-agnostic (spatial de-duplication).
     """
-    cleaned = [_clean(d, image_size) for d in candidates]
-    rejected = sum(c is None for c in cleaned)
+    if not candidates:
+        return [], 0
+    boxes = np.array([d.box for d in candidates], dtype=np.float64).reshape(-1, 4)
+    scores = np.array([d.score for d in candidates], dtype=np.float64)
+    if image_size is not None:
+        boxes = clip_to_image(boxes, image_size)
+    ok = valid_rows(boxes) & np.isfinite(scores)
+    rejected = int(np.count_nonzero(~ok))
     if rejected:
         log.debug("dropped %d candidate(s) with invalid boxes", rejected)
-    kept = [c for c in cleaned if c is not None and c.score >= config.score_threshold]
-    if not kept:
+    idx = np.flatnonzero(ok & (scores >= config.score_threshold))
+    if idx.size == 0:
         return [], rejected
-    boxes = np.array([d.box for d in kept], dtype=np.float64)
-    scores = np.array([d.score for d in kept], dtype=np.float64)
-    order = nms(boxes, scores, config.nms_iou)  # already by descending score
+    order = idx[nms(boxes[idx], scores[idx], config.nms_iou)]  # already by descending score
     order = order[: config.max_detections][: config.budget]
-    return [kept[i] for i in order], rejected
+    return [Detection(tuple(map(float, boxes[i])), candidates[i].label, float(scores[i]))  # type: ignore[arg-type]
+            for i in order], rejected
