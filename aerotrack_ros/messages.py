@@ -102,9 +102,10 @@ class MessageFactory:
         """mono16, pixel = global id (0 = background), header of the source image."""
         return self.image(r.label_image(), "mono16", r.stamp, r.frame_id)
 
-    def diagnostics(self, stamp_ns: int, name: str, level: int, message: str, values: dict[str, object]) -> object:
+    def diagnostics(self, stamp_ns: int, name: str, level: int, message: str, values: dict[str, object],
+                    hardware_id: str = "aerotrack") -> object:
         status = self._DiagStatus(
-            level=int(level), name=name, message=message, hardware_id="aerotrack",
+            level=int(level), name=name, message=message, hardware_id=hardware_id,
             values=[self._KeyValue(key=k, value=str(v)) for k, v in values.items()],
         )
         return self._DiagArray(header=self.header(stamp_ns, ""), status=[status])

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import yaml
 
@@ -23,20 +25,39 @@ from aerotrack_ros.core.recognizer import CATEGORY_PRESETS, RecognizerConfig
 NODE_NAME = "aerotrack"
 MAX_PARAMS_FILE_BYTES = 1 << 20
 
+
+class Param(NamedTuple):
+    """One entry of the parameter table: default, one-line meaning, and the accepted values.
+
+    ``lo``/``hi``: inclusive numeric bounds; ``choices``: accepted strings. The node turns these into
+    ROS parameter descriptors (ranges), every CLI checks them.
+    """
+
+    default: Any
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+
+
 _REC = RecognizerConfig()
-CORE_PARAMS: dict[str, tuple[Any, str]] = {
-    "query": ("", "comma-separated phrases, e.g. 'car, red truck, person'"),
-    "keyframe_interval": (25, "Δ: frames between Recognizer runs (segment length)"),
-    "recognizer.backend": ("detections", "detections | grounding_dino | owlv2 | sam3 | yolo_world"),
-    "recognizer.preset": ("", "apply the paper's per-category row (person, car, truck, ...); explicit values win"),
-    "recognizer.score_threshold": (_REC.score_threshold, "confidence filter"),
-    "recognizer.nms_iou": (_REC.nms_iou, "spatial de-duplication: box NMS IoU"),
-    "recognizer.max_detections": (_REC.max_detections, "candidates kept by score before the budget"),
-    "recognizer.budget": (_REC.budget, "target budget N: prompts handed to the Segmenter"),
-    "recognizer.max_latency_frames": (25, "a Recognizer result later than this many frames is discarded"),
-    "recognizer.model": ("", "local path or hub id of the Recognizer model ('' = the backend's own)"),
-    "segmenter.backend": ("flow", "flow (embedded CPU default) | sam2 | sam3"),
-    "segmenter.model": ("", "local path or hub id of the Segmenter model ('' = the backend's own)"),
+_BIG = 2**31 - 1
+CORE_PARAMS: dict[str, Param] = {
+    "query": Param("", "comma-separated phrases, e.g. 'car, red truck, person'"),
+    "keyframe_interval": Param(25, "Δ: frames between Recognizer runs (segment length)", 1, 100_000),
+    "recognizer.backend": Param("detections", "detections | grounding_dino | owlv2 | sam3 | yolo_world"),
+    "recognizer.preset": Param("", "apply the paper's per-category row (person, car, truck, ...); explicit values win"),
+    "recognizer.score_threshold": Param(_REC.score_threshold, "confidence filter", 0.0, 1.0),
+    "recognizer.nms_iou": Param(_REC.nms_iou, "spatial de-duplication: box NMS IoU", 0.0, 1.0),
+    "recognizer.max_detections": Param(_REC.max_detections, "candidates kept by score before the budget", 0, _BIG),
+    "recognizer.budget": Param(_REC.budget, "target budget N: prompts handed to the Segmenter", 0, _BIG),
+    "recognizer.max_latency_frames": Param(25, "a Recognizer result later than this many frames is discarded",
+                                           0, 100_000),
+    "recognizer.timeout_s": Param(30.0, "a Recognizer call running longer is abandoned, the keyframe counted "
+                                        "as failed (0 = no limit)", 0.0, 86_400.0),
+    "recognizer.model": Param("", "local path or hub id of the Recognizer model ('' = the backend's own)"),
+    "segmenter.backend": Param("flow", "flow (embedded CPU default) | sam2 | sam3"),
+    "segmenter.model": Param("", "local path or hub id of the Segmenter model ('' = the backend's own)"),
 }
 _LIA_DOC = {
     "enabled": "false = the paper's w/o-LIA ablation (a fresh id per segment and local id)",
@@ -56,25 +77,35 @@ _LIA_DOC = {
     "gate_growth": "motion model: centre gate x (1 + gate_growth * missed segments) for lost tracks",
 }
 CORE_PARAMS.update({
-    f"lia.{f.name}": (f.default, _LIA_DOC.get(f.name, "LIA (REFERENCE.md)")) for f in dataclasses.fields(LIAConfig)
+    f"lia.{f.name}": Param(f.default, _LIA_DOC.get(f.name, "LIA")) for f in dataclasses.fields(LIAConfig)
 })
 
-NODE_PARAMS: dict[str, tuple[Any, str]] = {
-    "image_topic": ("/camera/image_raw", "input images (Image, or CompressedImage on a .../compressed topic)"),
-    "image_transport": ("auto", "auto (by topic name / recorded type) | raw | compressed"),
-    "query_topic": ("/aerotrack/query", "std_msgs/String query input"),
-    "image_qos.reliability": ("best_effort", "best_effort (sensor data) | reliable"),
-    "image_qos.depth": (5, "image subscription queue depth"),
-    "output_qos.reliability": ("reliable", "reliability of the published topics"),
-    "output_qos.depth": (10, "depth of the published topics"),
-    "publish_overlay": (True, "publish ~/overlay (rgb8)"),
-    "overlay_max_rate": (5.0, "overlay rate limit, Hz"),
-    "queue_size": (8, "frames waiting for processing; beyond it the oldest is dropped (counted)"),
-    "auto_start": (True, "configure and activate on start-up"),
-    "recognizer.threaded": ("auto", "auto | true | false: run the Recognizer in a worker thread"),
-    "diagnostics_period": (1.0, "seconds between /diagnostics messages"),
-    "max_image_pixels": (4096 * 4096, "images above this many pixels are rejected (counted)"),
-    "no_image_warn_s": (5.0, "WARN when no image arrived for this long"),
+NODE_PARAMS: dict[str, Param] = {
+    "image_topic": Param("camera/image_raw", "input images (Image, or CompressedImage on a .../compressed topic); "
+                                             "relative names resolve in the node's namespace"),
+    "image_transport": Param("auto", "auto (by topic name / recorded type) | raw | compressed",
+                             choices=("auto", "raw", "compressed")),
+    "query_topic": Param("~/query", "std_msgs/String query input (~ = the node's name)"),
+    "image_qos.reliability": Param("best_effort", "best_effort (sensor data) | reliable",
+                                   choices=("best_effort", "reliable")),
+    "image_qos.depth": Param(5, "image subscription queue depth", 1, 10_000),
+    "output_qos.reliability": Param("reliable", "reliability of the published topics",
+                                    choices=("best_effort", "reliable")),
+    "output_qos.depth": Param(10, "depth of the published topics", 1, 10_000),
+    "publish_overlay": Param(True, "publish ~/overlay (rgb8)"),
+    "overlay_max_rate": Param(5.0, "overlay rate limit, Hz (0 = every frame)", 0.0, 1000.0),
+    "queue_size": Param(8, "frames waiting for processing; beyond it the oldest is dropped (counted)", 1, 10_000),
+    "auto_start": Param(True, "configure and activate on start-up"),
+    "recognizer.threaded": Param("auto", "auto | true | false: run the Recognizer in a worker thread",
+                                 choices=("auto", "true", "false")),
+    "diagnostics_period": Param(1.0, "seconds between /diagnostics messages", 0.01, 3600.0),
+    "max_image_pixels": Param(4096 * 4096, "images above this many pixels are rejected before decoding (counted)",
+                              1, 2**30),
+    "no_image_warn_s": Param(5.0, "WARN when no image arrived for this long (0 = never)", 0.0, 86_400.0),
+    "stamp_jump_s": Param(1.0, "an image stamp this many seconds older than the previous one starts a new "
+                               "stream (looped bag, clock reset); smaller steps back are skipped as out of order",
+                          0.001, 1e9),
+    "hardware_id": Param("", "diagnostics hardware_id ('' = the node's fully qualified name)"),
 }
 
 
@@ -104,8 +135,21 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Read a ROS 2 params file (``node: ros__parameters: ...``, ``/**`` too) or a plain YAML mapping."""
+def _key_matches(key: str, fq_name: str) -> bool:
+    """A params-file key (node name with ROS wildcards ``*`` / ``**``) against a fully qualified node name,
+    as rcl matches them (a key without a leading '/' is taken from the root)."""
+    key = "/" + key.strip().lstrip("/")
+    pattern = re.escape(key).replace(r"/\*\*", "(?:/[^/]+)*").replace(r"\*", "[^/]+")
+    return re.fullmatch(pattern, fq_name) is not None
+
+
+def load_params_file(path: str | Path, node_name: str = NODE_NAME, fq_name: str | None = None) -> dict[str, Any]:
+    """Read a ROS 2 params file (sections keyed by node name, ``/ns/name``, ``/**``) or a plain YAML mapping.
+
+    Only the sections that rcl would apply to the node ``fq_name`` (default ``/<node_name>``) are read,
+    in file order (later sections win).
+    """
+    fq = fq_name or f"/{node_name}"
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"params file {str(p)!r} does not exist")
@@ -114,15 +158,22 @@ def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, 
     try:
         doc = yaml.safe_load(p.read_text()) or {}
     except yaml.YAMLError as exc:
-        raise ValueError(f"params file {str(p)!r} is not valid YAML: {exc}") from None
+        reason = " ".join(str(exc).split())
+        raise ValueError(f"params file {str(p)!r} is not valid YAML: {reason}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"params file {str(p)!r} is not a text file") from None
     if not isinstance(doc, Mapping):
         raise ValueError(f"params file {str(p)!r} must hold a mapping")
+    ros_style = any(isinstance(v, Mapping) and "ros__parameters" in v for v in doc.values())
     sections = [v["ros__parameters"] for k, v in doc.items()
-                if isinstance(v, Mapping) and "ros__parameters" in v and k.strip("/") in (node_name, "**")]
-    if not sections and any(isinstance(v, Mapping) and "ros__parameters" in v for v in doc.values()):
-        raise ValueError(f"params file {str(p)!r} has no section for node {node_name!r} or '/**'")
+                if isinstance(v, Mapping) and "ros__parameters" in v and _key_matches(str(k), fq)]
+    if ros_style and not sections:
+        raise ValueError(f"params file {str(p)!r} has no section for node {fq!r} (use the key '/**' to "
+                         "apply a section to every node name and namespace)")
     out: dict[str, Any] = {}
-    for s in sections or [doc]:
+    for s in sections if ros_style else [doc]:
+        if not isinstance(s, Mapping):
+            raise ValueError(f"params file {str(p)!r}: ros__parameters must hold a mapping")
         out.update(flatten(s))
     return out
 
@@ -140,6 +191,31 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
             value = raw
         out[name.strip()] = "" if value is None else value
     return out
+
+
+def resolve_topic(name: str, namespace: str = "/", node_name: str = NODE_NAME) -> str:
+    """ROS name resolution of a topic parameter: ``~/x`` → ``<ns>/<node>/x``, ``x`` → ``<ns>/x``, ``/x`` kept
+    (replay resolves at the root namespace, as a node started without a namespace)."""
+    ns = "/" + namespace.strip("/")
+    base = ns.rstrip("/")
+    if name.startswith("/"):
+        return name
+    if name == "~" or name.startswith("~/"):
+        return f"{base}/{node_name}{name[1:]}"
+    return f"{base}/{name}"
+
+
+def check_range(name: str, value: Any, param: Param) -> None:
+    """``ValueError`` naming ``name`` when ``value`` is outside the entry's bounds or choices."""
+    if param.choices and str(value).lower() not in param.choices:
+        raise ValueError(f"parameter {name} must be one of {', '.join(param.choices)}, got {value!r}")
+    if param.lo is None and param.hi is None or isinstance(value, (bool, str)):
+        return
+    lo = -math.inf if param.lo is None else param.lo
+    hi = math.inf if param.hi is None else param.hi
+    if not lo <= value <= hi:
+        kind = "an integer" if isinstance(param.default, int) else "a number"
+        raise ValueError(f"parameter {name} must be {kind} in [{lo:g}, {hi:g}], got {value!r}")
 
 
 def _coerce(name: str, value: Any, default: Any) -> Any:
@@ -169,7 +245,7 @@ def backend_fields(kind: str, name: str) -> dict[str, Any]:
 
 def known_params(rec_backend: str = "detections", seg_backend: str = "flow") -> dict[str, Any]:
     """Every accepted name → default, for the chosen backends."""
-    out = {k: v[0] for k, v in {**CORE_PARAMS, **NODE_PARAMS}.items()}
+    out = {k: v.default for k, v in {**CORE_PARAMS, **NODE_PARAMS}.items()}
     for kind, backend in (("recognizer", rec_backend), ("segmenter", seg_backend)):
         for f, d in backend_fields(kind, backend).items():
             out.setdefault(f"{kind}.{f}", d)
@@ -194,10 +270,14 @@ def resolve(params: Mapping[str, Any] | None = None) -> Settings:
             raise ValueError(f"recognizer.preset {preset!r} is not one of {', '.join(CATEGORY_PRESETS)}")
         values.update({f"recognizer.{f.name}": getattr(CATEGORY_PRESETS[preset], f.name)
                        for f in dataclasses.fields(RecognizerConfig)})
+    table = {**CORE_PARAMS, **NODE_PARAMS}
     for name, value in given.items():
         values[name] = _coerce(name, value, known[name])
+        if name in table:
+            check_range(name, values[name], table[name])
     engine = EngineConfig(query=values["query"], keyframe_interval=values["keyframe_interval"],
-                          max_latency_frames=values["recognizer.max_latency_frames"])
+                          max_latency_frames=values["recognizer.max_latency_frames"],
+                          recognizer_timeout_s=values["recognizer.timeout_s"])
     recognizer = RecognizerConfig(**{f.name: values[f"recognizer.{f.name}"] for f in dataclasses.fields(RecognizerConfig)})
     lia = LIAConfig(**{f.name: values[f"lia.{f.name}"] for f in dataclasses.fields(LIAConfig)})
     rec_fields = backend_fields("recognizer", rec_backend)

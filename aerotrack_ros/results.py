@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import TextIO
 
 from aerotrack_ros import rle
 from aerotrack_ros.core.types import FrameResult
@@ -55,18 +58,39 @@ class YtvisResults:
             t.scores.append(float(inst.score))
             t.segs[slot] = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask)
 
-    def to_json(self) -> list[dict]:
-        out = []
+    def entries(self) -> Iterator[dict]:
+        """The results entries one track at a time (each holds its dense per-frame list only while yielded)."""
         for (gid, label), t in sorted(self._tracks.items()):
             valid = len(t.segs)
             conf = sum(t.scores) / len(t.scores) if t.scores else 1.0
             score = conf * math.sqrt(valid / self.frames) if self.frames else 0.0
-            out.append({
+            yield {
                 "video_id": self.video_id,
                 "category_id": self.category_id(label),
                 "label": label,
                 "track_id": gid,
                 "score": round(min(1.0, max(0.0, score)), 6),
                 "segmentations": [t.segs.get(i) for i in range(self.frames)],
-            })
-        return out
+            }
+
+    def to_json(self) -> list[dict]:
+        return list(self.entries())
+
+    def write(self, fh: TextIO) -> int:
+        """Stream the results JSON list to ``fh`` track by track (memory: one track's list at a time);
+        the same text as ``json.dumps(self.to_json())``. Returns the number of tracks."""
+        fh.write("[")
+        n = 0
+        for n, entry in enumerate(self.entries(), 1):
+            fh.write(", " if n > 1 else "")
+            fh.write(json.dumps(entry))
+        fh.write("]")
+        return n
+
+    @property
+    def tracks(self) -> int:
+        return len(self._tracks)
+
+    def track_lengths(self) -> list[int]:
+        """Valid frames per track, ascending."""
+        return sorted(len(t.segs) for t in self._tracks.values())

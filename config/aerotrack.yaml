@@ -4,20 +4,23 @@
 # Nested keys are flattened by ROS into dotted names (recognizer.backend, lia.gamma, ...); the same names
 # work as -p name:=value on every CLI and as keys of aerotrack_ros.pipeline.build_pipeline(...).
 # Table behind this file: aerotrack_ros/params.py (test/test_config.py keeps the two equal).
-aerotrack:
+# The key /** applies the section to the node whatever its name and namespace (-r __ns:=/uav1).
+/**:
   ros__parameters:
     query: ""                                 # comma-separated phrases, e.g. 'car, red truck, person'
     keyframe_interval: 25                     # Δ: frames between Recognizer runs (segment length)
-    image_topic: /camera/image_raw            # input images (Image, or CompressedImage on a .../compressed topic)
+    image_topic: camera/image_raw             # input images (Image, or CompressedImage on .../compressed); relative
     image_transport: auto                     # auto (by topic name / recorded type) | raw | compressed
-    query_topic: /aerotrack/query             # std_msgs/String query input
+    query_topic: ~/query                      # std_msgs/String query input (~ = the node's name)
     publish_overlay: true                     # publish ~/overlay (rgb8)
     overlay_max_rate: 5.0                     # overlay rate limit, Hz
     queue_size: 8                             # frames waiting for processing; beyond it the oldest is dropped (counted)
     auto_start: true                          # configure and activate on start-up
     diagnostics_period: 1.0                   # seconds between /diagnostics messages
-    max_image_pixels: 16777216                # images above this many pixels are rejected (counted)
-    no_image_warn_s: 5.0                      # WARN when no image arrived for this long
+    max_image_pixels: 16777216                # images above this many pixels are rejected before decoding
+    no_image_warn_s: 5.0                      # WARN when no image arrived for this long (0 = never)
+    stamp_jump_s: 1.0                         # a stamp this much older than the previous one starts a new stream
+    hardware_id: ""                           # diagnostics hardware_id ('' = the node's fully qualified name)
     recognizer:
       backend: detections                     # detections | grounding_dino | owlv2 | sam3 | yolo_world
       preset: ""                              # apply the paper's per-category row (person, car, truck, ...); explicit values win
@@ -26,9 +29,10 @@ aerotrack:
       max_detections: 80                      # candidates kept by score before the budget
       budget: 60                              # target budget N: prompts handed to the Segmenter
       max_latency_frames: 25                  # a Recognizer result later than this many frames is discarded
+      timeout_s: 30.0                         # a Recognizer call running longer is abandoned (keyframe failed; 0 = no limit)
       model: ""                               # local path or hub id of the Recognizer model ('' = the backend's own)
       threaded: auto                          # auto | true | false: run the Recognizer in a worker thread
-      detections_topic: /detections           # backend detections: vision_msgs/Detection2DArray or aerotrack_msgs/DetectionArray
+      detections_topic: detections            # backend detections: vision_msgs/Detection2DArray or aerotrack_msgs/DetectionArray
       wait_s: 0.5                             # backend detections: how long a keyframe waits for its detections (node; replay uses 0)
       max_stamps: 512                         # backend detections: detection stamps kept (bounded memory)
     segmenter:

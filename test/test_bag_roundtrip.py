@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from types import SimpleNamespace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -18,6 +19,7 @@ from aerotrack_ros.bag import (
     open_bag,
     stamp_to_ns,
 )
+from aerotrack_ros.core.errors import InputError
 from aerotrack_ros.sim import QUERY, generate, scenario_presets
 from aerotrack_ros.sim.detections import DetectorConfig, DetectorEmulator
 from aerotrack_ros.sim.export import BagOptions, gt_path_for, write_scenario_bag
@@ -139,20 +141,47 @@ def test_image_to_rgb_encodings_and_checks() -> None:
     assert np.array_equal(image_to_rgb(_img(ts, "bgra8", rgba[:, :, [2, 1, 0, 3]])), rgb)
     mono = rgb[:, :, 0]
     assert np.array_equal(image_to_rgb(_img(ts, "mono8", mono)), np.dstack([mono] * 3))
-    with pytest.raises(BagError, match="encoding 'yuv422'"):
-        image_to_rgb(_img(ts, "yuv422", mono))
-    bad = _img(ts, "rgb8", rgb)
-    bad.step = 20
-    with pytest.raises(BagError, match="step 20"):
-        image_to_rgb(bad)
+    for msg, cause, text in [
+        (_img(ts, "yuv422", mono), "unsupported_encoding", "encoding 'yuv422'"),
+        (SimpleNamespace(**{**vars(_img(ts, "rgb8", rgb)), "step": 20}), "size_mismatch", "step 20"),
+        (SimpleNamespace(format="tiff", data=b"\x00" * 10), "unsupported_encoding", "format 'tiff'"),
+        (SimpleNamespace(format="jpeg", data=b"\x00" * 10), "corrupt_compressed", "does not decode"),
+        (SimpleNamespace(format="jpeg", data=b""), "empty_data", "0 bytes"),
+    ]:
+        with pytest.raises(InputError, match=text) as e:
+            image_to_rgb(msg)
+        assert e.value.cause == cause
     short = _img(ts, "rgb8", rgb)
     short.data = short.data[:50]
-    with pytest.raises(BagError, match="50 bytes"):
+    with pytest.raises(InputError, match="50 bytes"):
         image_to_rgb(short)
-    with pytest.raises(BagError, match="format 'tiff'"):
-        image_to_rgb(SimpleNamespace(format="tiff", data=b"\x00" * 10))
-    with pytest.raises(BagError, match="does not decode"):
-        image_to_rgb(SimpleNamespace(format="jpeg", data=b"\x00" * 10))
+
+
+def test_declared_size_is_checked_before_decoding() -> None:
+    """A small PNG declaring 30000 x 30000 is refused from its header: nothing is decoded or allocated."""
+    import resource
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    rows = zlib.compress(b"\x00" * 64)  # far too little pixel data: a decoder would still allocate 2.7 GB
+    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0))
+           + chunk(b"IDAT", rows) + chunk(b"IEND", b""))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(InputError, match="30000x30000") as e:
+        image_to_rgb(SimpleNamespace(format="png", data=png), max_pixels=4096 * 4096)
+    assert e.value.cause == "too_large"
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 50_000  # KiB: nothing was decoded
+    _, jpg = cv2.imencode(".jpg", np.zeros((60, 80, 3), np.uint8))
+    with pytest.raises(InputError, match="80x60"):
+        image_to_rgb(SimpleNamespace(format="jpeg", data=jpg.tobytes()), max_pixels=80 * 60 - 1)
+    assert image_to_rgb(SimpleNamespace(format="jpeg", data=jpg.tobytes()), max_pixels=80 * 60).shape == (60, 80, 3)
+    big = SimpleNamespace(encoding="rgb8", height=30000, width=30000, step=90000, data=b"\x00" * 10)
+    with pytest.raises(InputError, match="exceeds") as e:
+        image_to_rgb(big)
+    assert e.value.cause == "too_large"
 
 
 def test_detections_from_project_message_shape() -> None:

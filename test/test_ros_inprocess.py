@@ -9,8 +9,10 @@ import pytest
 from aerotrack_msgs.msg import InstanceArray
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import String
 from test_embedded_pair import make_clip
 from test_ros_common import (
     Client,
@@ -198,39 +200,105 @@ def test_compressed_input_and_corrupt_jpeg(clip: tuple[list, list]) -> None:
     assert len(got) == 4 and all(m.instances for m in got)  # decoded JPEGs segment the cars
 
 
-def test_lifecycle_and_runtime_parameters(clip: tuple[list, list]) -> None:
-    domain, _ = domain_env()
-    client = Client(domain)
-    node = AeroTrackNode({**BASE, "auto_start": False}, context=client.context)
-    ex = SingleThreadedExecutor(context=client.context)
+def spin_node(node: AeroTrackNode, context) -> tuple[SingleThreadedExecutor, threading.Event, threading.Thread]:
+    ex = SingleThreadedExecutor(context=context)
     ex.add_node(node)
     spin = threading.Event()
     t = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.02) for _ in iter(spin.is_set, True)],
                          daemon=True)
     t.start()
+    return ex, spin, t
+
+
+def test_lifecycle_and_runtime_parameters(clip: tuple[list, list]) -> None:
+    domain, _ = domain_env()
+    client = Client(domain)
+    node = AeroTrackNode({**BASE, "auto_start": False, "keyframe_interval": 3}, context=client.context)
+    ex, spin, t = spin_node(node, client.context)
     try:
         got = client.listen("/aerotrack/instances", InstanceArray)
         assert node.pipeline is None and client.node.count_publishers("/aerotrack/instances") == 0
-        # unconfigured: structural parameters may change; bad values are refused with a reason
-        assert node.set_parameters([Parameter("keyframe_interval", value=3)])[0].successful
+        # structural parameters are read-only (set at start-up); bad runtime values are refused with a reason
+        r = node.set_parameters([Parameter("keyframe_interval", value=7)])[0]
+        assert not r.successful and "read-only" in r.reason
         r = node.set_parameters([Parameter("recognizer.score_threshold", value=2.0)])[0]
         assert not r.successful and "score_threshold" in r.reason
-        node.trigger_configure()
+        r = node.set_parameters([Parameter("queue_size", value=0)])[0]
+        assert not r.successful
+        assert node.describe_parameter("queue_size").integer_range[0].from_value == 1
+        assert node.describe_parameter("recognizer.score_threshold").floating_point_range[0].to_value == 1.0
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
         assert node.pipeline is not None and node.pipeline.engine.config.keyframe_interval == 3
-        r = node.set_parameters([Parameter("keyframe_interval", value=7)])[0]
-        assert not r.successful and "cannot change while configured" in r.reason
-        node.trigger_activate()
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
         assert node.worker is not None
         assert node.set_parameters([Parameter("lia.gamma", value=3.0),
                                     Parameter("recognizer.budget", value=2)])[0].successful
-        send(client, clip, 4, 0.02)
-        wait_until(lambda: len(got) == 4, 10, "4 outputs")
-        assert node.worker.engine.lia_config.gamma == 3.0 and node.worker.engine.lia.config.gamma == 3.0
+        cam = Camera(client, clip)
+        cam.send(0, 4, each=lambda i: wait_until(lambda: len(got) == i + 1, 20, f"output {i}"))
+        assert node.processor.engine.lia_config.gamma == 3.0 and node.processor.engine.lia.config.gamma == 3.0
         assert all(len(m.instances) <= 2 for m in got) and len(got[0].instances) == 2  # budget N = 2
-        node.trigger_deactivate()
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
         assert node.worker is None and node.diagnostics_values()["state"] == "inactive"
-        node.trigger_cleanup()
+        # runtime changes survive deactivate -> activate (the pipeline is rebuilt from the parameters)
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        eng = node.processor.engine
+        assert eng.lia_config.gamma == 3.0 and eng.recognizer_config.budget == 2 and eng.stats.frames == 0
+        cam.send(10, 1, each=lambda i: wait_until(lambda: len(got) == 5, 20, "output after re-activation"))
+        assert len(got[4].instances) == 2 and got[4].keyframe
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
         assert node.pipeline is None
+    finally:
+        spin.set()
+        t.join(2)
+        node.shutdown()
+        ex.shutdown()
+        node.destroy_node()
+        client.close()
+
+
+def test_invalid_transitions_unset_parameters_and_unknown_names_are_refused(clip: tuple[list, list]) -> None:
+    """The change_state service answers an invalid transition with success=false (the node lives on);
+    unsetting a parameter (what `ros2 param delete` sends) is refused; unknown names fail construction."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    with pytest.raises(ValueError, match="unknown parameter 'keyframe_intervall'; did you mean keyframe_interval"):
+        AeroTrackNode({"keyframe_intervall": 3}, context=None)
+    domain, _ = domain_env()
+    client = Client(domain)
+    node = AeroTrackNode({**BASE, "auto_start": False}, context=client.context)
+    ex, spin, t = spin_node(node, client.context)
+    try:
+        change = client.node.create_client(ChangeState, "/aerotrack/change_state")
+        get = client.node.create_client(GetState, "/aerotrack/get_state")
+        assert change.wait_for_service(timeout_sec=20) and get.wait_for_service(timeout_sec=20)
+
+        def call(cli, req):
+            fut = cli.call_async(req)
+            wait_until(fut.done, 20, "service reply")
+            return fut.result()
+
+        def transition(tid: int) -> bool:
+            return call(change, ChangeState.Request(transition=Transition(id=tid))).success
+
+        assert not transition(Transition.TRANSITION_ACTIVATE)  # activate while unconfigured
+        assert call(get, GetState.Request()).current_state.label == "unconfigured"
+        assert transition(Transition.TRANSITION_CONFIGURE)
+        assert transition(Transition.TRANSITION_ACTIVATE)
+        assert not transition(Transition.TRANSITION_CONFIGURE)  # configure while active
+        assert not transition(Transition.TRANSITION_ACTIVATE)  # activate while active
+        assert call(get, GetState.Request()).current_state.label == "active"
+        r = node.set_parameters([Parameter("query", Parameter.Type.NOT_SET)])[0]
+        assert not r.successful and "cannot be unset" in r.reason
+        assert node.value("query") == "car"
+        got = client.listen("/aerotrack/instances", InstanceArray)
+        q_pub = client.publisher("/aerotrack/query", String)
+        wait_until(lambda: q_pub.get_subscription_count() > 0, 20, "query subscription")
+        q_pub.publish(String(data="car, truck"))
+        wait_until(lambda: node.value("query") == "car, truck", 20, "the query message applied")
+        Camera(client, clip).send(0, 1, each=lambda i: wait_until(lambda: len(got) == 1, 20, "an output"))
+        assert node.processor.engine.phrases == ["car", "truck"]
     finally:
         spin.set()
         t.join(2)

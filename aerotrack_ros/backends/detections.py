@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 class DetectionsRecognizerConfig:
     """``recognizer.*`` parameters of the ``detections`` backend."""
 
-    detections_topic: str = "/detections"
+    detections_topic: str = "detections"  # relative: resolves in the node's namespace
     wait_s: float = 0.5  # how long detect() waits for the keyframe's detections to arrive (live node)
     max_stamps: int = 512  # stamps kept; older ones are evicted (memory stays bounded)
 
@@ -53,10 +53,6 @@ class DetectionsRecognizer:
             while len(self._store) > self.config.max_stamps:
                 self._store.popitem(last=False)
             self._cond.notify_all()
-
-    def has(self, stamp: int) -> bool:
-        with self._cond:
-            return int(stamp) in self._store
 
     def detect(self, image: np.ndarray, phrases: Sequence[str], stamp: int) -> list[Detection]:
         if not phrases:

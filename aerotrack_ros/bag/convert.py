@@ -12,7 +12,16 @@ import cv2
 import numpy as np
 from rosbags.typesys.store import Typestore
 
-from ..core.types import Detection, check_box
+from ..core.errors import (
+    CorruptImage,
+    DeserializeError,
+    EmptyData,
+    ImageTooLarge,
+    InvalidSize,
+    SizeMismatch,
+    UnsupportedEncoding,
+)
+from ..core.types import MAX_IMAGE_PIXELS, Detection, check_box
 from .errors import BagError
 
 log = logging.getLogger(__name__)
@@ -36,24 +45,33 @@ def _bytes_of(data: object) -> np.ndarray:
                          dtype=np.uint8)
 
 
-def image_to_rgb(msg: object) -> np.ndarray:
-    """sensor_msgs Image (rgb8, bgr8, mono8, rgba8, bgra8) or CompressedImage (jpeg, png) → RGB uint8 HxWx3."""
+def image_to_rgb(msg: object, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
+    """sensor_msgs Image (rgb8, bgr8, mono8, rgba8, bgra8) or CompressedImage (jpeg, png) → RGB uint8 HxWx3.
+
+    The declared size (Image width x height, or the JPEG/PNG header of a CompressedImage) is checked
+    against ``max_pixels`` before anything is decoded, so a small file declaring a huge image costs
+    nothing. Bad input raises an ``InputError`` subclass naming the cause.
+    """
     if hasattr(msg, "format") and not hasattr(msg, "encoding"):
-        return _compressed_to_rgb(msg)
+        return _compressed_to_rgb(msg, max_pixels)
     if not hasattr(msg, "encoding"):
-        raise BagError(f"not an image message: {type(msg).__name__}")
+        raise DeserializeError(f"not an image message: {type(msg).__name__}")
     enc = str(msg.encoding).lower()
     if enc not in _CHANNELS:
-        raise BagError(f"unsupported image encoding {msg.encoding!r} (supported: {', '.join(_CHANNELS)})")
+        raise UnsupportedEncoding(f"unsupported image encoding {msg.encoding!r} (supported: {', '.join(_CHANNELS)})")
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     c = _CHANNELS[enc]
     if h <= 0 or w <= 0:
-        raise BagError(f"image has invalid size {w}x{h}")
+        raise InvalidSize(f"image has invalid size {w}x{h}")
+    if h * w > max_pixels:
+        raise ImageTooLarge(f"image {w}x{h} exceeds max_image_pixels={max_pixels}")
     if step < w * c:
-        raise BagError(f"image step {step} is smaller than width*channels = {w * c} for {enc}")
+        raise SizeMismatch(f"image step {step} is smaller than width*channels = {w * c} for {enc}")
     buf = _bytes_of(msg.data)
+    if buf.size == 0:
+        raise EmptyData(f"image data has 0 bytes, {enc} {w}x{h} needs {step * h}")
     if buf.size < step * (h - 1) + w * c:
-        raise BagError(f"image data has {buf.size} bytes, {enc} {w}x{h} with step {step} needs {step * h}")
+        raise SizeMismatch(f"image data has {buf.size} bytes, {enc} {w}x{h} with step {step} needs {step * h}")
     if buf.size < step * h:  # last row without padding: pad view
         buf = np.concatenate([buf, np.zeros(step * h - buf.size, np.uint8)])
     arr = buf[: step * h].reshape(h, step)[:, : w * c].reshape(h, w, c)
@@ -68,14 +86,63 @@ def image_to_rgb(msg: object) -> np.ndarray:
     return np.ascontiguousarray(arr[:, :, 2::-1])  # bgra8
 
 
-def _compressed_to_rgb(msg: object) -> np.ndarray:
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+# JPEG start-of-frame markers (baseline, progressive, lossless, arithmetic; not DHT C4, JPG C8, DAC CC)
+_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
+
+
+def compressed_size(data: bytes | memoryview) -> tuple[int, int]:
+    """(width, height) declared in a JPEG or PNG header, without decoding the image.
+
+    Hand-written because OpenCV has no header-only read (IMREAD_REDUCED_* still allocates) and PIL is
+    not a runtime dependency. ``CorruptImage`` when neither header is found.
+    """
+    b = bytes(data[:65536]) if len(data) > 65536 else bytes(data)
+    if b.startswith(_PNG_MAGIC):
+        if len(b) < 24 or b[12:16] != b"IHDR":
+            raise CorruptImage("PNG data has no IHDR header")
+        return int.from_bytes(b[16:20], "big"), int.from_bytes(b[20:24], "big")
+    if b[:2] == b"\xff\xd8":
+        i = 2
+        while i + 4 <= len(b):
+            if b[i] != 0xFF:
+                raise CorruptImage(f"JPEG data is corrupt (no marker at byte {i})")
+            marker = b[i + 1]
+            if marker == 0xFF:  # fill byte
+                i += 1
+                continue
+            if marker in (0x01, *range(0xD0, 0xD8)):  # markers without a length
+                i += 2
+                continue
+            length = int.from_bytes(b[i + 2 : i + 4], "big")
+            if marker in _SOF and i + 9 <= len(b):
+                return int.from_bytes(b[i + 7 : i + 9], "big"), int.from_bytes(b[i + 5 : i + 7], "big")
+            if marker == 0xDA or length < 2:  # start of scan before any frame header
+                break
+            i += 2 + length
+        raise CorruptImage("JPEG data has no frame header (SOF) in its first 64 KiB")
+    raise CorruptImage("CompressedImage data is neither JPEG nor PNG")
+
+
+def _compressed_to_rgb(msg: object, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
     fmt = str(msg.format).lower()  # type: ignore[attr-defined]
     if not any(k in fmt for k in ("jpeg", "jpg", "png")):
-        raise BagError(f"unsupported CompressedImage format {msg.format!r} (supported: jpeg, png)")  # type: ignore
+        raise UnsupportedEncoding(f"unsupported CompressedImage format {msg.format!r} (supported: jpeg, png)")  # type: ignore
     buf = _bytes_of(msg.data)  # type: ignore[attr-defined]
-    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+    if buf.size == 0:
+        raise EmptyData(f"CompressedImage data has 0 bytes (format {msg.format!r})")  # type: ignore[attr-defined]
+    try:
+        w, h = compressed_size(memoryview(buf))
+    except CorruptImage as exc:
+        raise CorruptImage(f"CompressedImage data ({buf.size} bytes, format {msg.format!r}) does not decode: "  # type: ignore
+                           f"{exc}") from None
+    if w <= 0 or h <= 0:
+        raise InvalidSize(f"CompressedImage declares an invalid size {w}x{h}")
+    if w * h > max_pixels:
+        raise ImageTooLarge(f"CompressedImage declares {w}x{h}, which exceeds max_image_pixels={max_pixels}")
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise BagError(f"CompressedImage data ({buf.size} bytes, format {msg.format!r}) does not decode")  # type: ignore
+        raise CorruptImage(f"CompressedImage data ({buf.size} bytes, format {msg.format!r}) does not decode")  # type: ignore
     if img.dtype != np.uint8:
         img = (img >> 8).astype(np.uint8) if img.dtype == np.uint16 else img.astype(np.uint8)
     if img.ndim == 2:

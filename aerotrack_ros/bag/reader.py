@@ -9,7 +9,7 @@ damage, then raises :class:`BagError`.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable, Iterator
+from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -143,8 +143,14 @@ class BagReader:
         return wanted
 
     # -- messages --------------------------------------------------------------------------------
-    def messages(self, topics: Iterable[str] | str | None = None, decode: bool = True) -> Iterator[BagMessage]:
-        """Messages in recorded order, optionally only ``topics``; decoded unless ``decode=False``."""
+    def messages(self, topics: Iterable[str] | str | None = None,
+                 decode: bool | Collection[str] = True) -> Iterator[BagMessage]:
+        """Messages in recorded order, optionally only ``topics``.
+
+        ``decode``: True decodes every message, False none (``msg`` is None, ``data`` has the CDR), or a
+        collection of topic names to decode (the others stay raw: a message that does not decode then
+        reaches its consumer instead of ending the iteration).
+        """
         if isinstance(topics, str):
             topics = [topics]
         wanted = set(self._check_topics(topics)) if topics is not None else None
@@ -169,7 +175,8 @@ class BagReader:
                             if wanted is not None and ch.topic not in wanted:
                                 continue
                             info = _topic_info(ch, schemas.get(ch.schema_id), None)
-                            msg = self._decode(info, rec.data) if decode else None
+                            want = decode if isinstance(decode, bool) else ch.topic in decode
+                            msg = self._decode(info, rec.data) if want else None
                             n += 1
                             yield BagMessage(ch.topic, info.msgtype, rec.log_time, bytes(rec.data), msg)
                         elif isinstance(rec, Footer):

@@ -1,69 +1,73 @@
-"""``aerotrack-replay``: run the node's engine over a recorded bag, frame by frame (CONTRACTS.md §3).
+"""``aerotrack-replay``: run the node's frame path over a recorded bag, frame by frame.
 
     aerotrack-replay IN.mcap --output OUT.mcap --ytvis RESULTS.json [--params-file F.yaml] [-p name:=value ...]
                      [--overlay FILE.mp4]
 
 Writes the node's topics (/aerotrack/instances, /aerotrack/label_image, /aerotrack/overlay,
-/diagnostics) to OUT.mcap and the tracks as YouTube-VIS results. Every input frame yields an
-output or a counted drop; on damaged input, everything read before the damage is processed and
-written, then the command exits non-zero with a one-line reason.
+/diagnostics) to OUT.mcap and the tracks as YouTube-VIS results, through the same FrameProcessor as
+the live node (same messages, counters and bad-input policy). Every input frame yields an output or
+a counted skip. Outputs are written under temporary names and renamed when complete; an output that
+is, contains or lies inside the input is refused before anything is written.
+
+Exit codes: 0 success; 2 bad usage or input (one-line reason, nothing written); 3 the bag is damaged
+(everything before the damage is processed and written); 4 some frames were skipped (counted per
+cause in the summary and in /diagnostics); 5 no detection message matches an image stamp; 6 the
+Recognizer failed on every keyframe (the results would look like an empty scene); 130 / 143
+interrupted by SIGINT / SIGTERM (the frame in progress is finished and the outputs are closed as a
+valid partial result).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
+import signal
 import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
-from aerotrack_ros.bag import BagError, BagWriter, detections_from_msg, image_to_rgb, open_bag, stamp_to_ns
-from aerotrack_ros.core.types import FrameResult
-from aerotrack_ros.messages import (
-    DIAGNOSTICS_TYPE,
-    IMAGE_TYPE,
-    INSTANCES_TYPE,
-    MessageFactory,
-    encode_instances,
-)
-from aerotrack_ros.overlay import VideoSink, render
-from aerotrack_ros.params import load_params_file, parse_overrides, resolve
+from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
+from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
+from aerotrack_ros.core.recognizer import parse_query
+from aerotrack_ros.frames import FrameProcessor, InputFrame
+from aerotrack_ros.messages import MessageFactory
+from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
 from aerotrack_ros.pipeline import build_pipeline
 from aerotrack_ros.results import YtvisResults
 
 log = logging.getLogger("aerotrack_ros.replay")
 
 LOOKAHEAD = 8  # images held back so that their detections, recorded just after them, are in
-TOPIC_INSTANCES = "/aerotrack/instances"
-TOPIC_LABELS = "/aerotrack/label_image"
-TOPIC_OVERLAY = "/aerotrack/overlay"
-TOPIC_DIAG = "/diagnostics"
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+EXIT_USAGE, EXIT_DAMAGED, EXIT_SKIPPED, EXIT_UNMATCHED, EXIT_RECOGNIZER = 2, 3, 4, 5, 6
+EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+TOPIC_INSTANCES, TOPIC_LABELS, TOPIC_OVERLAY, TOPIC_DIAG = (
+    f"/{NODE_NAME}/instances", f"/{NODE_NAME}/label_image", f"/{NODE_NAME}/overlay", "/diagnostics")
 
 
 @dataclass
 class ReplaySummary:
     frames_in: int = 0
     frames_out: int = 0
-    dropped: dict[str, int] = field(default_factory=dict)
-    first_drop: str = ""
+    skipped: dict[str, int] = field(default_factory=dict)
+    first_skip: str = ""
     detections_msgs: int = 0
     detections_unmatched: int = 0
+    query: str = ""
+    query_source: str = ""
     seconds: float = 0.0
     error: str = ""
-
-    def drop(self, reason: str) -> None:
-        key = reason.split(":")[0][:60]
-        self.dropped[key] = self.dropped.get(key, 0) + 1
-        self.first_drop = self.first_drop or reason
+    signal: int = 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="aerotrack-replay", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="aerotrack-replay", description=__doc__.split("\n\n")[0],
+                                 epilog="exit codes: 0 ok, 2 bad input, 3 damaged bag, 4 frames skipped, "
+                                        "5 detections match no image, 6 recognizer failed on every keyframe, "
+                                        "130/143 interrupted")
     ap.add_argument("input", help="bare .mcap file or rosbag2 directory")
     ap.add_argument("--output", "-o", required=True, help="output MCAP with the node's topics")
     ap.add_argument("--ytvis", required=True, help="YouTube-VIS results JSON to write")
@@ -78,14 +82,39 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _pick_image_topic(topics: dict[str, str], wanted: str) -> str:
-    if wanted in topics:
-        return wanted
-    if wanted + "/compressed" in topics:
-        return wanted + "/compressed"
+    name = resolve_topic(wanted)  # offline, relative names resolve at the root namespace
+    for candidate in (name, name + "/compressed"):
+        if candidate in topics:
+            return candidate
     images = [t for t, ty in topics.items() if ty in IMAGE_TYPES]
     have = ", ".join(f"{t} [{ty}]" for t, ty in topics.items()) or "none"
     hint = f"; set -p image_topic:={images[0]}" if images else ""
     raise BagError(f"image topic {wanted!r} is not in the bag{hint} (topics: {have})")
+
+
+class _Stop:
+    """SIGINT/SIGTERM: finish the frame in progress, then stop reading."""
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> Self:
+        for sig in EXIT_SIGNAL:
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread (e.g. a batch worker): no handlers
+                pass
+        return self
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        if self.signum:  # a second signal: stop now
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 
 def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
@@ -94,41 +123,62 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     if params.get("recognizer.backend", "detections") == "detections":
         params["recognizer.wait_s"] = 0.0  # offline, the lookahead has read the detections near each frame
     settings = resolve(params)
+    summary = ReplaySummary()
+    explicit_query = bool(settings.engine.query.strip(" ,"))
+    check_outputs([Path(args.input)], {"--output": Path(args.output), "--ytvis": Path(args.ytvis),
+                                       **({"--overlay": Path(args.overlay)} if args.overlay else {})},
+                  dir_outputs=("--output",) if args.format == "rosbag2" else ())
     reader = open_bag(args.input)
     topics = reader.list_topics()
     image_topic = _pick_image_topic(topics, settings.node["image_topic"])
-    query_topic = settings.node["query_topic"]
-    det_topic = settings.recognizer_params.get("detections_topic") if settings.recognizer_backend == "detections" else None
+    query_topic = resolve_topic(settings.node["query_topic"])
+    det_topic = (resolve_topic(settings.recognizer_params["detections_topic"])
+                 if settings.recognizer_backend == "detections" else None)
     if det_topic is not None and det_topic not in topics:
-        have = ", ".join(topics)
-        raise BagError(f"detections topic {det_topic!r} is not in the bag (topics: {have}); "
+        raise BagError(f"detections topic {det_topic!r} is not in the bag (topics: {', '.join(topics)}); "
                        "set -p recognizer.detections_topic:=... or another recognizer.backend")
-    if not settings.engine.query.strip(" ,") and query_topic in topics:
+    if explicit_query:
+        summary.query, summary.query_source = settings.engine.query, "given"
+    elif query_topic in topics:
         first = next(iter(reader.messages([query_topic])), None)
         if first is not None:
             params["query"] = str(first.msg.data)
             settings = resolve(params)
+            summary.query, summary.query_source = params["query"], f"recorded on {query_topic}"
     if not settings.engine.query.strip(" ,"):
-        raise ValueError("no query: pass -p query:='car, person' (the bag has no "
-                         f"{query_topic} message)")
+        raise ValueError(f"no query: pass -p query:='car, person' (the bag has no {query_topic} message)")
+
     pipe = build_pipeline(settings, threaded=False)
-    engine, recognizer = pipe.engine, pipe.recognizer
     factory = MessageFactory()
-    results = YtvisResults(engine.phrases)
-    summary = ReplaySummary()
+    results = YtvisResults(pipe.engine.phrases)
+    first_logs = [m.log_time_ns for _, m in zip(range(2), reader.messages([image_topic], decode=False))]
+    fps = 1e9 / (first_logs[1] - first_logs[0]) if len(first_logs) == 2 and first_logs[1] > first_logs[0] else 30.0
+    sink = BagSink(Path(args.output), Path(args.ytvis), results, factory, fmt=args.format,
+                   overlay_video=Path(args.overlay) if args.overlay else None,
+                   publish_overlay=bool(settings.node["publish_overlay"]), video_fps=fps)
+    try:
+        code = _run(args, reader, pipe, sink, factory, summary, image_topic, det_topic,
+                    query_topic if not explicit_query else None)
+    except BaseException:
+        sink.close(commit=False)
+        raise
+    sink.close()
+    _print_summary(args, summary, results, pipe.engine)
+    return code, summary
+
+
+def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factory: MessageFactory,
+         summary: ReplaySummary, image_topic: str, det_topic: str | None, query_topic: str | None) -> int:
+    proc = FrameProcessor(pipe, sink, factory=factory)
+    recognizer, counters = pipe.recognizer, proc.counters
+    node = pipe.settings.node
+    diag_period_ns = int(1e9 * node["diagnostics_period"])
+    last_diag: int | None = None
+    diag_problems = 0
     det_stamps: set[int] = set()
-    image_stamps: set[int] = set()
     total = reader.message_count(image_topic)
     if args.max_frames:
         total = min(total or args.max_frames, args.max_frames)
-
-    node = settings.node
-    overlay_period_ns = int(1e9 / node["overlay_max_rate"]) if node["overlay_max_rate"] > 0 else 0
-    diag_period_ns = int(1e9 * node["diagnostics_period"])
-    last_overlay = last_diag = None
-    sink: VideoSink | None = None
-    t_start = time.perf_counter()
-
     progress = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -136,132 +186,108 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
         progress = tqdm(total=total, unit="frame", desc="replay", file=sys.stderr, dynamic_ncols=True,
                         mininterval=0.5 if sys.stderr.isatty() else 10.0)
 
-    writer = BagWriter(args.output, fmt=args.format, typestore=factory.store, overwrite=True)
-    writer.add_topic(TOPIC_INSTANCES, INSTANCES_TYPE)
-    writer.add_topic(TOPIC_LABELS, IMAGE_TYPE)
-    if node["publish_overlay"]:
-        writer.add_topic(TOPIC_OVERLAY, IMAGE_TYPE)
-    writer.add_topic(TOPIC_DIAG, DIAGNOSTICS_TYPE)
-
-    first_logs: list[int] = []
-
-    def process(slot: int, m: Any) -> None:
-        nonlocal last_overlay, last_diag, sink
-        result: FrameResult | None = None
-        try:
-            rgb = image_to_rgb(m.msg)
-            stamp = stamp_to_ns(m.msg.header.stamp)
-            if stamp in image_stamps:
-                raise ValueError(f"duplicate image stamp {stamp}")
-            image_stamps.add(stamp)
-            result = engine.push(rgb, stamp, str(m.msg.header.frame_id))
-        except ValueError as exc:  # BagError is a ValueError
-            summary.drop(f"frame {slot}: {exc}")
-            log.warning("frame %d dropped: %s", slot, exc)
-        if result is not None:
-            encoded = encode_instances(result)
-            writer.write(TOPIC_INSTANCES, m.log_time_ns, factory.instances(result, encoded))
-            writer.write(TOPIC_LABELS, m.log_time_ns, factory.label_image(result))
-            if node["publish_overlay"] and (last_overlay is None or result.stamp - last_overlay >= overlay_period_ns):
-                last_overlay = result.stamp
-                writer.write(TOPIC_OVERLAY, m.log_time_ns,
-                             factory.image(render(rgb, result), "rgb8", result.stamp, result.frame_id))
-            if args.overlay:
-                if sink is None:
-                    period = first_logs[1] - first_logs[0] if len(first_logs) > 1 else 0
-                    sink = VideoSink(args.overlay, 1e9 / period if period > 0 else 30.0, result.image_size)
-                sink.write(render(rgb, result))
-            if last_diag is None or result.stamp - last_diag >= diag_period_ns:
-                last_diag = result.stamp
-                writer.write(TOPIC_DIAG, m.log_time_ns, _diagnostics(factory, engine, summary, result))
-            summary.frames_out += 1
-            results.add(slot, result, encoded)
-        else:
-            results.add(slot, None)
+    def process(frame: InputFrame) -> None:
+        nonlocal last_diag, diag_problems
+        result = proc.process(frame)
+        if result is not None and (last_diag is None or result.stamp - last_diag >= diag_period_ns):
+            last_diag = result.stamp
+            problems = counters.problems
+            data = proc.diagnostics_message(result.stamp, f"{NODE_NAME}: pipeline", NODE_NAME,
+                                            proc.diagnostic_values(), problems - diag_problems)
+            diag_problems = problems
+            sink.emit("diagnostics", data, frame, result.stamp)
         if progress is not None:
             progress.update(1)
 
-    pending: deque = deque()
-    slot = 0
-    wanted = [t for t in (image_topic, det_topic, query_topic) if t and t in topics]
-    try:
-        for m in reader.messages(wanted):
-            if m.topic == det_topic:
-                stamp, dets = detections_from_msg(m.msg)
-                recognizer.add(stamp, dets)  # type: ignore[attr-defined]
-                det_stamps.add(stamp)
-                summary.detections_msgs += 1
-            elif m.topic == query_topic:
-                try:
-                    results.add_phrases(engine.set_query(str(m.msg.data)))
-                except ValueError as exc:
-                    log.warning("ignoring query message: %s", exc)
-            else:
-                if args.max_frames and slot >= args.max_frames:
+    t_start = time.perf_counter()
+    pending: deque[InputFrame] = deque()
+    wanted = [t for t in (image_topic, det_topic, query_topic) if t]
+    decode = {t for t in (det_topic, query_topic) if t}
+    with _Stop() as stop:
+        try:
+            for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
+                if stop.signum:
                     break
-                if len(first_logs) < 2:
-                    first_logs.append(m.log_time_ns)  # the video's frame rate
-                pending.append((slot, m))
-                slot += 1
-                summary.frames_in += 1
-                while len(pending) > LOOKAHEAD:
-                    process(*pending.popleft())
-    except BagError as exc:
-        summary.error = str(exc)
-    while pending:
-        process(*pending.popleft())
-    engine.finish()
-    writer.close()
-    if sink is not None:
-        sink.close()
+                if m.topic == det_topic:
+                    stamp, dets = detections_from_msg(m.msg)
+                    recognizer.add(stamp, dets)  # type: ignore[attr-defined]
+                    det_stamps.add(stamp)
+                    summary.detections_msgs += 1
+                elif m.topic == query_topic:
+                    try:
+                        proc.stage(query=str(m.msg.data))
+                        sink.results.add_phrases(parse_query(str(m.msg.data)))
+                    except ValueError as exc:
+                        counters.skip("bad_query")
+                        log.warning("ignoring query message: %s", exc)
+                else:
+                    if args.max_frames and summary.frames_in >= args.max_frames:
+                        break
+                    counters.image_in()
+                    pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=summary.frames_in))
+                    summary.frames_in += 1
+                    while len(pending) > LOOKAHEAD:
+                        process(pending.popleft())
+        except BagError as exc:
+            summary.error = str(exc)
+        while pending and not stop.signum:
+            process(pending.popleft())
+        summary.signal = stop.signum
+    for frame in pending:  # interrupted: what was read but not processed is counted, not lost silently
+        counters.drop("interrupted")
+        sink.frame_done(frame, None)
+    proc.finish()
     if progress is not None:
         progress.close()
-    summary.detections_unmatched = len(det_stamps - image_stamps)
-    out = results.to_json()
-    Path(args.ytvis).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.ytvis).write_text(json.dumps(out))
+    summary.frames_out = counters.frames_out
+    summary.skipped = {**{f"skipped.{k}": v for k, v in counters.skipped.items()},
+                       **{f"dropped.{k}": v for k, v in counters.dropped.items()}}
+    summary.detections_unmatched = len(det_stamps - sink.stamps)
     summary.seconds = time.perf_counter() - t_start
-    _print_summary(args, summary, out, engine)
-    code = 0
-    if summary.error:
-        code = 3
-    elif summary.frames_in == 0:
-        summary.error = f"no image on {image_topic!r}"
-        code = 2
-    elif summary.dropped:
-        summary.error = f"{sum(summary.dropped.values())} of {summary.frames_in} frames dropped; first: {summary.first_drop}"
-        code = 4
-    elif det_topic and summary.detections_msgs and not (det_stamps & image_stamps):
-        summary.error = f"none of the {summary.detections_msgs} detection messages matches an image stamp"
-        code = 5
-    return code, summary
+    return _exit_code(summary, proc, image_topic, det_topic, bool(det_stamps & sink.stamps))
 
 
-def _diagnostics(factory: MessageFactory, engine: Any, summary: ReplaySummary, r: FrameResult) -> object:
-    st = engine.stats
-    values = {
-        "frames": st.frames, "segments": st.segments, "dropped_frames": sum(summary.dropped.values()),
-        "recognizer_latency_ms": round(1e3 * st.last_recognizer_latency_s, 2),
-        "active_tracks": len(engine.lia.active_ids), "lost_tracks": r.lost_tracks,
-        "late_results": st.late_results, "recognizer_errors": st.recognizer_errors,
-    }
-    level = 1 if summary.dropped or st.recognizer_errors else 0
-    return factory.diagnostics(r.stamp, "aerotrack: pipeline", level, "replay", values)
+def _exit_code(s: ReplaySummary, proc: FrameProcessor, image_topic: str, det_topic: str | None,
+               det_matched: bool) -> int:
+    st = proc.engine.stats
+    if s.signal:
+        s.error = f"interrupted by {signal.Signals(s.signal).name} after {s.frames_in} frames; outputs are partial"
+        return EXIT_SIGNAL[s.signal]
+    if s.error:
+        return EXIT_DAMAGED
+    if st.recognizer_errors and st.recognizer_ok == 0:
+        s.error = f"the recognizer failed on every keyframe ({st.recognizer_errors}): {st.last_error}"
+        return EXIT_RECOGNIZER
+    if s.frames_in == 0:
+        s.error = f"no image on {image_topic!r}"
+        return EXIT_USAGE
+    if s.skipped:
+        first = ", ".join(f"{k}={v}" for k, v in sorted(s.skipped.items()))
+        s.error = f"{sum(s.skipped.values())} of {s.frames_in} frames skipped ({first}); first: {proc.first_skip}"
+        return EXIT_SKIPPED
+    if det_topic and s.detections_msgs and not det_matched:
+        s.error = f"none of the {s.detections_msgs} detection messages matches an image stamp"
+        return EXIT_UNMATCHED
+    return 0
 
 
-def _print_summary(args: argparse.Namespace, s: ReplaySummary, tracks: list[dict], engine: Any) -> None:
-    lengths = sorted(sum(x is not None for x in t["segmentations"]) for t in tracks)
+def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisResults, engine: Any) -> None:
+    lengths = results.track_lengths()
     fps = s.frames_out / s.seconds if s.seconds else 0.0
-    print(f"replayed {s.frames_in} frames ({s.frames_out} processed, {sum(s.dropped.values())} dropped) "
-          f"in {s.seconds:.1f} s = {fps:.1f} fps; {engine.stats.segments} segments")
+    st = engine.stats
+    print(f"replayed {s.frames_in} frames ({s.frames_out} processed, {sum(s.skipped.values())} skipped) "
+          f"in {s.seconds:.1f} s = {fps:.1f} fps; {st.segments} segments; query {s.query!r} ({s.query_source})")
+    if st.recognizer_errors:
+        print(f"recognizer failed on {st.recognizer_errors} of {st.recognizer_errors + st.recognizer_ok} keyframes "
+              f"({st.recognizer_timeouts} timed out); last: {st.last_error}")
     if lengths:
-        print(f"global tracks: {len(tracks)}; frames per track: median {lengths[len(lengths) // 2]}, "
+        print(f"global tracks: {len(lengths)}; frames per track: median {lengths[len(lengths) // 2]}, "
               f"max {lengths[-1]}; tracks spanning >= 10 segments: "
               f"{sum(n >= 10 * engine.config.keyframe_interval for n in lengths)}")
     if s.detections_unmatched:
         print(f"note: {s.detections_unmatched} detection stamps match no image")
     print(f"wrote {args.output} (topics {TOPIC_INSTANCES}, {TOPIC_LABELS}, {TOPIC_OVERLAY}, {TOPIC_DIAG})")
-    print(f"wrote {args.ytvis} (YouTube-VIS results, {len(tracks)} tracks)")
+    print(f"wrote {args.ytvis} (YouTube-VIS results, {len(lengths)} tracks)")
     if args.overlay:
         print(f"wrote {args.overlay} (overlay video)")
 
@@ -271,9 +297,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         code, summary = replay(args)
-    except (ValueError, RuntimeError, OSError) as exc:
-        print(f"aerotrack-replay: error: {exc}", file=sys.stderr)
-        return 2
+    except (ValueError, RuntimeError, OSError, OutputError) as exc:
+        print(f"aerotrack-replay: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("aerotrack-replay: error: interrupted twice; outputs discarded", file=sys.stderr)
+        return EXIT_SIGNAL[signal.SIGINT]
     if code:
         print(f"aerotrack-replay: error: {summary.error}", file=sys.stderr)
     return code

@@ -83,6 +83,7 @@ class EngineStats:
     late_results: int = 0  # results applied after their keyframe (catch-up)
     late_results_discarded: int = 0
     keyframes_skipped_busy: int = 0
+    recognizer_ok: int = 0  # keyframes the Recognizer served (with a query)
     recognizer_errors: int = 0  # failed keyframes (exceptions and timeouts)
     recognizer_timeouts: int = 0
     recognizer_failed_in_a_row: int = 0  # consecutive failed keyframes (0 after a success)
@@ -278,6 +279,7 @@ class AeroTrackEngine:
         else:
             if pending.phrases:
                 self.stats.recognizer_failed_in_a_row = 0
+                self.stats.recognizer_ok += 1
             prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
             self.stats.invalid_detections += rejected
         if self._segment >= 0:

@@ -1,34 +1,36 @@
 """``aerotrack-node``: the live AeroTrack ROS 2 node (managed lifecycle node ``aerotrack``).
 
     aerotrack-node --ros-args --params-file config/aerotrack.yaml -p query:="car, person"
+    aerotrack-node --help
 
 Subscribes to ``image_topic`` (Image, or CompressedImage on ``.../compressed`` or with
 ``image_transport:=compressed``), ``query_topic`` (std_msgs/String) and, for
-``recognizer.backend: detections``, ``recognizer.detections_topic`` (aerotrack_msgs/DetectionArray;
-vision_msgs/Detection2DArray when the vision_msgs interface package is installed). Publishes
+``recognizer.backend: detections``, ``recognizer.detections_topic`` (vision_msgs/Detection2DArray
+when the vision_msgs interface package is installed, else aerotrack_msgs/DetectionArray). Publishes
 ``~/instances``, ``~/label_image`` (mono16), ``~/overlay`` (rgb8, rate-limited), ``/diagnostics``;
-serves ``~/set_query``. Lifecycle: configure builds the pipeline (loads models), activate starts
-processing, deactivate stops it and ends the stream, cleanup frees the models; ``auto_start``
-(default true) configures and activates at start-up.
+serves ``~/set_query``. Input names are relative: under ``-r __ns:=/uav1`` every topic is the drone's own.
+Lifecycle: configure builds the pipeline (loads models), activate starts processing, deactivate
+stops it and ends the stream, cleanup frees the models; ``auto_start`` (default true) configures and
+activates at start-up (a failure leaves the node unconfigured, the reason logged and on /diagnostics).
+Structural parameters are read-only (set them at start-up); runtime ones apply from the next frame.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import logging
 import signal
 import sys
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import rclpy
 from aerotrack_msgs.srv import SetQuery
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -40,67 +42,89 @@ from aerotrack_ros.bag import detections_from_msg
 from aerotrack_ros.core.lia import LIA, LIAConfig
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
+from aerotrack_ros.frames import WARN_PERIOD_S, FrameCounters, FrameOptions, FrameProcessor
 from aerotrack_ros.messages import DIAGNOSTICS_TYPE, MessageFactory
-from aerotrack_ros.params import CORE_PARAMS, NODE_NAME, NODE_PARAMS, known_params, resolve
+from aerotrack_ros.params import CORE_PARAMS, NODE_NAME, NODE_PARAMS, Param, known_params, resolve
 from aerotrack_ros.pipeline import Pipeline, build_pipeline
-from aerotrack_ros.ros.diagnostics import NodeCounters, rss_bytes
+from aerotrack_ros.ros.cli_args import (
+    ArgsError,
+    check_params,
+    parse_ros_args,
+    unknown_hint,
+    usage,
+    wants_help,
+)
+from aerotrack_ros.ros.diagnostics import rss_bytes
 from aerotrack_ros.ros.msgtypes import AEROTRACK_DETECTIONS, VISION_DETECTIONS, cdr_stamp_ns, rclpy_class
 from aerotrack_ros.ros.qos import profile, silent_topic_hint
-from aerotrack_ros.ros.worker import FrameWorker
+from aerotrack_ros.ros.worker import FrameWorker, RclpySink
 
 log = logging.getLogger("aerotrack_ros.node")
 
 # Node defaults that differ from the offline ones: detections may arrive just after their image.
 NODE_DEFAULTS: dict[str, Any] = {"recognizer.wait_s": 0.5}
-# Parameters that may change while configured; they apply from the next keyframe / segment.
+# Parameters that may change while running; they apply from the next frame / keyframe. All others are
+# read-only (structural: topics, back-ends, models, keyframe interval, QoS, ...).
 RUNTIME_PARAMS = ({"query", "publish_overlay", "overlay_max_rate", "no_image_warn_s",
                    "recognizer.score_threshold", "recognizer.nms_iou", "recognizer.max_detections",
                    "recognizer.budget"}
                   | {f"lia.{f.name}" for f in dataclasses.fields(LIAConfig) if f.name not in LIA.STRUCTURAL})
-WARN_PERIOD_S = 5.0
+_TABLE: dict[str, Param] = {**CORE_PARAMS, **NODE_PARAMS}
 
 
 def _bad_reason(exc: BaseException) -> str:
-    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return " ".join(str(exc).split()) if str(exc) else type(exc).__name__
+
+
+def _descriptor(name: str, default: Any) -> ParameterDescriptor:
+    p = _TABLE.get(name)
+    d = ParameterDescriptor(description=p.doc if p else f"{name.split('.')[0]} back-end field",
+                            dynamic_typing=True, read_only=name not in RUNTIME_PARAMS)
+    if p is not None and (p.lo is not None or p.hi is not None) and not isinstance(default, bool):
+        if isinstance(default, int):
+            d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi), step=0.0)]
+    if p is not None and p.choices:
+        d.additional_constraints = "one of: " + ", ".join(p.choices)
+    return d
 
 
 class AeroTrackNode(LifecycleNode):
     """The AeroTrack pipeline as a managed ROS 2 node.
 
-    ``recognizer``/``segmenter`` replace the configured backends (test doubles, Python API);
-    ``params`` are parameter overrides on top of the command line's.
+    ``params``: parameter overrides on top of the command line's; ``explicit``: names given on the
+    command line / params files (they win over ``recognizer.preset``). ``recognizer``/``segmenter``
+    replace the configured back-ends (test doubles, Python API). Unknown parameter names and bad values
+    raise ``ValueError`` (one line) before anything starts.
     """
 
     def __init__(self, params: Mapping[str, Any] | None = None, *, recognizer: Recognizer | None = None,
-                 segmenter: Segmenter | None = None, node_name: str = NODE_NAME, **kwargs: Any) -> None:
-        overrides = [Parameter(k, value=v) for k, v in (params or {}).items()]
-        super().__init__(node_name, parameter_overrides=overrides, **kwargs)
+                 segmenter: Segmenter | None = None, node_name: str = NODE_NAME, explicit: Iterable[str] = (),
+                 **kwargs: Any) -> None:
+        params = dict(params or {})
+        check_params({**NODE_DEFAULTS, **params})
+        super().__init__(node_name, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
+                         **kwargs)
         self._recognizer_override = recognizer
         self._segmenter_override = segmenter
-        given = {k: p.value for k, p in getattr(self, "_parameter_overrides", {}).items()}
-        rec = str(given.get("recognizer.backend", CORE_PARAMS["recognizer.backend"][0]))
-        seg = str(given.get("segmenter.backend", CORE_PARAMS["segmenter.backend"][0]))
-        try:
-            self._known = known_params(rec, seg)
-        except (ValueError, KeyError) as exc:
-            raise ValueError(f"cannot set up the node: {_bad_reason(exc)}") from None
+        self._explicit = set(explicit) | set(params)
+        # the back-end names first: their fields are the rest of the parameters
+        rec = self._declare("recognizer.backend", CORE_PARAMS["recognizer.backend"].default)
+        seg = self._declare("segmenter.backend", CORE_PARAMS["segmenter.backend"].default)
+        self._known = known_params(str(rec), str(seg))
         self._known.update({k: v for k, v in NODE_DEFAULTS.items() if k in self._known})
-        unknown = [k for k in given if k not in self._known]
-        for k in unknown:
-            close = difflib.get_close_matches(k, list(self._known), n=3)
-            self.get_logger().warn(f"unknown parameter {k!r} ignored" + (f"; did you mean {', '.join(close)}?"
-                                                                         if close else ""))
-        self._explicit: dict[str, Any] = {k: v for k, v in NODE_DEFAULTS.items() if k in self._known}
-        self._explicit.update({k: v for k, v in given.items() if k in self._known})
-        descs = {**CORE_PARAMS, **NODE_PARAMS}
+        unknown = sorted(self._explicit - set(self._known))
+        if unknown:
+            raise ValueError(f"unknown parameter {unknown[0]!r}{unknown_hint(unknown[0], list(self._known))}")
         for name, default in self._known.items():
-            desc = descs.get(name, (None, f"{name.split('.')[0]} backend field"))[1]
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=desc, dynamic_typing=True, read_only=False))
+            if not self.has_parameter(name):
+                self._declare(name, default)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.factory = MessageFactory()
-        self.counters = NodeCounters()
+        self.counters = FrameCounters()
         self.pipeline: Pipeline | None = None
+        self.processor: FrameProcessor | None = None
         self.worker: FrameWorker | None = None
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
@@ -111,51 +135,91 @@ class AeroTrackNode(LifecycleNode):
         self._last_warn: dict[str, float] = {}
         self._det_type = AEROTRACK_DETECTIONS
         self._activated_mono = 0.0
+        self._diag_problems = 0
+        self.last_error = ""  # why configure / activate failed (diagnostics)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diag_timer = self.create_timer(float(self.value("diagnostics_period")), self._on_diagnostics)
+        self._watchdog = self.create_timer(1.0, self._on_watchdog)
         self.create_service(SetQuery, "~/set_query", self._on_set_query)
-        if self.get_parameter("auto_start").value:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise RuntimeError("configure failed (see the log above)")
-            if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-                raise RuntimeError("activate failed (see the log above)")
+        change_state = self._service_change_state
+        inner = change_state.callback
+        change_state.callback = lambda req, resp: self._safe_change_state(inner, req, resp)
+        if self.value("auto_start"):
+            self.start()
+
+    def _declare(self, name: str, default: Any) -> Any:
+        return self.declare_parameter(name, default, _descriptor(name, default)).value
 
     # -- helpers ----------------------------------------------------------------------------------
-    def warn_throttled(self, key: str, text: str) -> None:
+    def warn_throttled(self, key: str, text: str, error: bool = False) -> None:
         now = time.monotonic()
         if now - self._last_warn.get(key, -1e9) >= WARN_PERIOD_S:
             self._last_warn[key] = now
-            self.get_logger().warn(text)
+            (self.get_logger().error if error else self.get_logger().warn)(text)
 
     def value(self, name: str) -> Any:
         return self.get_parameter(name).value
 
     def settings_params(self, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        return {**self._explicit, **(extra or {})}
+        """The explicitly set parameters (command line, params file, runtime changes) and node defaults."""
+        out = {k: v for k, v in NODE_DEFAULTS.items() if k in self._known and k not in self._explicit}
+        out.update({k: self.value(k) for k in self._explicit if k in self._known})
+        out.update(extra or {})
+        return out
+
+    def start(self) -> bool:
+        """Configure and activate (auto_start); a failure leaves the node unconfigured / inactive, logged."""
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error(f"auto_start: configure failed, node stays unconfigured: {self.last_error}")
+            return False
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error(f"auto_start: activate failed, node stays inactive: {self.last_error}")
+            return False
+        return True
+
+    def _safe_change_state(self, inner: Any, req: Any, resp: Any) -> Any:
+        """The change_state service: an invalid transition gets the standard failure reply, not a crash."""
+        try:
+            return inner(req, resp)
+        except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError for a transition invalid in this state
+            state = self._state_machine.current_state[1]
+            self.get_logger().warn(f"transition {req.transition.label or req.transition.id} refused in state "
+                                   f"{state!r}: {_bad_reason(exc)}")
+            resp.success = False
+            return resp
 
     # -- lifecycle --------------------------------------------------------------------------------
+    def _build(self) -> Pipeline:
+        settings = resolve(self.settings_params())
+        return build_pipeline(settings, recognizer=self._recognizer_override, segmenter=self._segmenter_override)
+
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            settings = resolve(self.settings_params())
-            self.pipeline = build_pipeline(settings, recognizer=self._recognizer_override,
-                                           segmenter=self._segmenter_override)
+            self.pipeline = self._build()
             out_qos = profile(self.value("output_qos.reliability"), self.value("output_qos.depth"))
-            profile(self.value("image_qos.reliability"), self.value("image_qos.depth"))
+            self._image_qos = profile(self.value("image_qos.reliability"), self.value("image_qos.depth"))
         except (ValueError, RuntimeError, OSError, ImportError) as exc:
-            self.get_logger().error(f"configure failed: {_bad_reason(exc)}")
+            self.last_error = _bad_reason(exc)
+            self.get_logger().error(f"configure failed: {self.last_error}")
             self.pipeline = None
             return TransitionCallbackReturn.FAILURE
+        self.last_error = ""
         self._pubs = {
-            "instances": self.create_publisher(rclpy_class("aerotrack_msgs/msg/InstanceArray"), "~/instances", out_qos),
-            "label_image": self.create_publisher(Image, "~/label_image", out_qos),
-            "overlay": self.create_publisher(Image, "~/overlay", out_qos),
-            "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", 10),
+            "instances": self.create_lifecycle_publisher(rclpy_class("aerotrack_msgs/msg/InstanceArray"),
+                                                         "~/instances", out_qos),
+            "label_image": self.create_lifecycle_publisher(Image, "~/label_image", out_qos),
+            "overlay": self.create_lifecycle_publisher(Image, "~/overlay", out_qos),
         }
+        s = self.pipeline.settings
         self.get_logger().info(
-            f"configured: recognizer {settings.recognizer_backend}, segmenter {settings.segmenter_backend}, "
-            f"query {settings.engine.query!r}, keyframe_interval {settings.engine.keyframe_interval}")
+            f"configured: recognizer {s.recognizer_backend}, segmenter {s.segmenter_backend}, "
+            f"query {s.engine.query!r}, keyframe_interval {s.engine.keyframe_interval}, "
+            f"score_threshold {s.recognizer.score_threshold}")
         return TransitionCallbackReturn.SUCCESS
 
     def _image_type(self) -> tuple[type, str]:
-        topic, transport = self.value("image_topic"), str(self.value("image_transport")).lower()
+        topic = self.resolve_topic_name(self.value("image_topic"))
+        transport = str(self.value("image_transport")).lower()
         advertised = dict(self.get_topic_names_and_types()).get(topic, [])
         compressed = (transport == "compressed" or (transport == "auto" and (
             topic.endswith("/compressed") or "sensor_msgs/msg/CompressedImage" in advertised)))
@@ -163,16 +227,17 @@ class AeroTrackNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.pipeline is not None
-        if self.worker is not None or self.pipeline.engine.stats.frames:  # a fresh stream per activation
-            self.pipeline = build_pipeline(self.pipeline.settings, recognizer=self.pipeline.recognizer,
+        if self.pipeline.engine.stats.frames or self.worker is not None:
+            # a fresh stream per activation, from the parameters as they are now (runtime changes kept);
+            # the loaded models are reused
+            settings = resolve(self.settings_params())
+            self.pipeline = build_pipeline(settings, recognizer=self.pipeline.recognizer,
                                            segmenter=self.pipeline.segmenter)
         msg_cls, msgtype = self._image_type()
-        self.worker = FrameWorker(
-            self.pipeline, self.factory, self.counters, self._publish, msgtype, self.value("queue_size"),
-            self.value("max_image_pixels"), float(self.value("overlay_max_rate")),
-            lambda: bool(self.value("publish_overlay")) and self._pubs["overlay"].get_subscription_count() > 0)
+        self.processor = FrameProcessor(self.pipeline, RclpySink(self._pubs), FrameOptions.from_settings(
+            self.pipeline.settings.node), self.factory, self.counters)
+        self.worker = FrameWorker(self.processor, msgtype, self.value("queue_size"))
         self.worker.start()
-        self._image_qos = profile(self.value("image_qos.reliability"), self.value("image_qos.depth"))
         self._image_msgtype = msgtype
         self._subs = [
             self.create_subscription(msg_cls, self.value("image_topic"), self._on_image, self._image_qos, raw=True),
@@ -180,14 +245,13 @@ class AeroTrackNode(LifecycleNode):
         ]
         if self.pipeline.settings.recognizer_backend == "detections":
             self._subscribe_detections()
-        self._timers = [self.create_timer(float(self.value("diagnostics_period")), self._on_diagnostics),
-                        self.create_timer(1.0, self._on_watchdog)]
         self._activated_mono = time.monotonic()
-        self.get_logger().info(f"active: {self.value('image_topic')} [{msgtype}] -> {self.get_name()}/instances")
-        return TransitionCallbackReturn.SUCCESS
+        self.get_logger().info(f"active: {self._subs[0].topic_name} [{msgtype}] -> "
+                               f"{self._pubs['instances'].topic_name}")
+        return super().on_activate(state)
 
     def _subscribe_detections(self, msgtype: str | None = None) -> None:
-        topic = self.pipeline.settings.recognizer_params["detections_topic"]  # type: ignore[union-attr]
+        topic = self.resolve_topic_name(self.pipeline.settings.recognizer_params["detections_topic"])  # type: ignore
         advertised = dict(self.get_topic_names_and_types()).get(topic, [])
         vision = rclpy_class(VISION_DETECTIONS)
         # vision_msgs (the common detector output) when it is installed, unless the topic already
@@ -219,9 +283,7 @@ class AeroTrackNode(LifecycleNode):
     def _stop_processing(self) -> None:
         for s in self._subs:
             self.destroy_subscription(s)
-        for t in self._timers:
-            self.destroy_timer(t)
-        self._subs, self._timers = [], []
+        self._subs = []
         if self.worker is not None:
             self.worker.stop()
             self.worker = None
@@ -229,13 +291,13 @@ class AeroTrackNode(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_processing()
         self.get_logger().info("inactive: processing stopped, stream ended")
-        return TransitionCallbackReturn.SUCCESS
+        return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         for p in self._pubs.values():
-            self.destroy_publisher(p)
+            self.destroy_lifecycle_publisher(p)
         self._pubs = {}
-        self.pipeline = None  # the models go with it
+        self.pipeline = self.processor = None  # the models go with it
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -247,11 +309,6 @@ class AeroTrackNode(LifecycleNode):
         self._stop_processing()
 
     # -- callbacks (executor thread): cheap, never wait on processing -----------------------------------
-    def _publish(self, key: str, data: bytes) -> None:
-        pub = self._pubs.get(key)
-        if pub is not None:
-            pub.publish(data)
-
     def _on_image(self, raw: bytes) -> None:
         self.counters.image_in()
         stamp = cdr_stamp_ns(raw)
@@ -264,6 +321,8 @@ class AeroTrackNode(LifecycleNode):
         worker = self.worker
         if worker is not None:
             worker.put(raw, time.monotonic_ns())
+        else:
+            self.counters.drop("inactive")
 
     def _on_detections(self, raw: bytes) -> None:
         rec = self.pipeline.recognizer if self.pipeline else None
@@ -306,62 +365,57 @@ class AeroTrackNode(LifecycleNode):
         return bool(result.successful), result.reason
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {p.name: p.value for p in params}
-        configured = self.pipeline is not None
-        for name in changes:
-            if name not in self._known:
-                return SetParametersResult(successful=False, reason=f"unknown parameter {name!r}")
-            if configured and name not in RUNTIME_PARAMS:
-                return SetParametersResult(successful=False, reason=(
-                    f"{name} cannot change while configured; deactivate, cleanup, set it, configure"))
+        changes = {}
+        for p in params:
+            if p.name not in self._known:
+                return SetParametersResult(successful=False, reason=f"unknown parameter {p.name!r}"
+                                           + unknown_hint(p.name, list(self._known)))
+            if p.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False, reason=f"parameter {p.name} cannot be unset "
+                                           f"(set it to a value; default {self._known[p.name]!r})")
+            changes[p.name] = p.value
         try:
-            if "query" in changes and configured:
+            if "query" in changes and self.pipeline is not None:
                 parse_query(str(changes["query"]))
             settings = resolve(self.settings_params(changes))
-            if "overlay_max_rate" in changes and float(changes["overlay_max_rate"]) < 0:
-                raise ValueError(f"overlay_max_rate must be >= 0, got {changes['overlay_max_rate']!r}")
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=_bad_reason(exc))
         self._explicit.update(changes)
-        if self.worker is not None:
-            staged: dict[str, Any] = {}
-            if "query" in changes:
-                staged["query"] = str(changes["query"])
-            if any(n.startswith("recognizer.") for n in changes):
-                staged["recognizer"] = RecognizerConfig(**dataclasses.asdict(settings.recognizer))
-            if any(n.startswith("lia.") for n in changes):
-                staged["lia"] = settings.lia
-            if "overlay_max_rate" in changes:
-                staged["overlay_max_rate"] = changes["overlay_max_rate"]
-            self.worker.stage(**staged)
-        elif configured and self.pipeline is not None:  # inactive: change the pipeline's configs directly
-            eng = self.pipeline.engine
-            if "query" in changes:
-                eng.set_query(str(changes["query"]))
-            eng.reconfigure(settings.recognizer, settings.lia)
+        staged: dict[str, Any] = {}
+        if "query" in changes:
+            staged["query"] = str(changes["query"])
+        if any(n.startswith("recognizer.") for n in changes):
+            staged["recognizer"] = RecognizerConfig(**dataclasses.asdict(settings.recognizer))
+        if any(n.startswith("lia.") for n in changes):
+            staged["lia"] = settings.lia
+        for key in ("overlay_max_rate", "publish_overlay"):
+            if key in changes:
+                staged[key] = changes[key]
+        if self.processor is not None:  # inactive / unconfigured: the next activation builds from the parameters
+            self.processor.stage(**staged)
         return SetParametersResult(successful=True)
 
     # -- timers -----------------------------------------------------------------------------------
     def _on_watchdog(self) -> None:
+        if self.worker is None:
+            return
         limit = float(self.value("no_image_warn_s"))
         last = self.counters.last_image_mono or self._activated_mono
         if limit > 0 and time.monotonic() - last > limit:
-            hint = silent_topic_hint(self, self.value("image_topic"), self._image_qos, self._image_msgtype)
-            self.warn_throttled("noimage", f"no image on {self.value('image_topic')} for "
-                                           f"{time.monotonic() - last:.0f} s: {hint}")
+            topic = self._subs[0].topic_name if self._subs else self.value("image_topic")
+            hint = silent_topic_hint(self, topic, self._image_qos, self._image_msgtype)
+            self.warn_throttled("noimage", f"no image on {topic} for {time.monotonic() - last:.0f} s: {hint}")
         if self.pipeline is not None and self.pipeline.settings.recognizer_backend == "detections":
             self._follow_detections_type()
-        if self.pipeline is not None and self.pipeline.settings.recognizer_backend == "detections" \
-                and self._det_type == AEROTRACK_DETECTIONS:
-            advertised = dict(self.get_topic_names_and_types()).get(self._det_topic, [])
-            if VISION_DETECTIONS in advertised:
-                self.warn_throttled("vision", (
-                    f"{self._det_topic} is published as {VISION_DETECTIONS}, but the vision_msgs interface "
-                    f"package is not installed, so this node cannot subscribe to it; publish "
-                    f"{AEROTRACK_DETECTIONS} instead (aerotrack-play converts), or install vision_msgs"))
+            if self._det_type == AEROTRACK_DETECTIONS:
+                advertised = dict(self.get_topic_names_and_types()).get(self._det_topic, [])
+                if VISION_DETECTIONS in advertised:
+                    self.warn_throttled("vision", (
+                        f"{self._det_topic} is published as {VISION_DETECTIONS}, but the vision_msgs interface "
+                        f"package is not installed, so this node cannot subscribe to it; publish "
+                        f"{AEROTRACK_DETECTIONS} instead (aerotrack-play converts), or install vision_msgs"))
 
     def diagnostics_values(self) -> dict[str, object]:
-        vals = self.counters.snapshot()
         with self._lock:
             # images come in stamp order: a detection stamp older than the newest image never matches
             newest = max(self._image_stamps) if self._image_stamps else None
@@ -370,49 +424,49 @@ class AeroTrackNode(LifecycleNode):
                 del self._det_pending[s]
         for _ in stale:
             self.counters.skip("detections_unknown_stamp")
-        if stale:
-            vals["skipped.detections_unknown_stamp"] = self.counters.skipped["detections_unknown_stamp"]
-            vals["skipped_inputs"] = int(vals["skipped_inputs"]) + len(stale)
+        proc = self.processor
+        vals = proc.diagnostic_values() if proc is not None else self.counters.totals()
+        vals.update(self.counters.rates())
         w = self.worker
-        eng = w.engine if w is not None else None
+        eng = proc.engine if proc is not None else None
         vals.update({
             "state": "active" if w is not None else ("inactive" if self.pipeline is not None else "unconfigured"),
             "queue_depth": w.queue_depth if w else 0,
             "queue_size": int(self.value("queue_size")),
-            "active_tracks": w.last.active_tracks if w else 0,
-            "lost_tracks": w.last.lost_tracks if w else 0,
             "rss_mb": round(rss_bytes() / 2**20, 1),
-            "query": ", ".join(eng.phrases) if eng else "",
         })
         if eng is not None:
-            st = eng.stats
-            vals.update({
-                "recognizer_latency_ms": round(1e3 * st.last_recognizer_latency_s, 2),
-                "segments": st.segments, "keyframes": st.keyframes, "late_results": st.late_results,
-                "late_results_discarded": st.late_results_discarded,
-                "keyframes_skipped_busy": st.keyframes_skipped_busy,
-                "recognizer_errors": st.recognizer_errors, "segmenter_errors": st.segmenter_errors,
-                "invalid_detections": st.invalid_detections,
-            })
-            rec = w.pipeline.recognizer
-            if hasattr(rec, "missing_stamps"):
-                vals["keyframes_without_detections"] = rec.missing_stamps
+            vals["recognizer_latency_ms"] = round(1e3 * eng.stats.last_recognizer_latency_s, 2)
+        if self.last_error:
+            vals["error"] = self.last_error
         return vals
 
     def _on_diagnostics(self) -> None:
         vals = self.diagnostics_values()
-        level, message = 0, "ok"
-        if vals["new_problems"] or vals.get("recognizer_errors"):
-            level, message = 1, f"{vals['dropped_frames']} dropped, {vals['skipped_inputs']} skipped in total"
-        msg = self.factory.diagnostics(self.get_clock().now().nanoseconds, f"{self.get_name()}: pipeline",
-                                       level, message, vals)
-        self._publish("diagnostics", self.factory.serialize(msg, DIAGNOSTICS_TYPE))
+        problems = self.counters.problems
+        new, self._diag_problems = problems - self._diag_problems, problems
+        name = f"{self.get_fully_qualified_name()}: pipeline"
+        hw = str(self.value("hardware_id")) or self.get_fully_qualified_name()
+        stamp = self.get_clock().now().nanoseconds
+        if self.processor is not None:
+            data = self.processor.diagnostics_message(stamp, name, hw, vals, new)
+            level, message = self.processor.health(new)
+        else:
+            level, message = (2, f"not configured: {self.last_error}") if self.last_error else (0, "not active")
+            data = self.factory.serialize(self.factory.diagnostics(stamp, name, level, message, vals, hw),
+                                          DIAGNOSTICS_TYPE)
+        if level >= 2:
+            self.warn_throttled("health", f"diagnostics ERROR: {message}", error=True)
+        self._diag_pub.publish(data)
 
 
 def run_node(params: Mapping[str, Any] | None = None, *, recognizer: Recognizer | None = None,
              segmenter: Segmenter | None = None, stop: threading.Event | None = None,
-             context: Any = None, args: list[str] | None = None) -> int:
-    """Run the node until ``stop`` is set (or SIGINT/SIGTERM in the main thread); for tests and scripts."""
+             context: Any = None, args: list[str] | None = None, explicit: Iterable[str] = ()) -> int:
+    """Run the node until ``stop`` is set (or SIGINT/SIGTERM in the main thread); for tests and scripts.
+
+    Returns 0, or 2 with a one-line reason on stderr when the parameters are refused.
+    """
     own = context is None
     if own:
         context = rclpy.Context()
@@ -422,7 +476,7 @@ def run_node(params: Mapping[str, Any] | None = None, *, recognizer: Recognizer 
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
     try:
-        node = AeroTrackNode(params, recognizer=recognizer, segmenter=segmenter, context=context)
+        node = AeroTrackNode(params, recognizer=recognizer, segmenter=segmenter, context=context, explicit=explicit)
     except (ValueError, RuntimeError) as exc:
         print(f"aerotrack-node: error: {_bad_reason(exc)}", file=sys.stderr)
         if own:
@@ -446,12 +500,17 @@ def run_node(params: Mapping[str, Any] | None = None, *, recognizer: Recognizer 
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
-    args = sys.argv if argv is None else ["aerotrack-node", *argv]
-    if any(a in ("-h", "--help") for a in args[1:args.index("--ros-args")] if "--ros-args" in args) or \
-            ("--ros-args" not in args and any(a in ("-h", "--help") for a in args[1:])):
-        print(__doc__)
+    args = sys.argv[1:] if argv is None else list(argv)
+    if wants_help(args):
+        print(usage(__doc__ or ""))
         return 0
-    return run_node(args=args)
+    try:
+        ros = parse_ros_args(args)
+        check_params({**NODE_DEFAULTS, **ros.params})
+    except (ArgsError, ValueError) as exc:
+        print(f"aerotrack-node: error: {_bad_reason(exc)}", file=sys.stderr)
+        return 2
+    return run_node(args=["aerotrack-node", *args], explicit=ros.params)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,361 @@
+"""One frame path for the live node and the offline replay.
+
+    raw image message ──► FrameProcessor.process(frame)
+                            decode (declared size checked before decoding)      InputError(cause)
+                            stamp policy (duplicate / out of order / new stream)
+                            settings staged between frames (query, thresholds, lia.*)
+                            engine.push(image, stamp) ──► FrameResult
+                            encode once (RLE from crops, label image, overlay)
+                            sink.emit(topic, CDR bytes, frame)
+                                  ├── BagSink   (cli/outputs.py: MCAP + YouTube-VIS)
+                                  └── RclpySink (ros/worker.py: publishers)
+
+Both callers therefore count the same things under the same keys, apply the same bad-input policy
+and emit byte-identical messages. No rclpy here: ``ros/`` and ``cli/`` import this module.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from aerotrack_ros.bag import image_to_rgb, stamp_to_ns
+from aerotrack_ros.core.errors import DeserializeError, DuplicateStamp, InputError, StampOutOfOrder, cause_of
+from aerotrack_ros.core.recognizer import parse_query
+from aerotrack_ros.core.types import FrameResult
+from aerotrack_ros.messages import (
+    DIAGNOSTICS_TYPE,
+    IMAGE_TYPE,
+    INSTANCES_TYPE,
+    MessageFactory,
+    encode_instances,
+)
+from aerotrack_ros.overlay import render
+from aerotrack_ros.pipeline import Pipeline
+
+log = logging.getLogger("aerotrack_ros.frames")
+
+# Output keys → message type. The node publishes ``~/KEY`` (``/diagnostics`` absolute), replay writes
+# ``/<node name>/KEY``: the same topics for a node named ``aerotrack`` at the root namespace.
+OUTPUTS: dict[str, str] = {
+    "instances": INSTANCES_TYPE,
+    "label_image": IMAGE_TYPE,
+    "overlay": IMAGE_TYPE,
+    "diagnostics": DIAGNOSTICS_TYPE,
+}
+DIAG_OK, DIAG_WARN, DIAG_ERROR = 0, 1, 2
+RECOGNIZER_ERROR_AFTER = 3  # failed keyframes in a row that raise the diagnostic to ERROR
+WARN_PERIOD_S = 5.0
+
+
+@dataclass
+class InputFrame:
+    """One raw image message as it arrived: CDR bytes of ``msgtype`` plus where/when it came from."""
+
+    data: bytes
+    msgtype: str
+    recv_ns: int = 0  # monotonic receive time (node: latency); 0 = unknown
+    log_time_ns: int | None = None  # recorded time (replay); None = the header stamp
+    index: int = 0  # 0-based position in the input (replay: the YouTube-VIS frame slot)
+
+
+@dataclass
+class FrameOutput:
+    """What one processed frame produced; the overlay is rendered at most once, on first use."""
+
+    frame: InputFrame
+    rgb: np.ndarray
+    result: FrameResult
+    rles: dict[int, dict]
+    _overlay: np.ndarray | None = None
+
+    def overlay(self) -> np.ndarray:
+        if self._overlay is None:
+            self._overlay = render(self.rgb, self.result)
+        return self._overlay
+
+
+class Sink(Protocol):
+    """Where the processor's messages go (publishers, or a bag + results file)."""
+
+    def wants(self, key: str) -> bool:
+        """Whether output ``key`` is consumed now (e.g. has a subscriber); unwanted ones are not built."""
+        ...
+
+    def emit(self, key: str, data: bytes, frame: InputFrame, stamp_ns: int) -> None:
+        """One serialised message of output ``key`` for ``frame`` (header stamp ``stamp_ns``)."""
+        ...
+
+    def frame_done(self, frame: InputFrame, out: FrameOutput | None) -> None:
+        """After every input frame: its output, or ``None`` when it was skipped."""
+        ...
+
+
+@dataclass
+class FrameCounters:
+    """What happened to the input: received, processed, dropped unprocessed, skipped as bad (thread-safe)."""
+
+    frames_in: int = 0
+    frames_out: int = 0
+    dropped: Counter = field(default_factory=Counter)  # cause → frames dropped unprocessed (queue, shutdown)
+    skipped: Counter = field(default_factory=Counter)  # cause → bad inputs skipped
+    built: Counter = field(default_factory=Counter)  # output key → messages built
+    last_image_mono: float = 0.0
+    latencies_ms: deque = field(default_factory=lambda: deque(maxlen=512))  # receive → emitted
+    process_ms: deque = field(default_factory=lambda: deque(maxlen=512))
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _mark: tuple[float, int, int, int] = (0.0, 0, 0, 0)  # time, frames_in, frames_out, problems
+
+    def image_in(self) -> None:
+        with self._lock:
+            self.frames_in += 1
+            self.last_image_mono = time.monotonic()
+
+    def frame_out(self, latency_ms: float | None, process_ms: float) -> None:
+        with self._lock:
+            self.frames_out += 1
+            if latency_ms is not None:
+                self.latencies_ms.append(latency_ms)
+            self.process_ms.append(process_ms)
+
+    def drop(self, cause: str, n: int = 1) -> None:
+        with self._lock:
+            self.dropped[cause] += n
+
+    def skip(self, cause: str) -> None:
+        with self._lock:
+            self.skipped[cause] += 1
+
+    def mark_built(self, key: str) -> None:
+        with self._lock:
+            self.built[key] += 1
+
+    @property
+    def problems(self) -> int:
+        return sum(self.dropped.values()) + sum(self.skipped.values())
+
+    def totals(self) -> dict[str, object]:
+        """Counts only (deterministic for a given input: what replay writes)."""
+        with self._lock:
+            out: dict[str, object] = {
+                "frames_in": self.frames_in, "frames_out": self.frames_out,
+                "dropped_frames": sum(self.dropped.values()), "skipped_inputs": sum(self.skipped.values()),
+            }
+            out.update({f"dropped.{k}": v for k, v in sorted(self.dropped.items())})
+            out.update({f"skipped.{k}": v for k, v in sorted(self.skipped.items())})
+            out.update({f"built.{k}": v for k, v in sorted(self.built.items())})
+            return out
+
+    def rates(self) -> dict[str, object]:
+        """Rates and latencies since the previous call (live node only: they depend on the clock)."""
+        with self._lock:
+            now = time.monotonic()
+            t0, fin0, fout0, prob0 = self._mark
+            problems = sum(self.dropped.values()) + sum(self.skipped.values())
+            dt = now - t0 if t0 else 0.0
+            lat = np.array(self.latencies_ms) if self.latencies_ms else np.zeros(1)
+            proc = np.array(self.process_ms) if self.process_ms else np.zeros(1)
+            self._mark = (now, self.frames_in, self.frames_out, problems)
+            return {
+                "input_fps": round((self.frames_in - fin0) / dt, 2) if dt else 0.0,
+                "output_fps": round((self.frames_out - fout0) / dt, 2) if dt else 0.0,
+                "latency_p50_ms": round(float(np.percentile(lat, 50)), 2),
+                "latency_p99_ms": round(float(np.percentile(lat, 99)), 2),
+                "process_mean_ms": round(float(proc.mean()), 2),
+                "new_problems": problems - prob0,
+            }
+
+
+@dataclass
+class FrameOptions:
+    """Frame-path settings (node parameters of the same names)."""
+
+    max_image_pixels: int = 4096 * 4096
+    publish_overlay: bool = True
+    overlay_max_rate: float = 5.0  # Hz of stamp time; 0 = every frame
+    stamp_jump_s: float = 1.0
+
+    @classmethod
+    def from_settings(cls, node: dict[str, Any]) -> FrameOptions:
+        return cls(int(node["max_image_pixels"]), bool(node["publish_overlay"]), float(node["overlay_max_rate"]),
+                   float(node["stamp_jump_s"]))
+
+
+class FrameProcessor:
+    """decode → check → ``engine.push`` → encode → ``sink.emit``, one frame at a time, in order.
+
+    ``process`` never raises for a bad frame: it is skipped and counted under its cause (a log line,
+    throttled per cause). Settings staged with :meth:`stage` (any thread) apply before the next frame.
+    Stamp policy (one for node and replay): a stamp equal to the previous one is skipped
+    (``duplicate_stamp``); one older by at most ``stamp_jump_s`` is skipped (``out_of_order``); one
+    older by more starts a new stream (``engine.reset_stream``: LIA bank cleared, ids keep counting
+    up; counted as ``stream_restarts``).
+    """
+
+    def __init__(self, pipeline: Pipeline, sink: Sink, options: FrameOptions | None = None,
+                 factory: MessageFactory | None = None, counters: FrameCounters | None = None) -> None:
+        self.pipeline = pipeline
+        self.engine = pipeline.engine
+        self.sink = sink
+        self.options = options or FrameOptions.from_settings(pipeline.settings.node)
+        self.factory = factory or MessageFactory()
+        self.counters = counters or FrameCounters()
+        self._staged: dict[str, Any] = {}
+        self._staged_lock = threading.Lock()
+        self._last_stamp: int | None = None
+        self._last_overlay: int | None = None
+        self._last_warn: dict[str, float] = {}
+        self.last_result: FrameResult | None = None
+        self.first_skip = ""  # the first skipped frame and why (replay's error line)
+
+    # -- settings ---------------------------------------------------------------------------------
+    def stage(self, **changes: Any) -> None:
+        """Stage ``query=str``, ``recognizer=RecognizerConfig``, ``lia=LIAConfig``, ``overlay_max_rate``,
+        ``publish_overlay`` (thread-safe); they apply before the next frame (the engine uses a new query
+        and Recognizer thresholds from its next keyframe). A bad query raises ``ValueError`` here."""
+        if "query" in changes:
+            parse_query(str(changes["query"]))
+        with self._staged_lock:
+            self._staged.update(changes)
+
+    def _apply_staged(self) -> None:
+        with self._staged_lock:
+            staged, self._staged = self._staged, {}
+        if not staged:
+            return
+        if "query" in staged:
+            self.engine.set_query(staged["query"])
+        self.engine.reconfigure(recognizer_config=staged.get("recognizer"), lia_config=staged.get("lia"))
+        if "overlay_max_rate" in staged:
+            self.options.overlay_max_rate = float(staged["overlay_max_rate"])
+        if "publish_overlay" in staged:
+            self.options.publish_overlay = bool(staged["publish_overlay"])
+
+    # -- one frame ------------------------------------------------------------------------------------
+    def decode(self, frame: InputFrame) -> tuple[np.ndarray, int, str]:
+        """Raw CDR → (RGB image, stamp ns, frame_id); an ``InputError`` for a bad image."""
+        try:
+            msg = self.factory.store.deserialize_cdr(frame.data, frame.msgtype)
+        except Exception as exc:  # noqa: BLE001 - rosbags raises several error classes
+            raise DeserializeError(f"message does not deserialise as {frame.msgtype}: {exc}") from None
+        rgb = image_to_rgb(msg, self.options.max_image_pixels)
+        return rgb, stamp_to_ns(msg.header.stamp), str(msg.header.frame_id)
+
+    def _check_stamp(self, stamp: int) -> None:
+        last = self._last_stamp
+        if last is None or stamp > last:
+            return
+        if last - stamp > self.options.stamp_jump_s * 1e9:
+            log.warning("image stamp jumped back %.3f s (looped bag or clock reset): new stream; "
+                        "the LIA bank is cleared, global ids keep counting up", (last - stamp) / 1e9)
+            self.engine.reset_stream()
+            self._last_overlay = None
+            return
+        if stamp == last:
+            raise DuplicateStamp(f"image stamp {stamp} is a duplicate of the previous image's")
+        raise StampOutOfOrder(f"image stamp {stamp} is older than the previous image's {last} (out of order)")
+
+    def process(self, frame: InputFrame) -> FrameResult | None:
+        """Process one frame: its output is emitted, or it is skipped and counted. Never raises."""
+        t0 = time.perf_counter()
+        out: FrameOutput | None = None
+        try:
+            self._apply_staged()
+            rgb, stamp, frame_id = self.decode(frame)
+            self._check_stamp(stamp)
+            result = self.engine.push(rgb, stamp, frame_id)
+            self._last_stamp = stamp
+            out = FrameOutput(frame, rgb, result, encode_instances(result))
+            self._emit(out)
+        except InputError as exc:
+            self._skip(frame, cause_of(exc), str(exc))
+        except Exception as exc:
+            log.exception("frame %d: processing failed", frame.index)
+            self._skip(frame, "internal_error", f"{type(exc).__name__}: {exc}")
+            out = None
+        self.sink.frame_done(frame, out)
+        if out is None:
+            return None
+        self.last_result = out.result
+        latency = (time.monotonic_ns() - frame.recv_ns) / 1e6 if frame.recv_ns else None
+        self.counters.frame_out(latency, (time.perf_counter() - t0) * 1e3)
+        return out.result
+
+    def _skip(self, frame: InputFrame, cause: str, reason: str) -> None:
+        self.counters.skip(cause)
+        self.first_skip = self.first_skip or f"frame {frame.index}: {reason}"
+        self.warn_throttled(cause, f"frame {frame.index} skipped ({cause}): {reason}")
+
+    def _emit(self, out: FrameOutput) -> None:
+        f, r, sink = self.factory, out.result, self.sink
+
+        def emit(key: str, msg: object, msgtype: str) -> None:
+            sink.emit(key, f.serialize(msg, msgtype), out.frame, r.stamp)
+            self.counters.mark_built(key)
+
+        emit("instances", f.instances(r, out.rles), INSTANCES_TYPE)
+        if sink.wants("label_image"):
+            emit("label_image", f.label_image(r), IMAGE_TYPE)
+        period = int(1e9 / self.options.overlay_max_rate) if self.options.overlay_max_rate > 0 else 0
+        if (self.options.publish_overlay and sink.wants("overlay")
+                and (self._last_overlay is None or r.stamp - self._last_overlay >= period)):
+            self._last_overlay = r.stamp
+            emit("overlay", f.image(out.overlay(), "rgb8", r.stamp, r.frame_id), IMAGE_TYPE)
+
+    def warn_throttled(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -1e9) >= WARN_PERIOD_S:
+            self._last_warn[key] = now
+            log.warning(text)
+
+    def finish(self) -> None:
+        """End the stream (the engine's live segment ends, tracks age); the runner stops."""
+        self.engine.finish()
+
+    # -- diagnostics ------------------------------------------------------------------------------
+    def diagnostic_values(self) -> dict[str, object]:
+        """Counts of input, engine and tracks (deterministic for a given input; node adds its clock values)."""
+        vals = self.counters.totals()
+        st = self.engine.stats
+        r = self.last_result
+        vals.update({
+            "segments": st.segments, "keyframes": st.keyframes, "late_results": st.late_results,
+            "late_results_discarded": st.late_results_discarded, "keyframes_skipped_busy": st.keyframes_skipped_busy,
+            "recognizer_errors": st.recognizer_errors, "recognizer_timeouts": st.recognizer_timeouts,
+            "recognizer_failed_in_a_row": st.recognizer_failed_in_a_row, "segmenter_errors": st.segmenter_errors,
+            "invalid_detections": st.invalid_detections, "stream_restarts": st.streams - 1,
+            "active_tracks": r.active_tracks if r else 0, "lost_tracks": r.lost_tracks if r else 0,
+            "query": ", ".join(self.engine.phrases),
+        })
+        rec = self.pipeline.recognizer
+        if hasattr(rec, "missing_stamps"):
+            vals["keyframes_without_detections"] = rec.missing_stamps
+        return vals
+
+    def health(self, new_problems: int) -> tuple[int, str]:
+        """(level, message) of the pipeline: ERROR when the Recognizer keeps failing or hangs."""
+        st = self.engine.stats
+        runner = self.engine.runner
+        if getattr(runner, "hung", False):
+            return DIAG_ERROR, f"recognizer hung: no result within recognizer.timeout_s; {st.last_error}"
+        failed = st.recognizer_failed_in_a_row
+        if failed >= RECOGNIZER_ERROR_AFTER or (failed and st.recognizer_ok == 0):
+            return DIAG_ERROR, f"recognizer failed on {failed} keyframe(s) in a row: {st.last_error}"
+        if failed or new_problems:
+            c = self.counters
+            return DIAG_WARN, (f"{sum(c.dropped.values())} dropped, {sum(c.skipped.values())} skipped in total"
+                               + (f"; recognizer failed: {st.last_error}" if failed else ""))
+        return DIAG_OK, "ok"
+
+    def diagnostics_message(self, stamp_ns: int, name: str, hardware_id: str, values: dict[str, object],
+                            new_problems: int) -> bytes:
+        level, message = self.health(new_problems)
+        msg = self.factory.diagnostics(stamp_ns, name, level, message, values, hardware_id)
+        self.counters.mark_built("diagnostics")
+        return self.factory.serialize(msg, DIAGNOSTICS_TYPE)

@@ -1,0 +1,151 @@
+"""``aerotrack-node`` command line: ``--help``, and a check of ``--ros-args`` before rclpy sees them.
+
+rclpy reports a missing params file or a ``-p`` without ``:=`` as a traceback from ``rclpy.init``;
+here the same mistakes end in one line naming the argument, and unknown parameter names or
+out-of-range values are refused before the node starts (the same table as every other CLI).
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from typing import Any
+
+from aerotrack_ros.params import (
+    CORE_PARAMS,
+    NODE_NAME,
+    NODE_PARAMS,
+    load_params_file,
+    parse_overrides,
+    resolve,
+)
+
+TOPICS_HELP = """\
+topics (relative names resolve in the node's namespace; shown at the root namespace):
+  in   camera/image_raw         sensor_msgs/Image, or CompressedImage on .../compressed (image_topic)
+  in   ~/query                  std_msgs/String, comma-separated phrases (query_topic)
+  in   detections               vision_msgs/Detection2DArray or aerotrack_msgs/DetectionArray
+                                (recognizer.detections_topic, recognizer.backend detections)
+  out  ~/instances              aerotrack_msgs/InstanceArray, one per processed image
+  out  ~/label_image            sensor_msgs/Image mono16 (built only while subscribed)
+  out  ~/overlay                sensor_msgs/Image rgb8, rate-limited (built only while subscribed)
+  out  /diagnostics             diagnostic_msgs/DiagnosticArray
+  srv  ~/set_query              aerotrack_msgs/SetQuery
+"""
+
+
+@dataclass
+class RosArgs:
+    """What ``--ros-args`` asks of this node: parameters (from -p and params files), namespace, name."""
+
+    params: dict[str, Any] = field(default_factory=dict)
+    namespace: str = "/"
+    node_name: str = NODE_NAME
+
+
+_VALUE_FLAGS = ("-p", "--param", "--params-file", "-r", "--remap", "--log-level", "-e", "--enclave",
+                "--log-config-file", "--log-file-name")
+_FLAGS = ("--enable-rosout-logs", "--disable-rosout-logs", "--enable-stdout-logs", "--disable-stdout-logs",
+          "--enable-external-lib-logs", "--disable-external-lib-logs")
+
+
+class ArgsError(ValueError):
+    """A bad command line (one line, names the argument)."""
+
+
+def usage(doc: str) -> str:
+    lines = [doc.strip(), "", "parameters (name, default: meaning):"]
+    for name, p in {**CORE_PARAMS, **NODE_PARAMS}.items():
+        lines.append(f"  {name} = {p.default!r}: {p.doc}")
+    lines += ["  recognizer.<field>, segmenter.<field>: the chosen back-end's own fields", "", TOPICS_HELP]
+    return "\n".join(lines)
+
+
+def wants_help(argv: list[str]) -> bool:
+    """``-h``/``--help`` outside the ``--ros-args`` blocks."""
+    return any(a in ("-h", "--help") for a in _user_args(argv))
+
+
+def _user_args(argv: list[str]) -> list[str]:
+    out, inside = [], False
+    for a in argv:
+        if a == "--ros-args":
+            inside = True
+        elif a == "--" and inside:
+            inside = False
+        elif not inside:
+            out.append(a)
+    return out
+
+
+def parse_ros_args(argv: list[str]) -> RosArgs:
+    """Collect ``-p``/``--param`` values, ``--params-file`` contents and ``-r __ns:=``/``__node:=`` remaps.
+
+    ``ArgsError`` (one line) for a missing value, a ``-p`` without ``:=``, an unreadable params file,
+    or an argument this node does not take.
+    """
+    out = RosArgs()
+    files: list[str] = []
+    overrides: list[str] = []
+    extra = _user_args(argv)
+    if extra:
+        raise ArgsError(f"unexpected argument {extra[0]!r}; parameters go after --ros-args as -p name:=value "
+                        "(see aerotrack-node --help)")
+    i, inside = 0, False
+    while i < len(argv):
+        a = argv[i]
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a in _VALUE_FLAGS:
+            if i + 1 >= len(argv) or argv[i + 1].startswith("--"):
+                raise ArgsError(f"{a} needs a value" + (" (name:=value)" if a in ("-p", "--param") else ""))
+            value = argv[i + 1]
+            if a in ("-p", "--param"):
+                name, sep, _ = value.partition(":=")
+                if not sep or not name:
+                    raise ArgsError(f"parameter {value!r} must look like name:=value")
+                if name.count(":") == 1 and not name.startswith(":"):  # node:name:=value, for another node
+                    node, _, bare = name.partition(":")
+                    if node != out.node_name:
+                        i += 2
+                        continue
+                    value = bare + value[len(name):]
+                overrides.append(value)
+            elif a == "--params-file":
+                files.append(value)
+            elif a in ("-r", "--remap"):
+                src, sep, dst = value.partition(":=")
+                if not sep:
+                    raise ArgsError(f"remap {value!r} must look like from:=to")
+                if src == "__ns":
+                    out.namespace = dst if dst.startswith("/") else "/" + dst
+                elif src == "__node" or src == "__name":
+                    out.node_name = dst
+            i += 2
+            continue
+        elif inside and a not in _FLAGS:
+            raise ArgsError(f"unknown ROS argument {a!r} (see aerotrack-node --help)")
+        i += 1
+    fq = (out.namespace.rstrip("/") + "/" + out.node_name) if out.namespace != "/" else "/" + out.node_name
+    for f in files:
+        out.params.update(load_params_file(f, node_name=out.node_name, fq_name=fq))
+    try:
+        out.params.update(parse_overrides(overrides))
+    except ValueError as exc:
+        raise ArgsError(str(exc)) from None
+    return out
+
+
+def check_params(params: dict[str, Any]) -> None:
+    """Refuse unknown names (with a suggestion) and bad values, as every CLI does (one line)."""
+    try:
+        resolve(params)
+    except ValueError as exc:
+        raise ArgsError(str(exc)) from None
+
+
+def unknown_hint(name: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(name, known, n=3)
+    return f"; did you mean {', '.join(close)}?" if close else ""
