@@ -186,16 +186,23 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
         progress = tqdm(total=total, unit="frame", desc="replay", file=sys.stderr, dynamic_ncols=True,
                         mininterval=0.5 if sys.stderr.isatty() else 10.0)
 
-    def process(frame: InputFrame) -> None:
+    last_frame: list[tuple[InputFrame, int]] = []  # the last processed frame and stamp (final diagnostics)
+
+    def diagnostics(frame: InputFrame, stamp: int) -> None:
         nonlocal last_diag, diag_problems
+        last_diag = stamp
+        problems = counters.problems
+        data = proc.diagnostics_message(stamp, f"{NODE_NAME}: pipeline", NODE_NAME, proc.diagnostic_values(),
+                                        problems - diag_problems)
+        diag_problems = problems
+        sink.emit("diagnostics", data, frame, stamp)
+
+    def process(frame: InputFrame) -> None:
         result = proc.process(frame)
-        if result is not None and (last_diag is None or result.stamp - last_diag >= diag_period_ns):
-            last_diag = result.stamp
-            problems = counters.problems
-            data = proc.diagnostics_message(result.stamp, f"{NODE_NAME}: pipeline", NODE_NAME,
-                                            proc.diagnostic_values(), problems - diag_problems)
-            diag_problems = problems
-            sink.emit("diagnostics", data, frame, result.stamp)
+        if result is not None:
+            last_frame[:] = [(frame, result.stamp)]
+            if last_diag is None or result.stamp - last_diag >= diag_period_ns:
+                diagnostics(frame, result.stamp)
         if progress is not None:
             progress.update(1)
 
@@ -230,13 +237,12 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                         process(pending.popleft())
         except BagError as exc:
             summary.error = str(exc)
-        while pending and not stop.signum:
+        while pending:  # also after a signal: the (at most LOOKAHEAD) frames already read are finished
             process(pending.popleft())
         summary.signal = stop.signum
-    for frame in pending:  # interrupted: what was read but not processed is counted, not lost silently
-        counters.drop("interrupted")
-        sink.frame_done(frame, None)
     proc.finish()
+    if last_frame:  # the run's totals, at the stamp of the last processed frame
+        diagnostics(*last_frame[0])
     if progress is not None:
         progress.close()
     summary.frames_out = counters.frames_out

@@ -6,6 +6,7 @@ import argparse
 import logging
 import sys
 import time
+from pathlib import Path
 
 from ..bag import BagError
 from .config import scenario_presets
@@ -30,12 +31,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--score-noise", type=float, default=0.08)
     p.add_argument("--no-query", action="store_true", help="do not write the /aerotrack/query message")
     p.add_argument("--no-detections", action="store_true")
+    p.add_argument("--force", action="store_true", help="replace an existing bag at --out")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if Path(args.out).exists() and not args.force:
+        print(f"aerotrack-generate-bag: error: {args.out} exists; pass --force to replace it", file=sys.stderr)
+        return 2
     try:
         changes: dict = {"seed": args.seed}
         if args.frames is not None:
@@ -50,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         det = DetectorConfig(args.miss_rate, args.jitter, args.fp_rate, args.vehicle_label_rate, args.score_noise,
                              seed=args.seed)
         opts = BagOptions(fmt=args.fmt, compressed=args.compressed, jpeg_quality=args.jpeg_quality,
-                          query=None if args.no_query else BagOptions().query, detections=not args.no_detections)
+                          query=None if args.no_query else BagOptions().query, detections=not args.no_detections,
+                          overwrite=args.force)
         t0 = time.time()
         bag, gt = write_scenario_bag(cfg, args.out, opts, det)
     except (ValueError, BagError, OSError) as err:
