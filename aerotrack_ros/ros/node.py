@@ -155,7 +155,10 @@ class AeroTrackNode(LifecycleNode):
         now = time.monotonic()
         if now - self._last_warn.get(key, -1e9) >= WARN_PERIOD_S:
             self._last_warn[key] = now
-            (self.get_logger().error if error else self.get_logger().warn)(text)
+            if error:  # rclpy refuses two severities from one call site
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warn(text)
 
     def value(self, name: str) -> Any:
         return self.get_parameter(name).value
