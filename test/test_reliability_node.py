@@ -200,13 +200,17 @@ def test_node_restarted_mid_stream_picks_up(clip: tuple[list, list]) -> None:
         got = client.listen("/aerotrack/instances", InstanceArray)
         for run, (first, n) in enumerate(((0, 5), (5, 5))):
             stop_ev = start_node(client, {**BASE})
-            cam = Camera(client, clip) if run == 0 else cam  # noqa: F821
+            if run == 0:
+                cam = Camera(client, clip)
+            wait_until(lambda: cam.img_pub.get_subscription_count() == 1  # noqa: B023
+                       and cam.det_pub.get_subscription_count() == 1, 30, "the new node matched")  # noqa: B023
             total = len(got)
             cam.send(first, n, each=lambda i, t=total, f=first: wait_until(lambda: len(got) == t + i - f + 1, 30,
                                                                           f"output {i}"))
             stop_ev.set()
             stop_ev.join()
-            wait_until(lambda: client.node.count_publishers("/aerotrack/instances") == 0, 30, "the node gone")
+            wait_until(lambda: client.node.count_publishers("/aerotrack/instances") == 0
+                       and cam.img_pub.get_subscription_count() == 0, 30, "the node gone")  # noqa: B023
     finally:
         client.close()
     assert [stamp_ns(m.header) for m in got] == [STAMP0 + i * 33_333_333 for i in range(10)]
