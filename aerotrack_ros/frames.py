@@ -331,12 +331,18 @@ class FrameProcessor:
             "recognizer_failed_in_a_row": st.recognizer_failed_in_a_row, "segmenter_errors": st.segmenter_errors,
             "invalid_detections": st.invalid_detections, "stream_restarts": st.streams - 1,
             "active_tracks": r.active_tracks if r else 0, "lost_tracks": r.lost_tracks if r else 0,
-            "query": ", ".join(self.engine.phrases),
+            "query": self._query_text(),
         })
         rec = self.pipeline.recognizer
         if hasattr(rec, "missing_stamps"):
             vals["keyframes_without_detections"] = rec.missing_stamps
         return vals
+
+    def _query_text(self) -> str:
+        """The query in force from the next keyframe (a staged one included)."""
+        with self._staged_lock:
+            staged = self._staged.get("query")
+        return ", ".join(parse_query(staged)) if staged is not None else ", ".join(self.engine.phrases)
 
     def health(self, new_problems: int) -> tuple[int, str]:
         """(level, message) of the pipeline: ERROR when the Recognizer keeps failing or hangs."""

@@ -140,7 +140,7 @@ def test_query_topic_service_bad_inputs(tmp_path: Path, clip: tuple[list, list])
         for i in range(5):  # segment 0: query "car" → only the detections labelled car
             frame(i)
         q_pub.publish(String(data="truck"))
-        time.sleep(0.5)
+        wait_until(lambda: diags and diag_values(diags[-1]).get("query") == "truck", 20, "the query staged")
         for i in range(5, 10):
             frame(i)
         reply = call("car, truck")
@@ -163,7 +163,8 @@ def test_query_topic_service_bad_inputs(tmp_path: Path, clip: tuple[list, list])
         det_pub.publish(detections_bytes([Detection((1.0, 1.0, 9.0, 9.0), "car", 0.9)], 5))  # no such image
         q_pub.publish(String(data=""))
         q_pub.publish(String(data="x" * 5000))
-        time.sleep(0.5)
+        wait_until(lambda: diags and diag_values(diags[-1]).get("skipped.bad_query") == "2"
+                   and int(diag_values(diags[-1])["skipped_inputs"]) >= 8, 20, "the bad inputs counted")
         for i in range(15, 20):  # the node keeps publishing
             frame(i)
         wait_until(lambda: diags and diag_values(diags[-1]).get("skipped.detections_unknown_stamp") == "1"
