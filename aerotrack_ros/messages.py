@@ -15,14 +15,16 @@ from rosbags.typesys.store import Typestore
 
 from aerotrack_ros import rle
 from aerotrack_ros.bag import jazzy_typestore, register_msgdefs
+from aerotrack_ros.bag.names import (  # noqa: F401 - re-exported for callers of messages
+    DETECTION_ARRAY_TYPE,
+    DETECTION_TYPE,
+    DIAGNOSTICS_TYPE,
+    IMAGE_TYPE,
+    INSTANCE_TYPE,
+    INSTANCES_TYPE,
+)
 from aerotrack_ros.core.types import FrameResult, LifecycleState
 
-INSTANCES_TYPE = "aerotrack_msgs/msg/InstanceArray"
-INSTANCE_TYPE = "aerotrack_msgs/msg/Instance"
-DETECTION_ARRAY_TYPE = "aerotrack_msgs/msg/DetectionArray"
-DETECTION_TYPE = "aerotrack_msgs/msg/Detection"
-IMAGE_TYPE = "sensor_msgs/msg/Image"
-DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 STATE_CODE = {LifecycleState.NEW: 0, LifecycleState.ACTIVE: 1, LifecycleState.LOST: 2}
 
 

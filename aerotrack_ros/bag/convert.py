@@ -23,14 +23,11 @@ from ..core.errors import (
 )
 from ..core.types import MAX_IMAGE_PIXELS, Detection, check_box
 from .errors import BagError
+from .names import COMPRESSED_TYPE, DETECTIONS_TYPE, IMAGE_TYPE, STRING_TYPE
 
 log = logging.getLogger(__name__)
 
 _CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1, "rgba8": 4, "bgra8": 4}
-IMAGE_TYPE = "sensor_msgs/msg/Image"
-COMPRESSED_TYPE = "sensor_msgs/msg/CompressedImage"
-DETECTIONS_TYPE = "vision_msgs/msg/Detection2DArray"
-STRING_TYPE = "std_msgs/msg/String"
 
 
 def stamp_to_ns(stamp: object) -> int:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, Self
 
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
+from aerotrack_ros.bag.names import IMAGE_TYPES
 from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.frames import FrameProcessor, InputFrame
@@ -41,7 +42,6 @@ from aerotrack_ros.results import YtvisResults
 log = logging.getLogger("aerotrack_ros.replay")
 
 LOOKAHEAD = 8  # images held back so that their detections, recorded just after them, are in
-IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 EXIT_USAGE, EXIT_DAMAGED, EXIT_SKIPPED, EXIT_UNMATCHED, EXIT_RECOGNIZER = 2, 3, 4, 5, 6
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 TOPIC_INSTANCES, TOPIC_LABELS, TOPIC_OVERLAY, TOPIC_DIAG = (

@@ -6,9 +6,7 @@ import importlib
 import struct
 
 from aerotrack_ros.bag import VISION_MSGS
-
-VISION_DETECTIONS = "vision_msgs/msg/Detection2DArray"
-AEROTRACK_DETECTIONS = "aerotrack_msgs/msg/DetectionArray"
+from aerotrack_ros.bag.names import AEROTRACK_DETECTIONS, VISION_DETECTIONS
 
 
 def rclpy_class(msgtype: str) -> type | None:

@@ -39,6 +39,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
 
 from aerotrack_ros.bag import detections_from_msg
+from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE, INSTANCES_TYPE
 from aerotrack_ros.core.lia import LIA, LIAConfig
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
@@ -208,7 +209,7 @@ class AeroTrackNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.last_error = ""
         self._pubs = {
-            "instances": self.create_lifecycle_publisher(rclpy_class("aerotrack_msgs/msg/InstanceArray"),
+            "instances": self.create_lifecycle_publisher(rclpy_class(INSTANCES_TYPE),
                                                          "~/instances", out_qos),
             "label_image": self.create_lifecycle_publisher(Image, "~/label_image", out_qos),
             "overlay": self.create_lifecycle_publisher(Image, "~/overlay", out_qos),
@@ -225,8 +226,8 @@ class AeroTrackNode(LifecycleNode):
         transport = str(self.value("image_transport")).lower()
         advertised = dict(self.get_topic_names_and_types()).get(topic, [])
         compressed = (transport == "compressed" or (transport == "auto" and (
-            topic.endswith("/compressed") or "sensor_msgs/msg/CompressedImage" in advertised)))
-        return (CompressedImage, "sensor_msgs/msg/CompressedImage") if compressed else (Image, "sensor_msgs/msg/Image")
+            topic.endswith("/compressed") or COMPRESSED_TYPE in advertised)))
+        return (CompressedImage, COMPRESSED_TYPE) if compressed else (Image, IMAGE_TYPE)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.pipeline is not None

@@ -27,6 +27,7 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
+from aerotrack_ros.bag.names import IMAGE_TYPES
 from aerotrack_ros.messages import DETECTION_ARRAY_TYPE, DETECTION_TYPE, MessageFactory
 from aerotrack_ros.ros.msgtypes import (
     AEROTRACK_DETECTIONS,
@@ -37,7 +38,6 @@ from aerotrack_ros.ros.msgtypes import (
 from aerotrack_ros.ros.qos import profile
 
 log = logging.getLogger("aerotrack_ros.play")
-IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 
 
 @dataclass

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..bag import BagWriter, make_compressed_msg, make_detections_msg, make_image_msg, make_string_msg
+from ..bag.names import COMPRESSED_TYPE, DETECTIONS_TYPE, IMAGE_TYPE
 from .config import QUERY, ScenarioConfig
 from .detections import DetectorConfig, DetectorEmulator
 from .generator import generate
@@ -50,9 +51,9 @@ def write_scenario_bag(scenario: ScenarioConfig, out: str | Path, opts: BagOptio
         ts = w.typestore
         if opts.query is not None:
             w.add_topic(QUERY_TOPIC, "std_msgs/msg/String")
-        w.add_topic(image_topic, "sensor_msgs/msg/CompressedImage" if opts.compressed else "sensor_msgs/msg/Image")
+        w.add_topic(image_topic, COMPRESSED_TYPE if opts.compressed else IMAGE_TYPE)
         if opts.detections:
-            w.add_topic(DETECTIONS_TOPIC, "vision_msgs/msg/Detection2DArray")
+            w.add_topic(DETECTIONS_TOPIC, DETECTIONS_TYPE)
         if opts.query is not None:
             w.write(QUERY_TOPIC, scenario.start_ns, make_string_msg(ts, opts.query))
         for f in generate(scenario):
