@@ -65,6 +65,8 @@ def _check(gt: dict, results: list) -> dict:
     names = {c["id"]: c["name"] for c in gt["categories"]}
     for c, (h, i) in oracle.items():
         row = mine["per_category"][names[c]]
+        if row["gt_tracks"] == 0 and row["pred_tracks"] == 0:
+            continue
         for f in FIELDS:
             assert row[f] == pytest.approx(100.0 * float(np.mean(h[f])), abs=1e-6), (names[c], f)
         assert row["IDF1"] == pytest.approx(100.0 * float(i["IDF1"]), abs=1e-6), names[c]
@@ -94,7 +96,7 @@ def test_hota_empty_category_and_no_predictions() -> None:
     results = [r for r in results if r["category_id"] != 2]  # category 2 has GT but no predictions
     mine = _check(gt, results)
     assert mine["per_category"]["unused"]["gt_tracks"] == 0
-    assert mine["per_category"]["unused"]["HOTA"] == 0.0
+    assert mine["per_category"]["unused"]["HOTA"] is None  # neither GT nor predictions: left out
     if mine["per_category"]["class2"]["gt_tracks"]:
         assert mine["per_category"]["class2"]["DetRe"] == 0.0
 

@@ -99,7 +99,8 @@ def test_missing_category_and_gt_less_category() -> None:
     res = [_pred(1, 0.9, [BOX]), _pred(3, 0.9, [(30, 10, 6, 6)])]
     per = evaluate(gt, res)["per_category"]
     assert per["car"]["mAP"] == pytest.approx(100.0)
-    assert per["bus"]["mAP"] == 0.0 and per["bus"]["MaskJ"] == 0.0  # GT but no prediction
+    # GT but no prediction: AP 0, Mask J undefined (no matched pair, as the released compute_mask_j_score)
+    assert per["bus"]["mAP"] == 0.0 and per["bus"]["MaskJ"] is None and per["bus"]["mask_j_pairs"] == 0
     assert per["boat"]["mAP"] is None and per["boat"]["gt_tracks"] == 0  # no GT: undefined, weight 0
 
 
@@ -112,8 +113,21 @@ def test_overall_weights_categories_by_gt_tracks() -> None:
     assert m["per_category"]["car"]["gt_tracks"] == 3 and m["per_category"]["bus"]["gt_tracks"] == 1
     for key in ("HOTA", "DetA", "AssA", "mAP", "MaskJ", "IDF1"):
         assert m["per_category"]["car"][key] == pytest.approx(100.0), key
-        assert m["overall"][key] == pytest.approx(75.0), key
+        # Mask J of bus is undefined (no matched pair) and so left out of the weighting, as evaluate.py
+        assert m["overall"][key] == pytest.approx(100.0 if key == "MaskJ" else 75.0), key
     assert m["overall"]["gt_tracks"] == 4
+
+
+def test_crowd_gt_tracks_do_not_weight_overall() -> None:
+    # car: 1 GT track found + 2 crowd tracks; bus: 1 GT track missed → weights car 1, bus 1 (not 3, 1)
+    gt = _gt([(1, [(0, 0, 6, 6)]), (1, [(10, 0, 6, 6)]), (1, [(20, 0, 6, 6)]), (2, [(30, 10, 6, 6)])], 1,
+             cats=("car", "bus"))
+    gt["annotations"][1]["iscrowd"] = gt["annotations"][2]["iscrowd"] = 1
+    m = evaluate(gt, [_pred(1, 0.9, [(0, 0, 6, 6)])])
+    car = m["per_category"]["car"]
+    assert (car["gt_tracks"], car["crowd_gt_tracks"], m["overall"]["gt_tracks"]) == (1, 2, 2)
+    assert car["mAP"] == pytest.approx(100.0) and car["MaskJ"] == pytest.approx(100.0)
+    assert m["overall"]["mAP"] == pytest.approx(50.0)
 
 
 def test_mask_j_counts_missing_frames_as_zero() -> None:

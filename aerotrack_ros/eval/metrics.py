@@ -8,7 +8,7 @@ import numpy as np
 
 from aerotrack_ros.eval.hota import HOTA_FIELDS, SeqData, hota_combine, hota_sequence, identity_counts, idf1
 from aerotrack_ros.eval.io import EvalData
-from aerotrack_ros.eval.mask_j import matched_j
+from aerotrack_ros.eval.mask_j import category_j, matched_j
 from aerotrack_ros.eval.similarity import VideoSim, video_similarity
 from aerotrack_ros.eval.vis_map import accumulate, ap_summary, evaluate_video, video_ious
 
@@ -61,18 +61,26 @@ def compute(data: EvalData) -> dict:
             inter = vs.inter[np.ix_(gi, pi)]
             ious = video_ious(inter.T, vs.pr_area[pi], vs.gt_area[gi])
             map_evals[c].append(evaluate_video(ious, scores[pi], crowd[gi]))
-            j_vals[c].extend(matched_j(vs.iou_sum[np.ix_(gi, pi)], vs.gt_frames[gi]).tolist())
+            gj = gi[~crowd[gi]]  # Mask J skips crowd GT
+            if gj.size and pi.size:
+                j_vals[c].extend(matched_j(vs.iou_sum[np.ix_(gj, pi)], vs.gt_frames[gj]).tolist())
     per_cat: dict[str, dict] = {}
     for c in cats:
-        n_gt = sum(int((np.array([tr.category_id for tr in data.gt[v]]) == c).sum()) for v in data.videos)
-        n_pr = sum(int((np.array([tr.category_id for tr in data.preds[v]]) == c).sum()) for v in data.videos)
-        comb = hota_combine(hota_res[c])
+        # GT-track counts (the weights of "overall") leave crowd tracks out, as compute_per_category_stats
+        n_gt = sum(tr.category_id == c and not tr.iscrowd for v in data.videos for tr in data.gt[v])
+        n_pr = sum(tr.category_id == c for v in data.videos for tr in data.preds[v])
         row: dict = {"category_id": c}
-        row.update({k: 100.0 * float(np.mean(comb[k])) for k in HOTA_FIELDS})
-        row.update(ap_summary(accumulate(map_evals[c])))
-        row["MaskJ"] = 100.0 * float(np.mean(j_vals[c])) if j_vals[c] else (0.0 if n_gt else None)
-        row["IDF1"] = 100.0 * idf1(id_counts[c])
+        if n_gt == 0 and n_pr == 0:  # nothing to score: left out (no numbers, weight 0)
+            row.update({k: None for k in WEIGHTED_KEYS})
+        else:
+            comb = hota_combine(hota_res[c])
+            row.update({k: 100.0 * float(np.mean(comb[k])) for k in HOTA_FIELDS})
+            row.update(ap_summary(accumulate(map_evals[c])))
+            row["MaskJ"] = category_j(j_vals[c])
+            row["IDF1"] = 100.0 * idf1(id_counts[c])
         row["gt_tracks"], row["pred_tracks"] = n_gt, n_pr
+        row["crowd_gt_tracks"] = sum(tr.category_id == c and tr.iscrowd for v in data.videos for tr in data.gt[v])
+        row["mask_j_pairs"] = len(j_vals[c])
         name = data.categories[c]
         if name in per_cat:
             name = f"{name}#{c}"
@@ -80,6 +88,8 @@ def compute(data: EvalData) -> dict:
     overall: dict = {k: _weighted(per_cat, k) for k in WEIGHTED_KEYS}
     overall["gt_tracks"] = sum(v["gt_tracks"] for v in per_cat.values())
     overall["pred_tracks"] = sum(v["pred_tracks"] for v in per_cat.values())
+    overall["crowd_gt_tracks"] = sum(v["crowd_gt_tracks"] for v in per_cat.values())
+    overall["mask_j_pairs"] = sum(v["mask_j_pairs"] for v in per_cat.values())
     if overall["gt_tracks"] == 0:
         LOG.warning("GT has no annotations: overall metrics are undefined (null)")
     return {"per_category": per_cat, "overall": overall}

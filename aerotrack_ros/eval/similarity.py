@@ -9,6 +9,19 @@ from pycocotools import mask as mask_utils
 
 from aerotrack_ros.eval.io import Track
 
+# pycocotools' area() makes a placeholder np.array((n,), dtype=np.uint8) before wrapping its uint32
+# result buffer, and NumPy >= 2 refuses n >= 256 there (OverflowError): dense UAV frames reach that.
+# Calling it on chunks of at most 255 RLEs gives the same areas.
+AREA_CHUNK = 255
+
+
+def rle_areas(rles: list[dict]) -> np.ndarray:
+    """Pixel areas (float) of a list of pycocotools RLEs, any length."""
+    if not rles:
+        return np.zeros(0)
+    return np.concatenate([mask_utils.area(rles[i:i + AREA_CHUNK]) for i in range(0, len(rles), AREA_CHUNK)]
+                          ).astype(float)
+
 
 @dataclass
 class FrameSim:
@@ -47,8 +60,8 @@ def video_similarity(gt: list[Track], preds: list[Track], length: int) -> VideoS
         pi = np.array([j for j, tr in enumerate(preds) if tr.segs[t] is not None], dtype=int)
         g_rles = [gt[i].segs[t] for i in gi]
         p_rles = [preds[j].segs[t] for j in pi]
-        ag = mask_utils.area(g_rles).astype(float) if gi.size else np.zeros(0)
-        ap = mask_utils.area(p_rles).astype(float) if pi.size else np.zeros(0)
+        ag = rle_areas(g_rles)
+        ap = rle_areas(p_rles)
         gt_area[gi] += ag
         pr_area[pi] += ap
         gt_frames[gi] += 1
