@@ -28,6 +28,8 @@ setup(
     # Runtime dependencies are pinned in requirements.txt (ROS wheels included); none here so
     # that a colcon build inside a sourced ROS installation does not pull PyPI copies of ROS.
     install_requires=[],
+    # aerotrack-batch / aerotrack-benchmark run their replays on Ray: pip install .[batch]
+    extras_require={"batch": ["ray==2.60.0"]},
     zip_safe=True,
     entry_points={
         "console_scripts": [
@@ -35,6 +37,8 @@ setup(
             "aerotrack-replay=aerotrack_ros.cli.replay:main",
             "aerotrack-eval=aerotrack_ros.eval.cli:main",
             "aerotrack-build-dataset=aerotrack_ros.eval.build_dataset:main",
+            "aerotrack-batch=aerotrack_ros.batch.cli:main",
+            "aerotrack-benchmark=aerotrack_ros.batch.benchmark:main",
             "aerotrack-node=aerotrack_ros.ros.node:main",
             "aerotrack-play=aerotrack_ros.ros.play:main",
             "aerotrack-record=aerotrack_ros.ros.record:main",

@@ -4,8 +4,9 @@
 #   trackeval (--no-deps), the package itself (editable), the aerotrack_msgs interfaces and, unless a
 #   vision_msgs is already importable, a vision_msgs subset (Detection2DArray) built from the project's copy.
 #
-# Usage: bash scripts/setup.sh [--models]
-#   --models  also install requirements-models.txt (torch, transformers, ...) when it exists.
+# Usage: bash scripts/setup.sh [--models] [--batch]
+#   --models  also install requirements-models.txt (torch, transformers, ...) when it exists, and --batch.
+#   --batch   also install requirements-batch.txt (Ray, for aerotrack-batch / aerotrack-benchmark).
 # Idempotent: a second run only checks and takes a few seconds.
 set -euo pipefail
 
@@ -15,11 +16,13 @@ PY="$VENV/bin/python"
 PYTHON="${PYTHON:-python3.11}"
 TRACKEVAL_PIN="trackeval==1.3.0"   # its declared deps pull opencv-python (GUI) over -headless
 MODELS=0
+BATCH=0
 for arg in "$@"; do
     case "$arg" in
-        --models) MODELS=1 ;;
-        -h|--help) sed -n 2,8p "${BASH_SOURCE[0]}"; exit 0 ;;
-        *) echo "[setup] ERROR: unknown argument '$arg' (expected --models)" >&2; exit 2 ;;
+        --models) MODELS=1; BATCH=1 ;;
+        --batch) BATCH=1 ;;
+        -h|--help) sed -n 2,9p "${BASH_SOURCE[0]}"; exit 0 ;;
+        *) echo "[setup] ERROR: unknown argument '$arg' (expected --models or --batch)" >&2; exit 2 ;;
     esac
 done
 
@@ -73,6 +76,7 @@ pip_install() {
 REQ_FILES=(requirements.txt)
 [[ $MODELS -eq 1 && -f requirements-models.txt ]] && REQ_FILES+=(requirements-models.txt)
 [[ $MODELS -eq 1 && ! -f requirements-models.txt ]] && log "--models: no requirements-models.txt, nothing extra"
+[[ $BATCH -eq 1 && -f requirements-batch.txt ]] && REQ_FILES+=(requirements-batch.txt)
 STAMP="$VENV/.aerotrack-requirements.sha256"
 REQ_HASH="$( (cat "${REQ_FILES[@]}"; echo "$TRACKEVAL_PIN"; cat setup.py) | sha256sum | cut -d' ' -f1)"
 if [[ -f "$STAMP" ]] && grep -qx "$REQ_HASH" "$STAMP"; then

@@ -1,0 +1,10 @@
+"""Batch replay: many bags (or benchmark runs) through ``aerotrack-replay``, one Ray task each.
+
+Ray is optional (``pip install .[batch]``); nothing here imports it until a batch actually runs on it,
+so the node and replay never need it.
+"""
+
+from aerotrack_ros.batch.jobs import JobResult, ReplayJob, input_key
+from aerotrack_ros.batch.runner import BatchOptions, run_jobs
+
+__all__ = ["BatchOptions", "JobResult", "ReplayJob", "input_key", "run_jobs"]
