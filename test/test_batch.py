@@ -116,15 +116,16 @@ def test_list_file_glob_and_folder_inputs_serial(tmp_path: Path, capsys: pytest.
     ("missing", "no such bag"),
     ("duplicate", "would both write raw_short.mcap"),
     ("param", "unknown parameter 'lia.nope'"),
-    ("empty_glob", "the pattern matches nothing"),
+    ("empty_glob", "the pattern matches no bag"),
 ])
 def test_bad_input_one_line(tmp_path: Path, capsys: pytest.CaptureFixture, case: str, pattern: str) -> None:
     dup = tmp_path / "raw_short.mcap"
     shutil.copy(BAGS / "raw_short.mcap", dup)
+    (tmp_path / "notes.json").write_text("{}")  # matched by the glob case, but not a bag
     args = {"missing": [str(tmp_path / "nope.mcap")],
             "duplicate": [str(BAGS / "raw_short.mcap"), str(dup)],
             "param": [str(dup), "-p", "lia.nope:=1"],
-            "empty_glob": [str(tmp_path / "*.bag")]}[case]
+            "empty_glob": [str(tmp_path / "*.json")]}[case]
     assert main([*args, "--out", str(tmp_path / "out"), "--serial"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("aerotrack-batch: error: ") and pattern in err[0]

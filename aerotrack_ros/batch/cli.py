@@ -72,10 +72,10 @@ def expand(items: list[str]) -> list[Path]:
                 raise ValueError(f"{p}: a folder with no bag (.mcap files or rosbag2 folders) in it")
             bags.extend(inside)
         elif glob.has_magic(item):
-            found = sorted(Path(g) for g in glob.glob(item))
+            found = [q for q in sorted(Path(g) for g in glob.glob(item)) if is_bag(q)]
             if not found:
-                raise ValueError(f"{item}: the pattern matches nothing")
-            bags.extend(q for q in found if is_bag(q))
+                raise ValueError(f"{item}: the pattern matches no bag")
+            bags.extend(found)
         elif p.exists():
             raise ValueError(f"{p}: not a bag (a .mcap file or a rosbag2 folder with metadata.yaml) nor a list file")
         else:
