@@ -102,7 +102,7 @@ def _plot(out: dict, path: Path) -> None:
     names = ["Ray, 1 worker", "Ray, 2 workers"]
     vals = [out["ray_1_worker"]["bags_per_hour"], out["ray_2_workers"]["bags_per_hour"]]
     with_start = [out["ray_1_worker"]["bags_per_hour_with_start"], out["ray_2_workers"]["bags_per_hour_with_start"]]
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+    fig, ax = plt.subplots(figsize=(7, 3.2))
     ax.bar(names, vals, color=["tab:blue", "tab:green"], label="batch")
     ax.scatter([0, 1], with_start, color="k", zorder=3, label="incl. Ray start-up")
     for i, v in enumerate(vals):
