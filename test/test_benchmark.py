@@ -167,8 +167,9 @@ def test_image_folder_with_a_model_recognizer(tmp_path: Path, capsys: pytest.Cap
     assert "1 videos, 2 categories, protocol per-category: 2 replays" in capsys.readouterr().out
     assert not (out / "frames").exists()  # the temporary bag is gone
     for c in ("car", "person"):
-        log = (out / "runs" / f"clip__{c}.log").read_text()
-        assert "replayed 6 frames (6 processed, 0 dropped)" in log
+        assert json.loads((out / "runs" / f"clip__{c}.done").read_text())["exit_code"] == 0
+        tracks = json.loads((out / "runs" / f"clip__{c}.json").read_text())
+        assert all(len(t["segmentations"]) == 6 and t["label"] == c for t in tracks)  # every image replayed
     metrics = json.loads((out / "METRICS.json").read_text())
     assert metrics["overall"]["gt_tracks"] == 2
     assert metrics["overall"]["pred_tracks"] > 0  # the frames reached the model: a random one finds boxes

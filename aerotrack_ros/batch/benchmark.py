@@ -38,8 +38,6 @@ from aerotrack_ros.eval.table import to_markdown
 
 LOG = logging.getLogger("aerotrack_ros.benchmark")
 PROTOCOLS = ("per-category", "joint")
-# Replay reads a query recorded in the bag; the benchmark's query must be the only one.
-UNUSED_QUERY_TOPIC = "/aerotrack_benchmark/no_query"
 
 
 def slug(text: str) -> str:
@@ -94,7 +92,7 @@ def plan(ds: Dataset, args: argparse.Namespace, out: Path) -> list[tuple[ReplayJ
         else:
             groups = [(f"{slug(v.name)}__{slug(names[c])}", names[c], c) for c in ds.video_categories(v.id)]
         for name, query, cid in groups:
-            extra = [f"query:={json.dumps(query)}", f"query_topic:={UNUSED_QUERY_TOPIC}"]
+            extra = [f"query:={json.dumps(query)}"]  # an explicit query beats one recorded in the bag
             job = ReplayJob(name, str(Path(bag).resolve()), str(runs_dir.resolve()), replay_args(args, extra), key)
             plans.append((job, RunOutput(job.json, v.id, cid), v))
     return plans
@@ -157,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
         plans = plan(ds, args, out)
         if not plans:
             raise ValueError("the dataset has no non-crowd GT track: nothing to benchmark")
-        made = _prepare_frames(plans, args, str(settings.node["image_topic"]))
+        # a relative image_topic resolves in the root namespace here, where a bag's topics live
+        made = _prepare_frames(plans, args, "/" + str(settings.node["image_topic"]).lstrip("/"))
     except (ValueError, OSError) as exc:
         print(f"aerotrack-benchmark: error: {exc}", file=sys.stderr)
         return 2
