@@ -215,3 +215,36 @@ def test_node_restarted_mid_stream_picks_up(clip: tuple[list, list]) -> None:
         client.close()
     assert [stamp_ns(m.header) for m in got] == [STAMP0 + i * 33_333_333 for i in range(10)]
     assert got[5].keyframe and got[5].frame_index == 0 and len(got[5].instances) > 0
+
+
+def test_recorder_killed_with_sigkill_leaves_a_readable_prefix(tmp_path: Path) -> None:
+    """kill -9 of aerotrack-record: the MCAP has no summary, but every complete chunk reads back, in order."""
+    from sensor_msgs.msg import Image
+    from test_ros_common import image_bytes
+
+    from aerotrack_ros.bag import BagError, open_bag
+
+    domain, env = domain_env()
+    out = tmp_path / "rec.mcap"
+    rec = spawn("aerotrack_ros.ros.record", ["-o", str(out), "/camera/image_raw", "--reliable"], env,
+                tmp_path / "rec.log")
+    client = Client(domain)
+    rng = np.random.default_rng(0)
+    try:
+        pub = client.publisher("/camera/image_raw", Image)
+        wait_until(lambda: pub.get_subscription_count() > 0, 60, "the recorder's subscription")
+        stamps = [STAMP0 + i * 33_333_333 for i in range(40)]
+        for s in stamps:  # noise images do not compress: each ~1 MiB chunk holds about one image
+            pub.publish(image_bytes(rng.integers(0, 255, (512, 640, 3), dtype=np.uint8), s))
+        wait_until(lambda: out.exists() and out.stat().st_size > 8 * 2**20, 60, "several chunks on disk")
+        rec.kill()
+        rec.wait(10)
+    finally:
+        client.close()
+        if rec.poll() is None:
+            rec.kill()
+    got: list[int] = []
+    with pytest.raises(BagError, match="truncated or corrupt"):
+        for m in open_bag(out).messages():
+            got.append(stamp_ns(m.msg.header))
+    assert len(got) >= 4 and got == stamps[: len(got)]
