@@ -20,18 +20,10 @@ interface_imports() {  # IMPORT_STMT
     (cd / && env -u PYTHONPATH "$PY" -c "$1" >/dev/null 2>&1)
 }
 
-build_interface() {
-    local name="$1" src="$2" hash="$3" import_stmt="$4"
-    local build="$ROOT/build/$name" stamp="$VENV/share/$name/$name.build-stamp"
-    if [[ $FORCE -eq 0 && -f "$stamp" && "$(cat "$stamp")" == "$hash" ]] && interface_imports "$import_stmt"; then
-        log "$name up to date (stamp $hash), skipping build"
-        return 0
-    fi
-    command -v cmake >/dev/null || die "cmake not found (Debian: apt-get install cmake)"
-    command -v c++ >/dev/null || die "C++ compiler not found (Debian: apt-get install g++ make)"
-
-    # The ROS wheels' exported CMake files hard-code the wheel build machine's Python include and
-    # numpy include paths; point them at this venv's (idempotent: a no-op once rewritten).
+# The ROS wheels' exported CMake files hard-code the wheel build machine's Python include and
+# numpy include paths; point them at this venv's (idempotent: a no-op once rewritten).
+# Also used by ros_underlay.sh, which makes a venv that colcon builds ROS packages against.
+fix_wheel_cmake_paths() {
     local py_inc np_inc
     py_inc="$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
     np_inc="$("$PY" -c 'import numpy; print(numpy.get_include())')"
@@ -45,6 +37,19 @@ build_interface() {
             -e "s#/opt/python/cp311-cp311/include/python3.11#${py_inc}#g" \
             "${cmake_files[@]}"
     fi
+}
+
+build_interface() {
+    local name="$1" src="$2" hash="$3" import_stmt="$4"
+    local build="$ROOT/build/$name" stamp="$VENV/share/$name/$name.build-stamp"
+    if [[ $FORCE -eq 0 && -f "$stamp" && "$(cat "$stamp")" == "$hash" ]] && interface_imports "$import_stmt"; then
+        log "$name up to date (stamp $hash), skipping build"
+        return 0
+    fi
+    command -v cmake >/dev/null || die "cmake not found (Debian: apt-get install cmake)"
+    command -v c++ >/dev/null || die "C++ compiler not found (Debian: apt-get install g++ make)"
+
+    fix_wheel_cmake_paths
 
     log "configuring $src -> $build"
     rm -rf "$build"
