@@ -1,4 +1,4 @@
-"""Packaging for aerotrack_ros: pip (editable or not) and ament_python (colcon) alike."""
+"""Packaging for aerotrack_ros with pip (editable or not); colcon builds with CMakeLists.txt (same entry points)."""
 
 from glob import glob
 from pathlib import Path
@@ -18,7 +18,7 @@ setup(
     python_requires=">=3.11",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"], exclude=["test", "test.*"]),
     # The ament index marker, the package manifest, the parameters files and launch files,
-    # where colcon/ros2 look for them (share/<package>/...).
+    # where ros2 / ament_index look for them (share/<package>/...), as CMakeLists.txt installs them.
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -26,23 +26,10 @@ setup(
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
     ],
     # Runtime dependencies are pinned in requirements.txt (ROS wheels included); none here so
-    # that a colcon build inside a sourced ROS installation does not pull PyPI copies of ROS.
+    # that an install into a sourced ROS installation does not pull PyPI copies of ROS.
     install_requires=[],
     # aerotrack-batch / aerotrack-benchmark run their replays on Ray: pip install .[batch]
     extras_require={"batch": ["ray==2.60.0"]},
     zip_safe=True,
-    entry_points={
-        "console_scripts": [
-            "aerotrack-demo=aerotrack_ros.cli.demo:main",
-            "aerotrack-replay=aerotrack_ros.cli.replay:main",
-            "aerotrack-eval=aerotrack_ros.eval.cli:main",
-            "aerotrack-build-dataset=aerotrack_ros.eval.build_dataset:main",
-            "aerotrack-batch=aerotrack_ros.batch.cli:main",
-            "aerotrack-benchmark=aerotrack_ros.batch.benchmark:main",
-            "aerotrack-node=aerotrack_ros.ros.node:main",
-            "aerotrack-play=aerotrack_ros.ros.play:main",
-            "aerotrack-record=aerotrack_ros.ros.record:main",
-            "aerotrack-generate-bag=aerotrack_ros.sim.cli:main",
-        ],
-    },
+    # console_scripts: setup.cfg (shared with the colcon build, CMakeLists.txt)
 )

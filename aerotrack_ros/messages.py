@@ -33,10 +33,31 @@ def encode_instances(result: FrameResult) -> dict[int, dict]:
     return {inst.global_id: rle.encode(inst.mask) for inst in result.instances}
 
 
+def _ament_share_dir(package: str) -> Path | None:
+    """``share/<package>`` of the first ament prefix holding it, or None (no ament_index_python / no index)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+    except ImportError:
+        return None
+    try:
+        return Path(get_package_share_directory(package))
+    except (LookupError, OSError, ValueError):  # not in the index; AMENT_PREFIX_PATH unset
+        return None
+
+
 def msg_dirs() -> list[Path]:
-    """Where the project's .msg files are: the source tree (editable install) or the installed share."""
-    here = Path(__file__).resolve().parents[1] / "msg_defs" / "msg"
-    return [p for p in (here, Path(sys.prefix) / "share" / "aerotrack_msgs" / "msg") if p.is_dir()]
+    """Where the project's .msg files may be, best first (existing directories only).
+
+    The installed aerotrack_msgs package found through the ament index (a colcon install, a
+    sourced workspace), then the venv prefix (``scripts/build_msgs.sh``), then the source tree.
+    """
+    candidates = []
+    share = _ament_share_dir("aerotrack_msgs")
+    if share is not None:
+        candidates.append(share / "msg")
+    candidates.append(Path(sys.prefix) / "share" / "aerotrack_msgs" / "msg")
+    candidates.append(Path(__file__).resolve().parents[1] / "msg_defs" / "msg")
+    return list(dict.fromkeys(p for p in candidates if p.is_dir()))
 
 
 @lru_cache(maxsize=1)
@@ -46,7 +67,8 @@ def aerotrack_msgdefs() -> dict[str, str]:
         defs = {f"aerotrack_msgs/msg/{p.stem}": p.read_text() for p in sorted(d.glob("*.msg"))}
         if INSTANCES_TYPE in defs:
             return defs
-    raise RuntimeError("aerotrack_msgs .msg files not found (msg_defs/msg or <prefix>/share/aerotrack_msgs)")
+    raise RuntimeError("aerotrack_msgs .msg files not found (looked in the ament index, "
+                       f"{Path(sys.prefix) / 'share' / 'aerotrack_msgs'} and the source tree's msg_defs/msg)")
 
 
 def typestore() -> Typestore:

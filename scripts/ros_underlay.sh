@@ -80,13 +80,13 @@ AEROTRACK_VENV="$DIR"
 source "$HERE/interface_build.sh" --
 fix_wheel_cmake_paths
 
-# 5. DIR/setup.bash. Prepends only what is missing, so sourcing it twice changes nothing.
+# 5. DIR/local_setup.bash (this prefix) and DIR/setup.bash (the same: no parent prefix), as in
+# /opt/ros/jazzy. Prepends only what is missing, so sourcing twice changes nothing.
 # ROS_DISTRO & co. are what /opt/ros/jazzy/setup.bash exports too. LD_LIBRARY_PATH needs no entry:
 # the venv's ros-wheels-bootstrapper .pth sets it for its own python (and its console scripts).
-cat >"$DIR/setup.bash" <<EOF
-# ROS 2 Jazzy underlay from PyPI wheels (written by scripts/ros_underlay.sh).
-# Stands in for \`source /opt/ros/jazzy/setup.bash\`: colcon and this venv's python on PATH,
-# the venv as ament and CMake prefix.
+cat >"$DIR/local_setup.bash" <<EOF
+# ROS 2 Jazzy underlay from PyPI wheels (written by scripts/ros_underlay.sh): colcon and this
+# venv's python on PATH, the venv as ament and CMake prefix.
 _aerotrack_underlay_prepend() {  # VAR VALUE
     case ":\${!1:-}:" in
         *":\$2:"*) ;;
@@ -98,6 +98,10 @@ _aerotrack_underlay_prepend AMENT_PREFIX_PATH "$DIR"
 _aerotrack_underlay_prepend CMAKE_PREFIX_PATH "$DIR"
 unset -f _aerotrack_underlay_prepend
 export ROS_DISTRO=jazzy ROS_VERSION=2 ROS_PYTHON_VERSION=3
+EOF
+cat >"$DIR/setup.bash" <<EOF
+# Stands in for \`source /opt/ros/jazzy/setup.bash\` (written by scripts/ros_underlay.sh).
+source "$DIR/local_setup.bash"
 EOF
 
 # 6. Check: colcon runs from the venv, rclpy imports, the build tools are where CMake looks.
