@@ -83,7 +83,10 @@ fix_wheel_cmake_paths
 # 5. DIR/local_setup.bash (this prefix) and DIR/setup.bash (the same: no parent prefix), as in
 # /opt/ros/jazzy. Prepends only what is missing, so sourcing twice changes nothing.
 # ROS_DISTRO & co. are what /opt/ros/jazzy/setup.bash exports too. LD_LIBRARY_PATH needs no entry:
-# the venv's ros-wheels-bootstrapper .pth sets it for its own python (and its console scripts).
+# the venv's ros-wheels-bootstrapper .pth sets it for its own python (and its console scripts) and
+# re-executes it once, unless _ROS_WHEELS_BOOTSTRAP_COMPLETE says some python already did: a guard
+# inherited from another venv's python (a shell started from it) would leave this venv's libraries
+# out, so it is cleared.
 cat >"$DIR/local_setup.bash" <<EOF
 # ROS 2 Jazzy underlay from PyPI wheels (written by scripts/ros_underlay.sh): colcon and this
 # venv's python on PATH, the venv as ament and CMake prefix.
@@ -97,6 +100,7 @@ _aerotrack_underlay_prepend PATH "$DIR/bin"
 _aerotrack_underlay_prepend AMENT_PREFIX_PATH "$DIR"
 _aerotrack_underlay_prepend CMAKE_PREFIX_PATH "$DIR"
 unset -f _aerotrack_underlay_prepend
+unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
 export ROS_DISTRO=jazzy ROS_VERSION=2 ROS_PYTHON_VERSION=3
 EOF
 cat >"$DIR/setup.bash" <<EOF
