@@ -1,3 +1,5 @@
+# Built on its own into the venv by scripts/build_msgs.sh (pip route), and as a subdirectory of the
+# repository root's CMakeLists.txt in a colcon workspace (colcon does not discover nested packages).
 cmake_minimum_required(VERSION 3.16)
 project(aerotrack_msgs)
 

@@ -78,7 +78,7 @@ REQ_FILES=(requirements.txt)
 [[ $MODELS -eq 1 && ! -f requirements-models.txt ]] && log "--models: no requirements-models.txt, nothing extra"
 [[ $BATCH -eq 1 && -f requirements-batch.txt ]] && REQ_FILES+=(requirements-batch.txt)
 STAMP="$VENV/.aerotrack-requirements.sha256"
-REQ_HASH="$( (cat "${REQ_FILES[@]}"; echo "$TRACKEVAL_PIN"; cat setup.py) | sha256sum | cut -d' ' -f1)"
+REQ_HASH="$( (cat "${REQ_FILES[@]}"; echo "$TRACKEVAL_PIN"; cat setup.py setup.cfg) | sha256sum | cut -d' ' -f1)"
 if [[ -f "$STAMP" ]] && grep -qx "$REQ_HASH" "$STAMP"; then
     log "requirements up to date (${REQ_FILES[*]})"
 else

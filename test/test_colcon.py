@@ -326,7 +326,8 @@ def test_colcon_node_play_record(workspace: Workspace, tmp_path: Path) -> None:
     assert all(m.instances for m in recorded)  # the bag's detections are cars: tracked in every frame
     # the installed offline replay gives the same ids per frame as the live node
     out = tmp_path / "offline.mcap"
-    r = w.run(f"'{w.scripts}/aerotrack-replay' '{BAG}' --output '{out}' --no-progress -p query:=car", timeout=300)
+    r = w.run(f"'{w.scripts}/aerotrack-replay' '{BAG}' --output '{out}' --ytvis '{tmp_path / 'offline.json'}' "
+              "--no-progress -p query:=car", timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     with open_bag(out) as rb:
         offline = [m.msg for m in rb.messages(["/aerotrack/instances"])]
