@@ -300,7 +300,10 @@ def test_colcon_node_play_record(workspace: Workspace, tmp_path: Path) -> None:
     t0 = time.monotonic()
     node = w.spawn(f"'{w.scripts}/aerotrack-node' --ros-args -p query:=car -p image_qos.reliability:=reliable "
                    "-p image_qos.depth:=50 -p recognizer.wait_s:=5.0", tmp_path / "node.log", **dom)
-    rec = w.spawn(f"'{w.scripts}/aerotrack-record' -o '{rec_out}' /aerotrack/instances", tmp_path / "rec.log", **dom)
+    # --reliable: exact counts need it; the recorder's automatic choice can see the topic before its
+    # publisher's QoS and pick best_effort
+    rec = w.spawn(f"'{w.scripts}/aerotrack-record' -o '{rec_out}' --reliable /aerotrack/instances",
+                  tmp_path / "rec.log", **dom)
     client = Client(domain)
     try:
         got = client.listen("/aerotrack/instances", InstanceArray)
