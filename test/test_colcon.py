@@ -311,8 +311,9 @@ def test_colcon_node_play_record(workspace: Workspace, tmp_path: Path) -> None:
             wait_until(lambda: client.node.count_subscribers("/aerotrack/instances") >= 2
                        and client.node.count_publishers("/aerotrack/instances") >= 1, 60, "node and recorder")
             wait_until(lambda: client.node.count_subscribers("/camera/image_raw") >= 1, 30, "the node's image input")
-            play = w.spawn(f"'{w.scripts}/aerotrack-play' '{BAG}' --reliable --wait-subscribers 30 --settle 5",
-                           tmp_path / "play.log", **dom)
+            # not the bag's /aerotrack/query: the node keeps query:=car, as the replay below (explicit query wins)
+            play = w.spawn(f"'{w.scripts}/aerotrack-play' '{BAG}' --topics /camera/image_raw /detections --reliable "
+                           "--wait-subscribers 30 --settle 5", tmp_path / "play.log", **dom)
             assert play.wait(120) == 0
             assert f"/camera/image_raw={FRAMES}" in (tmp_path / "play.log").read_text()
             wait_until(lambda: len(got) >= FRAMES, 60, f"{FRAMES} instance arrays")
@@ -336,7 +337,8 @@ def test_colcon_node_play_record(workspace: Workspace, tmp_path: Path) -> None:
     assert len(recorded) == len(got) == FRAMES
     assert [m.frame_index for m in recorded] == list(range(FRAMES))
     assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in recorded] == [(s.sec, s.nanosec) for s in stamps]
-    assert all(m.instances for m in recorded)  # the bag's detections are cars: tracked in every frame
+    assert all(m.instances for m in recorded)  # cars are tracked in every frame
+    assert {i.label for m in recorded for i in m.instances} == {"car"}  # the node's query, not the bag's
     # the installed offline replay gives the same ids per frame as the live node
     out = tmp_path / "offline.mcap"
     r = w.run(f"'{w.scripts}/aerotrack-replay' '{BAG}' --output '{out}' --ytvis '{tmp_path / 'offline.json'}' "
