@@ -266,8 +266,11 @@ def test_colcon_install_space(workspace: Workspace, tmp_path: Path) -> None:
     cfg = (ROOT / "setup.cfg").read_text()
     assert installed and all(f"{name} = aerotrack_ros." in cfg for name in installed)
     assert {"aerotrack-node", "aerotrack-play", "aerotrack-record", "aerotrack-replay"} <= set(installed)
-    # the installed node starts with ROS arguments: it advertises its output (contract topic name), stops on SIGINT
-    # (`aerotrack-node --help` is not checked: it raises on main at the time of writing)
+    # the installed entry point runs: --help (no ROS started) ...
+    r = w.run(f"'{w.scripts}/aerotrack-node' --help")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "--ros-args" in r.stdout and "~/instances" in r.stdout and "Traceback" not in r.stdout + r.stderr
+    # ... and the node starts with ROS arguments: it advertises its output, stops on SIGINT
     domain, _ = domain_env()
     node = w.spawn(f"'{w.scripts}/aerotrack-node' --ros-args -p query:=car", tmp_path / "node.log",
                    ROS_DOMAIN_ID=str(domain))
