@@ -42,6 +42,7 @@ IMPORT_KEYS: dict[str, str | None] = {
     "pycocotools": None,  # no rosdep key: docs/install.md installs it with pip
     # model back-ends, optional (requirements-models.txt, `scripts/setup.sh --models`)
     "torch": None, "transformers": None, "ultralytics": None,
+    "ray": None,  # aerotrack-batch / aerotrack-benchmark, optional (pip extra [batch])
 }
 
 
