@@ -69,8 +69,9 @@ class Recorder:
                 self.waiting.remove(topic)
                 continue
             pubs = self.node.get_publishers_info_by_topic(topic)
-            reliable = self.reliable or (bool(pubs) and all(
-                p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs))
+            if not pubs and not self.reliable:
+                continue  # seen through a subscriber only: wait for a publisher to learn its QoS
+            reliable = self.reliable or all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
             self.writer.add_topic(topic, msgtype)
             self.counts[topic] = 0
             self.subs[topic] = self.node.create_subscription(
