@@ -17,9 +17,12 @@ and emit byte-identical messages. No rclpy here: ``ros/`` and ``cli/`` import th
 from __future__ import annotations
 
 import logging
+import os
+import queue
 import threading
 import time
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -63,6 +66,17 @@ class InputFrame:
     recv_ns: int = 0  # monotonic receive time (node: latency); 0 = unknown
     log_time_ns: int | None = None  # recorded time (replay); None = the header stamp
     index: int = 0  # 0-based position in the input (replay: the YouTube-VIS frame slot)
+    settings: dict[str, Any] | None = None  # staged just before this frame (replay: a recorded query message)
+
+
+@dataclass
+class _Decoded:
+    frame: InputFrame
+    t0: float
+    rgb: np.ndarray | None = None
+    stamp: int = 0
+    frame_id: str = ""
+    error: BaseException | None = None
 
 
 @dataclass
@@ -73,6 +87,9 @@ class FrameOutput:
     rgb: np.ndarray
     result: FrameResult
     rles: dict[int, dict]
+    t0: float = 0.0  # perf_counter when its decoding ended (processing time)
+    stream: dict[str, object] = field(default_factory=dict)  # stream_values() right after its engine stage
+    health: tuple[bool, int, int, str] = (False, 0, 0, "")  # the engine's failure state then
     _overlay: np.ndarray | None = None
 
     def overlay(self) -> np.ndarray:
@@ -181,10 +198,17 @@ class FrameOptions:
     overlay_max_rate: float = 5.0  # Hz of stamp time; 0 = every frame
     stamp_jump_s: float = 1.0
 
+    threads: int = 1  # 1 = the three stages in a row; more: pipelined (decode workers = threads - 1)
+
     @classmethod
     def from_settings(cls, node: dict[str, Any]) -> FrameOptions:
         return cls(int(node["max_image_pixels"]), bool(node["publish_overlay"]), float(node["overlay_max_rate"]),
-                   float(node["stamp_jump_s"]))
+                   float(node["stamp_jump_s"]), resolve_threads(int(node["threads"])))
+
+
+def resolve_threads(threads: int) -> int:
+    """``threads`` parameter: 0 = auto (the CPU count, at most 4: more buys nothing for one stream)."""
+    return max(1, min(4, os.cpu_count() or 1)) if threads == 0 else threads
 
 
 class FrameProcessor:
@@ -211,8 +235,10 @@ class FrameProcessor:
         self._last_stamp: int | None = None
         self._last_overlay: int | None = None
         self._last_warn: dict[str, float] = {}
-        self.last_result: FrameResult | None = None
+        self.last_result: FrameResult | None = None  # the last frame emitted
+        self._engine_result: FrameResult | None = None  # the last frame through the engine
         self.first_skip = ""  # the first skipped frame and why (replay's error line)
+        self.on_output: Callable[[FrameOutput], None] | None = None  # after each emitted frame (stage 3)
 
     # -- settings ---------------------------------------------------------------------------------
     def stage(self, **changes: Any) -> None:
@@ -261,31 +287,62 @@ class FrameProcessor:
             raise DuplicateStamp(f"image stamp {stamp} is a duplicate of the previous image's")
         raise StampOutOfOrder(f"image stamp {stamp} is older than the previous image's {last} (out of order)")
 
+    # The three stages of one frame. ``process`` runs them in a row; ``ThreadedFrames`` runs decode of
+    # frame t+1, the engine on frame t and encode/emit of frame t-1 at the same time, in order.
+    def stage_decode(self, frame: InputFrame) -> _Decoded:
+        """Stage 1 (no state: any thread): raw CDR → image, stamp, frame_id; or the error."""
+        try:
+            rgb, stamp, frame_id = self.decode(frame)
+            return _Decoded(frame, time.perf_counter(), rgb, stamp, frame_id)
+        except Exception as exc:  # noqa: BLE001 - classified in stage 2, in frame order
+            return _Decoded(frame, time.perf_counter(), error=exc)
+
+    def stage_engine(self, d: _Decoded) -> FrameOutput | None:
+        """Stage 2 (the stream's state: one thread, frame order): settings, stamp policy, ``engine.push``."""
+        try:
+            if d.frame.settings:
+                self.stage(**d.frame.settings)
+            self._apply_staged()
+            if d.error is not None:
+                raise d.error
+            self._check_stamp(d.stamp)
+            result = self.engine.push(d.rgb, d.stamp, d.frame_id)  # type: ignore[arg-type]
+            self._last_stamp = d.stamp
+            self._engine_result = result
+            return FrameOutput(d.frame, d.rgb, result, {}, t0=d.t0, stream=self.stream_values(),  # type: ignore[arg-type]
+                               health=self._health_state())
+        except InputError as exc:
+            self._skip(d.frame, cause_of(exc), str(exc))
+        except Exception as exc:  # a bug on one frame must not end the stream: counted, logged
+            log.exception("frame %d: processing failed", d.frame.index)
+            self._skip(d.frame, "internal_error", f"{type(exc).__name__}: {exc}")
+        return None
+
+    def stage_emit(self, frame: InputFrame, out: FrameOutput | None) -> FrameResult | None:
+        """Stage 3 (one thread, frame order): encode (RLE from crops, messages, overlay) and emit; for a
+        skipped frame (``out`` None) only the sink's per-frame bookkeeping."""
+        if out is None:
+            self.sink.frame_done(frame, None)
+            return None
+        try:
+            out.rles.update(encode_instances(out.result))
+            self._emit(out)
+        except Exception as exc:
+            log.exception("frame %d: output failed", out.frame.index)
+            self._skip(out.frame, "internal_error", f"{type(exc).__name__}: {exc}")
+            self.sink.frame_done(out.frame, None)
+            return None
+        self.sink.frame_done(out.frame, out)
+        self.last_result = out.result
+        if self.on_output is not None:
+            self.on_output(out)
+        latency = (time.monotonic_ns() - out.frame.recv_ns) / 1e6 if out.frame.recv_ns else None
+        self.counters.frame_out(latency, (time.perf_counter() - out.t0) * 1e3)
+        return out.result
+
     def process(self, frame: InputFrame) -> FrameResult | None:
         """Process one frame: its output is emitted, or it is skipped and counted. Never raises."""
-        t0 = time.perf_counter()
-        out: FrameOutput | None = None
-        try:
-            self._apply_staged()
-            rgb, stamp, frame_id = self.decode(frame)
-            self._check_stamp(stamp)
-            result = self.engine.push(rgb, stamp, frame_id)
-            self._last_stamp = stamp
-            out = FrameOutput(frame, rgb, result, encode_instances(result))
-            self._emit(out)
-        except InputError as exc:
-            self._skip(frame, cause_of(exc), str(exc))
-        except Exception as exc:
-            log.exception("frame %d: processing failed", frame.index)
-            self._skip(frame, "internal_error", f"{type(exc).__name__}: {exc}")
-            out = None
-        self.sink.frame_done(frame, out)
-        if out is None:
-            return None
-        self.last_result = out.result
-        latency = (time.monotonic_ns() - frame.recv_ns) / 1e6 if frame.recv_ns else None
-        self.counters.frame_out(latency, (time.perf_counter() - t0) * 1e3)
-        return out.result
+        return self.stage_emit(frame, self.stage_engine(self.stage_decode(frame)))
 
     def _skip(self, frame: InputFrame, cause: str, reason: str) -> None:
         self.counters.skip(cause)
@@ -319,11 +376,16 @@ class FrameProcessor:
         self.engine.finish()
 
     # -- diagnostics ------------------------------------------------------------------------------
-    def diagnostic_values(self) -> dict[str, object]:
-        """Counts of input, engine and tracks (deterministic for a given input; node adds its clock values)."""
-        vals = self.counters.totals()
+    def stream_values(self) -> dict[str, object]:
+        """The stream's state as of the frame the engine processed last: engine counters, tracks, skips,
+        query. Replay snapshots it per frame (so its diagnostics do not depend on threads)."""
+        c = self.counters
+        with c._lock:
+            vals: dict[str, object] = {"dropped_frames": sum(c.dropped.values()), "skipped_inputs": sum(c.skipped.values())}
+            vals.update({f"dropped.{k}": v for k, v in sorted(c.dropped.items())})
+            vals.update({f"skipped.{k}": v for k, v in sorted(c.skipped.items())})
         st = self.engine.stats
-        r = self.last_result
+        r = self._engine_result
         vals.update({
             "segments": st.segments, "keyframes": st.keyframes, "late_results": st.late_results,
             "late_results_discarded": st.late_results_discarded, "keyframes_skipped_busy": st.keyframes_skipped_busy,
@@ -338,30 +400,142 @@ class FrameProcessor:
             vals["keyframes_without_detections"] = rec.missing_stamps
         return vals
 
+    def _health_state(self) -> tuple[bool, int, int, str]:
+        st = self.engine.stats
+        return (bool(getattr(self.engine.runner, "hung", False)), st.recognizer_failed_in_a_row, st.recognizer_ok,
+                st.last_error)
+
+    def diagnostic_values(self, at: FrameOutput | None = None) -> dict[str, object]:
+        """Counts of input, engine and tracks. ``at``: as of that frame (its engine-stage snapshot; frames_in
+        = frames read up to it) — deterministic for a given input; else the live values (node)."""
+        if at is None:
+            vals = {"frames_in": self.counters.frames_in, "frames_out": self.counters.frames_out,
+                    **self.stream_values()}
+        else:
+            vals = {"frames_in": at.frame.index + 1, "frames_out": self.counters.frames_out, **at.stream}
+        with self.counters._lock:
+            vals.update({f"built.{k}": v for k, v in sorted(self.counters.built.items())})
+        return vals
+
     def _query_text(self) -> str:
         """The query in force from the next keyframe (a staged one included)."""
         with self._staged_lock:
             staged = self._staged.get("query")
         return ", ".join(parse_query(staged)) if staged is not None else ", ".join(self.engine.phrases)
 
-    def health(self, new_problems: int) -> tuple[int, str]:
+    def health(self, new_problems: int, at: FrameOutput | None = None) -> tuple[int, str]:
         """(level, message) of the pipeline: ERROR when the Recognizer keeps failing or hangs."""
-        st = self.engine.stats
-        runner = self.engine.runner
-        if getattr(runner, "hung", False):
-            return DIAG_ERROR, f"recognizer hung: no result within recognizer.timeout_s; {st.last_error}"
-        failed = st.recognizer_failed_in_a_row
-        if failed >= RECOGNIZER_ERROR_AFTER or (failed and st.recognizer_ok == 0):
-            return DIAG_ERROR, f"recognizer failed on {failed} keyframe(s) in a row: {st.last_error}"
+        hung, failed, ok, last_error = at.health if at is not None else self._health_state()
+        if hung:
+            return DIAG_ERROR, f"recognizer hung: no result within recognizer.timeout_s; {last_error}"
+        if failed >= RECOGNIZER_ERROR_AFTER or (failed and ok == 0):
+            return DIAG_ERROR, f"recognizer failed on {failed} keyframe(s) in a row: {last_error}"
         if failed or new_problems:
-            c = self.counters
-            return DIAG_WARN, (f"{sum(c.dropped.values())} dropped, {sum(c.skipped.values())} skipped in total"
-                               + (f"; recognizer failed: {st.last_error}" if failed else ""))
+            v = at.stream if at is not None else self.stream_values()
+            return DIAG_WARN, (f"{v['dropped_frames']} dropped, {v['skipped_inputs']} skipped in total"
+                               + (f"; recognizer failed: {last_error}" if failed else ""))
         return DIAG_OK, "ok"
 
     def diagnostics_message(self, stamp_ns: int, name: str, hardware_id: str, values: dict[str, object],
-                            new_problems: int) -> bytes:
-        level, message = self.health(new_problems)
+                            new_problems: int, at: FrameOutput | None = None) -> bytes:
+        level, message = self.health(new_problems, at)
         msg = self.factory.diagnostics(stamp_ns, name, level, message, values, hardware_id)
         self.counters.mark_built("diagnostics")
         return self.factory.serialize(msg, DIAGNOSTICS_TYPE)
+
+
+class ThreadedFrames:
+    """The three stages on their own threads, in frame order: decode frame t+1 (``decode_workers``
+    threads) while the engine works on frame t and frame t-1 is encoded and emitted.
+
+    Output is identical to :meth:`FrameProcessor.process` in a row (same calls, same order); only the
+    stateless decode runs ahead. ``submit`` blocks when ``depth`` frames are in flight (back-pressure:
+    the node's drop-oldest queue in front of it then does the dropping).
+    """
+
+    def __init__(self, processor: FrameProcessor, decode_workers: int = 1, depth: int = 4) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.processor = processor
+        self._pool = ThreadPoolExecutor(max_workers=max(1, decode_workers), thread_name_prefix="aerotrack-decode")
+        self._engine_q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+        self._emit_q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+        self._threads = [threading.Thread(target=self._engine_loop, name="aerotrack-engine", daemon=True),
+                         threading.Thread(target=self._emit_loop, name="aerotrack-emit", daemon=True)]
+        self.error: BaseException | None = None  # the sink's failure, raised from submit / flush / close
+        for t in self._threads:
+            t.start()
+
+    def submit(self, frame: InputFrame) -> None:
+        """Queue one frame; raises (in the caller's thread) what made the sink fail on an earlier frame."""
+        self._raise()
+        self._engine_q.put(self._pool.submit(self.processor.stage_decode, frame))
+
+    def _engine_loop(self) -> None:
+        while True:
+            fut = self._engine_q.get()
+            try:
+                if fut is None:
+                    self._emit_q.put(None)
+                    return
+                decoded = fut.result()
+                self._emit_q.put((decoded.frame, self.processor.stage_engine(decoded)))
+            finally:
+                self._engine_q.task_done()
+
+    def _emit_loop(self) -> None:
+        while True:
+            item = self._emit_q.get()
+            try:
+                if item is None:
+                    return
+                if self.error is None:  # after a sink failure the rest is drained, not emitted
+                    self.processor.stage_emit(*item)
+            except BaseException as exc:  # noqa: BLE001 - a sink failure (e.g. a full disk) is re-raised
+                self.error = exc
+            finally:
+                self._emit_q.task_done()
+
+    def _raise(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+    def flush(self) -> None:
+        """Wait until every submitted frame went through all stages."""
+        self._engine_q.join()
+        self._emit_q.join()
+        self._raise()
+
+    def close(self) -> None:
+        """Finish what was submitted, then stop the threads."""
+        self._engine_q.put(None)
+        for t in self._threads:
+            t.join()
+        self._pool.shutdown(wait=True)
+        self._raise()
+
+
+class SerialFrames:
+    """The same interface as :class:`ThreadedFrames` with the stages in a row on the caller's thread."""
+
+    def __init__(self, processor: FrameProcessor) -> None:
+        self.processor = processor
+
+    def submit(self, frame: InputFrame) -> None:
+        self.processor.process(frame)
+
+    def flush(self) -> None:
+        """Nothing is in flight."""
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+
+def frame_runner(processor: FrameProcessor, threads: int | None = None) -> SerialFrames | ThreadedFrames:
+    """``threads`` (default: the processor's option) 1 → serial; n > 1 → pipelined with n - 1 decode
+    workers. Also sets OpenCV's own thread count to ``threads``."""
+    import cv2
+
+    n = processor.options.threads if threads is None else resolve_threads(threads)
+    cv2.setNumThreads(n)
+    return SerialFrames(processor) if n <= 1 else ThreadedFrames(processor, decode_workers=n - 1)

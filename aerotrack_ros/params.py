@@ -105,6 +105,8 @@ NODE_PARAMS: dict[str, Param] = {
     "stamp_jump_s": Param(1.0, "an image stamp this many seconds older than the previous one starts a new "
                                "stream (looped bag, clock reset); smaller steps back are skipped as out of order",
                           0.001, 1e9),
+    "threads": Param(0, "frame path threads: 1 = serial; n > 1 = decode (n - 1 threads), engine and encode/publish "
+                        "pipelined, and OpenCV's thread count; 0 = auto (CPU count, at most 4)", 0, 64),
     "hardware_id": Param("", "diagnostics hardware_id ('' = the node's fully qualified name)"),
 }
 

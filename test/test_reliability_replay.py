@@ -230,3 +230,15 @@ def test_shutil_copy_of_a_bag_replays_identically(tmp_path: Path) -> None:
     assert (tmp_path / "in.out.mcap").read_bytes() == (tmp_path / "copy.out.mcap").read_bytes()
     assert (tmp_path / "in.json").read_bytes() == (tmp_path / "copy.json").read_bytes()
     assert os.path.getsize(tmp_path / "in.out.mcap") > 0
+
+
+def test_pipelined_frame_path_gives_the_serial_bytes(tmp_path: Path) -> None:
+    """threads > 1 (decode / engine / encode on their own threads) changes nothing in the outputs."""
+    bag = ROOT / "bags" / "light_pan.mcap"
+    outs = {}
+    for threads in (1, 3):
+        o, r = tmp_path / f"t{threads}.mcap", tmp_path / f"t{threads}.json"
+        assert replay_main([str(bag), "-o", str(o), "--ytvis", str(r), "--no-progress", "--max-frames", "60",
+                            "-p", f"threads:={threads}"]) in (0, 4)
+        outs[threads] = (o.read_bytes(), r.read_bytes())
+    assert outs[1] == outs[3]

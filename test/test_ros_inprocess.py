@@ -117,7 +117,9 @@ def test_blocked_inline_recognizer_drops_oldest_and_counts_every_frame(clip: tup
     try:
         got = client.listen("/aerotrack/instances", InstanceArray)
         diags = client.listen("/diagnostics", DiagnosticArray)
-        stop = start_node(client, {**BASE, "queue_size": depth, "recognizer.threaded": "false"}, recognizer=gate)
+        # threads 1: the frame path runs serially, so the queue alone decides what is dropped
+        stop = start_node(client, {**BASE, "queue_size": depth, "recognizer.threaded": "false", "threads": 1},
+                          recognizer=gate)
         cam = Camera(client, clip)
         cam.send(0, 1)
         assert gate.entered.wait(20), "keyframe 0 never reached the Recognizer"

@@ -33,7 +33,7 @@ from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
 from aerotrack_ros.bag.names import IMAGE_TYPES
 from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
 from aerotrack_ros.core.recognizer import parse_query
-from aerotrack_ros.frames import FrameProcessor, InputFrame
+from aerotrack_ros.frames import FrameProcessor, InputFrame, frame_runner
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
 from aerotrack_ros.pipeline import build_pipeline
@@ -186,63 +186,75 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
         progress = tqdm(total=total, unit="frame", desc="replay", file=sys.stderr, dynamic_ncols=True,
                         mininterval=0.5 if sys.stderr.isatty() else 10.0)
 
-    last_frame: list[tuple[InputFrame, int]] = []  # the last processed frame and stamp (final diagnostics)
+    last_out: list[Any] = []  # the last emitted frame (final diagnostics)
 
-    def diagnostics(frame: InputFrame, stamp: int) -> None:
+    def diagnostics(out: Any | None, frame: InputFrame, stamp: int) -> None:
+        """As of ``out`` (its engine-stage snapshot: the same bytes however many threads), or live (the end)."""
         nonlocal last_diag, diag_problems
         last_diag = stamp
-        problems = counters.problems
-        data = proc.diagnostics_message(stamp, f"{NODE_NAME}: pipeline", NODE_NAME, proc.diagnostic_values(),
-                                        problems - diag_problems)
+        vals = proc.diagnostic_values(out)
+        problems = int(vals["dropped_frames"]) + int(vals["skipped_inputs"])
+        data = proc.diagnostics_message(stamp, f"{NODE_NAME}: pipeline", NODE_NAME, vals, problems - diag_problems,
+                                        out)
         diag_problems = problems
         sink.emit("diagnostics", data, frame, stamp)
 
+    def on_output(out: Any) -> None:  # stage 3, in frame order (its own thread when pipelined)
+        last_out[:] = [out]
+        if last_diag is None or out.result.stamp - last_diag >= diag_period_ns:
+            diagnostics(out, out.frame, out.result.stamp)
+
+    proc.on_output = on_output
+    runner = frame_runner(proc)
+
     def process(frame: InputFrame) -> None:
-        result = proc.process(frame)
-        if result is not None:
-            last_frame[:] = [(frame, result.stamp)]
-            if last_diag is None or result.stamp - last_diag >= diag_period_ns:
-                diagnostics(frame, result.stamp)
+        runner.submit(frame)
         if progress is not None:
             progress.update(1)
 
     t_start = time.perf_counter()
     pending: deque[InputFrame] = deque()
+    next_settings: dict[str, Any] = {}
     wanted = [t for t in (image_topic, det_topic, query_topic) if t]
     decode = {t for t in (det_topic, query_topic) if t}
-    with _Stop() as stop:
-        try:
-            for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
-                if stop.signum:
-                    break
-                if m.topic == det_topic:
-                    stamp, dets = detections_from_msg(m.msg)
-                    recognizer.add(stamp, dets)  # type: ignore[attr-defined]
-                    det_stamps.add(stamp)
-                    summary.detections_msgs += 1
-                elif m.topic == query_topic:
-                    try:
-                        proc.stage(query=str(m.msg.data))
-                        sink.results.add_phrases(parse_query(str(m.msg.data)))
-                    except ValueError as exc:
-                        counters.skip("bad_query")
-                        log.warning("ignoring query message: %s", exc)
-                else:
-                    if args.max_frames and summary.frames_in >= args.max_frames:
+    try:
+        with _Stop() as stop:
+            try:
+                for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
+                    if stop.signum:
                         break
-                    counters.image_in()
-                    pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=summary.frames_in))
-                    summary.frames_in += 1
-                    while len(pending) > LOOKAHEAD:
-                        process(pending.popleft())
-        except BagError as exc:
-            summary.error = str(exc)
-        while pending:  # also after a signal: the (at most LOOKAHEAD) frames already read are finished
-            process(pending.popleft())
-        summary.signal = stop.signum
+                    if m.topic == det_topic:
+                        stamp, dets = detections_from_msg(m.msg)
+                        recognizer.add(stamp, dets)  # type: ignore[attr-defined]
+                        det_stamps.add(stamp)
+                        summary.detections_msgs += 1
+                    elif m.topic == query_topic:
+                        try:  # from the next recorded image on, whatever runs ahead in the pipeline
+                            sink.results.add_phrases(parse_query(str(m.msg.data)))
+                            next_settings["query"] = str(m.msg.data)
+                        except ValueError as exc:
+                            counters.skip("bad_query")
+                            log.warning("ignoring query message: %s", exc)
+                    else:
+                        if args.max_frames and summary.frames_in >= args.max_frames:
+                            break
+                        counters.image_in()
+                        pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=summary.frames_in,
+                                                  settings=dict(next_settings) or None))
+                        next_settings.clear()
+                        summary.frames_in += 1
+                        while len(pending) > LOOKAHEAD:
+                            process(pending.popleft())
+            except BagError as exc:
+                summary.error = str(exc)
+            while pending:  # also after a signal: the (at most LOOKAHEAD) frames already read are finished
+                process(pending.popleft())
+            summary.signal = stop.signum
+    finally:
+        runner.close()  # every submitted frame through all stages; re-raises a sink failure
     proc.finish()
-    if last_frame:  # the run's totals, at the stamp of the last processed frame
-        diagnostics(*last_frame[0])
+    if last_out:  # the run's totals, at the stamp of the last processed frame
+        diagnostics(None, last_out[0].frame, last_out[0].result.stamp)
     if progress is not None:
         progress.close()
     summary.frames_out = counters.frames_out

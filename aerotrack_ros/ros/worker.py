@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from aerotrack_ros.frames import FrameOutput, FrameProcessor, InputFrame
+from aerotrack_ros.frames import FrameOutput, FrameProcessor, InputFrame, frame_runner
 
 log = logging.getLogger("aerotrack_ros.node")
 
@@ -58,6 +58,7 @@ class FrameWorker:
         self._cond = threading.Condition()
         self._stop = threading.Event()
         self._index = 0
+        self._runner = frame_runner(processor)  # serial, or decode / engine / publish pipelined (``threads``)
         self._thread = threading.Thread(target=self._run, name="aerotrack-processing", daemon=True)
 
     # -- called from ROS callbacks (executor thread) ------------------------------------------------
@@ -86,6 +87,7 @@ class FrameWorker:
             self._cond.notify_all()
         if self._thread.is_alive():
             self._thread.join(timeout)
+        self._runner.close()
         with self._cond:
             if self._queue:
                 self.counters.drop("shutdown", len(self._queue))
@@ -99,6 +101,6 @@ class FrameWorker:
                     self._cond.wait(0.1)
                     continue
                 frame = self._queue.popleft()
-            self.processor.process(frame)  # never raises: bad frames are skipped and counted
+            self._runner.submit(frame)  # never raises: bad frames are skipped and counted
             if self.on_frame is not None:
                 self.on_frame()
