@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import logging
 import math
 import re
+import typing
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +22,9 @@ import yaml
 
 from aerotrack_ros.core.engine import EngineConfig
 from aerotrack_ros.core.lia import LIAConfig
-from aerotrack_ros.core.recognizer import CATEGORY_PRESETS, RecognizerConfig
+from aerotrack_ros.core.recognizer import RecognizerConfig
+
+log = logging.getLogger(__name__)
 
 NODE_NAME = "aerotrack"
 MAX_PARAMS_FILE_BYTES = 1 << 20
@@ -46,8 +50,9 @@ CORE_PARAMS: dict[str, Param] = {
     "query": Param("", "comma-separated phrases, e.g. 'car, red truck, person'"),
     "keyframe_interval": Param(25, "Δ: frames between Recognizer runs (segment length)", 1, 100_000),
     "recognizer.backend": Param("detections", "detections | grounding_dino | owlv2 | sam3 | yolo_world"),
-    "recognizer.preset": Param("", "apply the paper's per-category row (person, car, truck, ...); explicit values win"),
-    "recognizer.score_threshold": Param(_REC.score_threshold, "confidence filter", 0.0, 1.0),
+    "recognizer.preset": Param("", "the paper's per-category row (person, car, ...): N, max dets, back-end thresholds"),
+    "recognizer.score_threshold": Param(_REC.score_threshold,
+                                        "confidence filter (at its default: the back-end's threshold)", 0.0, 1.0),
     "recognizer.nms_iou": Param(_REC.nms_iou, "spatial de-duplication: box NMS IoU", 0.0, 1.0),
     "recognizer.max_detections": Param(_REC.max_detections, "candidates kept by score before the budget", 0, _BIG),
     "recognizer.budget": Param(_REC.budget, "target budget N: prompts handed to the Segmenter", 0, _BIG),
@@ -122,6 +127,14 @@ class Settings:
     segmenter_params: dict[str, Any] = field(default_factory=dict)
     node: dict[str, Any] = field(default_factory=dict)
     values: dict[str, Any] = field(default_factory=dict)  # every resolved name → value
+    effective: dict[str, str] = field(default_factory=dict)  # thresholds / budgets in force, with their source
+
+    def summary(self) -> str:
+        """One line: the back-ends and the effective thresholds, budgets and presets (logged at start-up)."""
+        preset = self.values.get("recognizer.preset") or "none"
+        parts = ", ".join(f"{k}={v}" for k, v in self.effective.items())
+        return (f"recognizer {self.recognizer_backend} + segmenter {self.segmenter_backend}, preset {preset}: "
+                f"{parts}")
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -218,29 +231,77 @@ def check_range(name: str, value: Any, param: Param) -> None:
         raise ValueError(f"parameter {name} must be {kind} in [{lo:g}, {hi:g}], got {value!r}")
 
 
-def _coerce(name: str, value: Any, default: Any) -> Any:
-    if isinstance(default, bool):
+def coerce(name: str, value: Any, kind: Any) -> Any:
+    """Convert ``value`` for a parameter of type ``kind`` (bool, int, float, str; anything else: unchanged).
+
+    One rule for the parameter table, every back-end's config fields, YAML files, ``-p name:=value``, the
+    node and the Python API (values normally arrive already YAML-parsed, as ROS 2 parses them):
+
+    - a *string* given to a bool / int / float parameter is read once as a YAML scalar, as ROS 2 launch
+      files do with substituted values: ``"true"`` → ``True``, ``"0.5"`` → ``0.5``, ``"3"`` → ``3``;
+    - bool parameters then take only true / false (an int such as 1 is refused);
+    - int parameters take integers and integral floats (``6.0`` → ``6``; ``2.5`` and booleans are refused);
+    - float parameters take integers and floats (``1`` → ``1.0``), not booleans;
+    - str parameters take strings; a number is written as text and a bool as ``true`` / ``false``.
+
+    Raises ``ValueError`` naming the parameter otherwise.
+    """
+    if kind not in (bool, int, float, str):
+        return value
+    if isinstance(value, str) and kind is not str:
+        try:
+            parsed = yaml.safe_load(value) if value.strip() else value
+        except yaml.YAMLError:
+            parsed = value
+        if isinstance(parsed, (bool, int, float)):
+            value = parsed
+    if kind is bool:
         if not isinstance(value, bool):
             raise ValueError(f"parameter {name} must be true or false, got {value!r}")
-    elif isinstance(default, int) and not isinstance(default, bool):
+        return value
+    if kind is int:
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"parameter {name} must be an integer, got {value!r}")
-    elif isinstance(default, float):
+        return value
+    if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"parameter {name} must be a number, got {value!r}")
-        value = float(value)
-    elif isinstance(default, str) and not isinstance(value, str):
-        value = str(value)
+        return float(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return str(value)
+    if not isinstance(value, str):
+        raise ValueError(f"parameter {name} must be a string, got {value!r}")
     return value
+
+
+def _kind(default: Any) -> type | None:
+    return type(default) if isinstance(default, (bool, int, float, str)) else None
+
+
+def backend_class(kind: str, name: str) -> type:
+    """The class of backend ``name`` (kind 'recognizer' / 'segmenter'); ``ValueError`` for an unknown one."""
+    from aerotrack_ros.backends import RECOGNIZERS, SEGMENTERS, load_class
+
+    return load_class(RECOGNIZERS if kind == "recognizer" else SEGMENTERS, name, kind)
 
 
 def backend_fields(kind: str, name: str) -> dict[str, Any]:
     """Field name → default of the config dataclass of backend ``name`` (kind 'recognizer'/'segmenter')."""
-    from aerotrack_ros.backends import RECOGNIZERS, SEGMENTERS, config_class, load_class
+    from aerotrack_ros.backends import config_class
 
-    cfg = config_class(load_class(RECOGNIZERS if kind == "recognizer" else SEGMENTERS, name, kind))
+    cfg = config_class(backend_class(kind, name))
     return {f.name: (f.default if f.default is not dataclasses.MISSING else f.default_factory())  # type: ignore[misc]
             for f in dataclasses.fields(cfg)}
+
+
+def _backend_kinds(kind: str, name: str) -> dict[str, Any]:
+    from aerotrack_ros.backends import config_class
+
+    return typing.get_type_hints(config_class(backend_class(kind, name)))
 
 
 def known_params(rec_backend: str = "detections", seg_backend: str = "flow") -> dict[str, Any]:
@@ -252,8 +313,71 @@ def known_params(rec_backend: str = "detections", seg_backend: str = "flow") -> 
     return out
 
 
+def param_kinds(rec_backend: str = "detections", seg_backend: str = "flow") -> dict[str, type | None]:
+    """Every accepted name → the type ``coerce`` converts its values to (back-end fields: their type hints)."""
+    out = {k: _kind(v) for k, v in known_params(rec_backend, seg_backend).items()}
+    out.update({f"lia.{k}": v for k, v in typing.get_type_hints(LIAConfig).items()})
+    for kind, backend in (("recognizer", rec_backend), ("segmenter", seg_backend)):
+        for f, hint in _backend_kinds(kind, backend).items():
+            if f"{kind}.{f}" not in CORE_PARAMS and f"{kind}.{f}" not in NODE_PARAMS:
+                out[f"{kind}.{f}"] = hint
+    return out
+
+
+SCORE = "recognizer.score_threshold"
+
+
+def _apply_preset(values: dict[str, Any], is_set: Any, kinds: dict[str, Any], rec_cls: type, seg_cls: type,
+                  sources: dict[str, str]) -> None:
+    """``recognizer.preset``: the row's engine columns and each chosen back-end's own columns."""
+    from aerotrack_ros.backends.presets import CATEGORY_PRESETS, DEFAULT_SCORE_COLUMN, ENGINE_FIELDS
+
+    name = values["recognizer.preset"]
+    if name not in CATEGORY_PRESETS:
+        raise ValueError(f"recognizer.preset {name!r} is not one of {', '.join(CATEGORY_PRESETS)}")
+    row = CATEGORY_PRESETS[name]
+    targets = {f"recognizer.{f}": getattr(row, col) for f, col in ENGINE_FIELDS.items()}
+    targets.update({f"recognizer.{f}": getattr(row, col) for f, col in getattr(rec_cls, "preset_fields", {}).items()})
+    targets.update({f"segmenter.{f}": getattr(row, col) for f, col in getattr(seg_cls, "preset_fields", {}).items()})
+    threshold = getattr(rec_cls, "threshold_field", None)
+    if threshold is None:
+        targets[SCORE] = getattr(row, DEFAULT_SCORE_COLUMN)
+    elif is_set(SCORE):  # an explicit score_threshold wins over the preset's back-end threshold
+        targets.pop(f"recognizer.{threshold}", None)
+    for key, value in targets.items():
+        if key in values and not is_set(key):
+            values[key] = coerce(key, value, kinds.get(key))
+            sources[key] = f"preset {name}"
+
+
+def _one_threshold(values: dict[str, Any], is_set: Any, rec_cls: type, sources: dict[str, str]) -> None:
+    """The engine's score filter and the back-end's own threshold become one number (explicit values win)."""
+    threshold = getattr(rec_cls, "threshold_field", None)
+    if threshold is None:
+        return
+    key = f"recognizer.{threshold}"
+    if not is_set(key) and key not in sources and is_set(SCORE):
+        values[key] = float(values[SCORE])
+        sources[key] = SCORE
+    if not is_set(SCORE):
+        values[SCORE] = float(values[key])
+        sources[SCORE] = key
+    elif values[SCORE] > values[key]:
+        log.warning("%s=%s cuts above %s=%s: the back-end's candidates between the two are dropped",
+                    SCORE, values[SCORE], key, values[key])
+
+
+_last_summary: list[str] = [""]
+
+
 def resolve(params: Mapping[str, Any] | None = None) -> Settings:
-    """Validate a flat parameter dict and build the configs (``ValueError`` naming a bad one)."""
+    """Validate a flat parameter dict and build the configs (``ValueError`` naming a bad one).
+
+    A parameter counts as *set* when it is given with a value other than its default; ``recognizer.preset``
+    fills only parameters that are not set, so a full params file (every name at its default) still takes
+    the preset. ``recognizer.score_threshold`` not set follows the Recognizer back-end's own threshold
+    (``threshold_field``), and a set ``score_threshold`` becomes that threshold when it is not set itself.
+    """
     given = dict(params or {})
     rec_backend = str(given.get("recognizer.backend", CORE_PARAMS["recognizer.backend"][0]))
     seg_backend = str(given.get("segmenter.backend", CORE_PARAMS["segmenter.backend"][0]))
@@ -263,18 +387,22 @@ def resolve(params: Mapping[str, Any] | None = None) -> Settings:
             close = difflib.get_close_matches(name, list(known), n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise ValueError(f"unknown parameter {name!r}{hint}")
+    kinds = param_kinds(rec_backend, seg_backend)
     values = dict(known)
-    preset = str(given.get("recognizer.preset", "") or "")
-    if preset:
-        if preset not in CATEGORY_PRESETS:
-            raise ValueError(f"recognizer.preset {preset!r} is not one of {', '.join(CATEGORY_PRESETS)}")
-        values.update({f"recognizer.{f.name}": getattr(CATEGORY_PRESETS[preset], f.name)
-                       for f in dataclasses.fields(RecognizerConfig)})
     table = {**CORE_PARAMS, **NODE_PARAMS}
     for name, value in given.items():
-        values[name] = _coerce(name, value, known[name])
+        values[name] = coerce(name, value, kinds.get(name))
         if name in table:
             check_range(name, values[name], table[name])
+
+    def is_set(name: str) -> bool:
+        return name in given and values[name] != known[name]
+
+    rec_cls, seg_cls = backend_class("recognizer", rec_backend), backend_class("segmenter", seg_backend)
+    sources: dict[str, str] = {k: "set" for k in given if is_set(k)}
+    if values["recognizer.preset"]:
+        _apply_preset(values, is_set, kinds, rec_cls, seg_cls, sources)
+    _one_threshold(values, is_set, rec_cls, sources)
     engine = EngineConfig(query=values["query"], keyframe_interval=values["keyframe_interval"],
                           max_latency_frames=values["recognizer.max_latency_frames"],
                           recognizer_timeout_s=values["recognizer.timeout_s"])
@@ -282,7 +410,7 @@ def resolve(params: Mapping[str, Any] | None = None) -> Settings:
     lia = LIAConfig(**{f.name: values[f"lia.{f.name}"] for f in dataclasses.fields(LIAConfig)})
     rec_fields = backend_fields("recognizer", rec_backend)
     seg_fields = backend_fields("segmenter", seg_backend)
-    return Settings(
+    settings = Settings(
         engine=engine,
         recognizer=recognizer,
         lia=lia,
@@ -294,4 +422,23 @@ def resolve(params: Mapping[str, Any] | None = None) -> Settings:
                           if not (f == "model" and values["segmenter.model"] == "")},
         node={k: values[k] for k in NODE_PARAMS},
         values=values,
+        effective=_effective(values, rec_cls, seg_cls, sources),
     )
+    summary = settings.summary()
+    if summary != _last_summary[0]:  # resolve runs again on every parameter change; log what changed only
+        _last_summary[0] = summary
+        log.info("%s", summary)
+    return settings
+
+
+def _effective(values: dict[str, Any], rec_cls: type, seg_cls: type, sources: dict[str, str]) -> dict[str, str]:
+    """The thresholds / budgets in force, each with where it came from (set, preset NAME, default, or the
+    parameter it follows)."""
+    names = ["recognizer.score_threshold", "recognizer.nms_iou", "recognizer.max_detections", "recognizer.budget"]
+    for cls, kind in ((rec_cls, "recognizer"), (seg_cls, "segmenter")):
+        extra = list(getattr(cls, "preset_fields", {}))
+        threshold = getattr(cls, "threshold_field", None)
+        if threshold and threshold not in extra:
+            extra.insert(0, threshold)
+        names += [f"{kind}.{f}" for f in extra]
+    return {n: f"{values[n]} ({sources.get(n, 'default')})" for n in names if n in values}

@@ -108,6 +108,14 @@ def build_owlv2(out_dir: str | Path, image_size: int = 96, seed: int = 0) -> Pat
     return out
 
 
+def _keep_objects(model: object) -> None:
+    """Object-score bias +2: random weights score "no object" about half the time, which blanks every
+    propagated mask; with it the tracker keeps the objects it is prompted with. A choice of tiny model,
+    not output faking: masks and scores still come from the forward pass."""
+    with torch.no_grad():
+        model.mask_decoder.pred_obj_score_head.proj_out.bias.fill_(2.0)  # type: ignore[attr-defined]
+
+
 def _sam2_parts(image_size: int) -> dict:
     """Shared tiny Hiera + heads for Sam2Video (hidden 128, memory channels 64; see BACKENDS.md)."""
     from transformers import Sam2HieraDetConfig, Sam2VisionConfig
@@ -150,6 +158,7 @@ def build_sam2_video(out_dir: str | Path, image_size: int = 128, seed: int = 0) 
         memory_fuser_embed_dim=128, memory_fuser_intermediate_dim=128,
     )
     model = Sam2VideoModel(config).eval()
+    _keep_objects(model)
     size = {"height": image_size, "width": image_size}
     processor = Sam2VideoProcessor(image_processor=Sam2ImageProcessor(size=size),
                                    video_processor=Sam2VideoVideoProcessor(size=size))
@@ -195,6 +204,7 @@ def build_sam3_tracker_video(out_dir: str | Path, image_size: int = 224, seed: i
         memory_fuser_embed_dim=128, memory_fuser_intermediate_dim=128, image_size=image_size,
     )
     model = Sam3TrackerVideoModel(config).eval()
+    _keep_objects(model)
     size = {"height": image_size, "width": image_size}
     processor = Sam3TrackerVideoProcessor(image_processor=Sam3ImageProcessor(size=size),
                                           video_processor=Sam2VideoVideoProcessor(size=size))
@@ -224,6 +234,61 @@ def build_sam3(out_dir: str | Path, image_size: int = 224, seed: int = 0) -> Pat
     tokenizer = clip_tokenizer(CLIPTokenizer, max_length=32)
     processor = Sam3Processor(image_processor=Sam3ImageProcessor(size={"height": image_size, "width": image_size}),
                               tokenizer=tokenizer)
+    model.save_pretrained(out, safe_serialization=True)
+    processor.save_pretrained(out)
+    return out
+
+
+def build_sam3_video(out_dir: str | Path, image_size: int = 224, seed: int = 0) -> Path:
+    """Tiny Sam3VideoModel (SAM3 detector + tracker, as the facebook/sam3 checkpoint) + Sam3VideoProcessor.
+
+    The same directory loads as the SAM3 recognizer (Sam3Model) and the SAM3 tracker segmenter
+    (Sam3TrackerVideoModel), like the real "sam3_video" checkpoint.
+    """
+    from transformers import (
+        CLIPTokenizer,
+        Sam2VideoVideoProcessor,
+        Sam3Config,
+        Sam3ImageProcessor,
+        Sam3TrackerVideoConfig,
+        Sam3TrackerVideoMaskDecoderConfig,
+        Sam3TrackerVideoPromptEncoderConfig,
+        Sam3VideoConfig,
+        Sam3VideoModel,
+        Sam3VideoProcessor,
+    )
+
+    _seed(seed)
+    out = Path(out_dir)
+    p = image_size // 14
+    text = {"vocab_size": 64, "hidden_size": 32, "intermediate_size": 64, "projection_dim": 32,
+            "num_hidden_layers": 1, "num_attention_heads": 2, "max_position_embeddings": 32,
+            "bos_token_id": 3, "eos_token_id": 4, "pad_token_id": 1}
+    small = {"hidden_size": 128, "num_attention_heads": 2, "intermediate_size": 128}
+    detector = Sam3Config(
+        vision_config=_sam3_vit(image_size), text_config=text,
+        geometry_encoder_config={**small, "num_layers": 1}, detr_encoder_config={**small, "num_layers": 1},
+        detr_decoder_config={**small, "num_layers": 1, "num_queries": 20},
+        mask_decoder_config={"hidden_size": 128, "num_attention_heads": 2},
+    )
+    tracker = Sam3TrackerVideoConfig(
+        vision_config=_sam3_vit(image_size),
+        prompt_encoder_config=Sam3TrackerVideoPromptEncoderConfig(hidden_size=128, image_size=image_size),
+        mask_decoder_config=Sam3TrackerVideoMaskDecoderConfig(hidden_size=128, mlp_dim=128, num_attention_heads=2,
+                                                              iou_head_hidden_dim=64),
+        memory_attention_hidden_size=128, memory_attention_num_layers=1,
+        memory_attention_feed_forward_hidden_size=128, memory_attention_rope_feat_sizes=[p, p],
+        memory_encoder_hidden_size=128, memory_encoder_output_channels=64, mask_downsampler_embed_dim=128,
+        memory_fuser_embed_dim=128, memory_fuser_intermediate_dim=128, image_size=image_size,
+    )
+    config = Sam3VideoConfig(detector_config=detector, tracker_config=tracker, low_res_mask_size=4 * p,
+                             hotstart_delay=0)
+    model = Sam3VideoModel(config).eval()
+    _keep_objects(model.tracker_model)
+    size = {"height": image_size, "width": image_size}
+    processor = Sam3VideoProcessor(image_processor=Sam3ImageProcessor(size=size),
+                                   video_processor=Sam2VideoVideoProcessor(size=size),
+                                   tokenizer=clip_tokenizer(CLIPTokenizer, max_length=32))
     model.save_pretrained(out, safe_serialization=True)
     processor.save_pretrained(out)
     return out

@@ -1,15 +1,21 @@
 """Backend registry: names → "module:Class" strings, imported lazily so heavy deps load only when used.
 
-Each backend class takes one config dataclass. The class names it via a ``config_cls`` attribute or,
-failing that, the type hint of its first ``__init__`` parameter (``config``). To add a backend, add
-one line to ``SEGMENTERS`` or ``RECOGNIZERS``.
+Every backend class names its config dataclass in one class attribute, ``Config``; the class is built
+as ``cls(cls.Config(**fields))`` from the ``recognizer.*`` / ``segmenter.*`` parameters, converted by
+the same rule as every other parameter (``aerotrack_ros.params.coerce``). Optional class attributes:
+
+- ``threshold_field``: the config field holding the back-end's own score threshold (recognizers); the
+  engine's score filter follows it (``aerotrack_ros.params.resolve``);
+- ``preset_fields``: config field → column of ``backends.presets.CategoryPreset`` set by
+  ``recognizer.preset``.
+
+To add a backend, add one line to ``SEGMENTERS`` or ``RECOGNIZERS``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
-import inspect
 import typing
 from typing import Any
 
@@ -19,6 +25,7 @@ SEGMENTERS: dict[str, str] = {
     "flow": "aerotrack_ros.backends.flow_segmenter:FlowSegmenter",
     "sam2": "aerotrack_ros.backends.hf_sam2:Sam2Segmenter",
     "sam3": "aerotrack_ros.backends.hf_sam2:Sam3TrackerSegmenter",
+    "sam3_video": "aerotrack_ros.backends.hf_sam3_video:Sam3VideoSegmenter",
 }
 
 RECOGNIZERS: dict[str, str] = {
@@ -31,11 +38,12 @@ RECOGNIZERS: dict[str, str] = {
 
 
 def config_from_params(cls: type, params: dict[str, Any]) -> Any:
-    """Build dataclass ``cls`` from a flat dict; unknown keys raise ``ValueError`` naming them.
+    """Build dataclass ``cls`` from a flat dict; unknown keys and bad values raise ``ValueError`` naming them.
 
-    Values are converted to the field's declared scalar type where that is lossless in intent
-    (int → float, "true"/"false" → bool, number strings → numbers), so ROS params and YAML both work.
+    Values are converted by ``aerotrack_ros.params.coerce`` from each field's declared type.
     """
+    from aerotrack_ros.params import coerce
+
     if not dataclasses.is_dataclass(cls):
         raise ValueError(f"{cls!r} is not a dataclass")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
@@ -43,32 +51,7 @@ def config_from_params(cls: type, params: dict[str, Any]) -> Any:
     if unknown:
         raise ValueError(f"unknown {cls.__name__} parameter(s) {unknown}; known: {sorted(fields)}")
     hints = typing.get_type_hints(cls)
-    kwargs = {k: _coerce(k, v, hints.get(k)) for k, v in params.items()}
-    return cls(**kwargs)
-
-
-def _coerce(name: str, value: Any, hint: Any) -> Any:
-    if hint is bool:
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
-            return value.lower() in ("true", "1")
-        if isinstance(value, int) and value in (0, 1):
-            return bool(value)
-        raise ValueError(f"parameter {name!r} must be a bool, got {value!r}")
-    if hint in (int, float):
-        if isinstance(value, bool):
-            raise ValueError(f"parameter {name!r} must be a {hint.__name__}, got {value!r}")
-        try:
-            out = hint(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"parameter {name!r} must be a {hint.__name__}, got {value!r}") from None
-        if hint is int and isinstance(value, float) and out != value:
-            raise ValueError(f"parameter {name!r} must be an int, got {value!r}")
-        return out
-    if hint is str and not isinstance(value, str):
-        raise ValueError(f"parameter {name!r} must be a str, got {value!r}")
-    return value
+    return cls(**{k: coerce(k, v, hints.get(k)) for k, v in params.items()})
 
 
 def load_class(registry: dict[str, str], name: str, kind: str) -> type:
@@ -87,17 +70,11 @@ def load_class(registry: dict[str, str], name: str, kind: str) -> type:
 
 
 def config_class(cls: type) -> type:
-    """The config dataclass a backend class takes (``config_cls`` or its ``__init__`` type hint)."""
-    explicit = getattr(cls, "config_cls", None)
-    if explicit is not None:
-        return explicit
-    params = list(inspect.signature(cls.__init__).parameters.values())[1:]
-    if params:
-        hint = typing.get_type_hints(cls.__init__).get(params[0].name)
-        for candidate in typing.get_args(hint) or (hint,):
-            if dataclasses.is_dataclass(candidate):
-                return candidate
-    raise ValueError(f"{cls.__name__} does not declare a config dataclass")
+    """The config dataclass backend class ``cls`` declares as ``cls.Config`` (``ValueError`` if none)."""
+    config = getattr(cls, "Config", None)
+    if not (isinstance(config, type) and dataclasses.is_dataclass(config)):
+        raise ValueError(f"{cls.__name__} does not declare its config dataclass as the class attribute Config")
+    return config
 
 
 def _make(registry: dict[str, str], name: str, params: dict[str, Any] | None, kind: str) -> Any:

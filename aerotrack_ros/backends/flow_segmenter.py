@@ -176,6 +176,8 @@ def _mask_iou(a: _Object, b: _Object) -> float:
 class FlowSegmenter:
     """Segmenter protocol on the CPU: keyframe colour/GrabCut masks, DIS-flow propagation."""
 
+    Config = FlowSegmenterConfig  # the registry builds FlowSegmenter(Config(**segmenter.* params))
+
     def __init__(self, config: FlowSegmenterConfig | None = None) -> None:
         self.config = config or FlowSegmenterConfig()
         self._dis = cv2.DISOpticalFlow_create(_PRESETS[self.config.flow_preset])

@@ -99,6 +99,11 @@ def check_image(image: Any, name: str = "image") -> None:
     core_check_image(image)
 
 
+def writable(image: Any) -> Any:
+    """``image``, copied if read-only (frames decoded from a bag are): torch warns on read-only arrays."""
+    return image if image.flags.writeable else image.copy()
+
+
 def check_phrases(phrases: Any) -> list[str]:
     """Return the phrases (unchanged, so labels match them exactly) or raise ``ValueError``."""
     if isinstance(phrases, str) or phrases is None:

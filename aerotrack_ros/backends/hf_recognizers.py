@@ -23,6 +23,7 @@ from aerotrack_ros.backends.hf_common import (
     load_pretrained,
     resolve_device,
     resolve_dtype,
+    writable,
 )
 from aerotrack_ros.core.types import Detection
 
@@ -54,10 +55,14 @@ class GroundingDinoConfig(HFRecognizerConfig):
     model: str = "IDEA-Research/grounding-dino-tiny"
     box_threshold: float = 0.25  # paper: per category, e.g. car 0.25, person 0.20
     text_threshold: float = 0.25  # paper: 0.25 everywhere
+    infer_scale: float = 1.0  # input size × this (checkpoint: 800 / 1333 px edges); paper presets: 1.1
 
     def __post_init__(self) -> None:
         super().__post_init__()
         _check_unit("text_threshold", self.text_threshold)
+        v = self.infer_scale
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0.1 <= v <= 4.0:
+            raise ValueError(f"recognizer.infer_scale must be a number in [0.1, 4], got {v!r}")
 
 
 @dataclass
@@ -77,6 +82,8 @@ class _HFRecognizer:
 
     Config: ClassVar[type[HFRecognizerConfig]] = HFRecognizerConfig
     model_types: ClassVar[tuple[str, ...]] = ()
+    threshold_field: ClassVar[str] = "box_threshold"  # the engine's score filter follows it
+    preset_fields: ClassVar[dict[str, str]] = {}  # config field → backends.presets.CategoryPreset column
 
     def __init__(self, config: HFRecognizerConfig | None = None) -> None:
         import torch
@@ -122,7 +129,7 @@ class _HFRecognizer:
         check_image(image)
         phrases = check_phrases(phrases)
         with self._torch.inference_mode():
-            return self._detect(image, phrases)
+            return self._detect(writable(image), phrases)
 
     def _detect(self, image: np.ndarray, phrases: list[str]) -> list[Detection]:
         raise NotImplementedError
@@ -169,6 +176,23 @@ class GroundingDinoRecognizer(_HFRecognizer):
 
     Config = GroundingDinoConfig
     model_types = ("grounding-dino", "mm-grounding-dino")
+    preset_fields: ClassVar[dict[str, str]] = {
+        "box_threshold": "gdino_box_threshold", "text_threshold": "gdino_text_threshold",
+        "infer_scale": "gdino_infer_scale",
+    }
+
+    def __init__(self, config: GroundingDinoConfig | None = None) -> None:
+        super().__init__(config)
+        scale = float(self.config.infer_scale)  # type: ignore[attr-defined]
+        image_processor = self.processor.image_processor
+        size = dict(image_processor.size)
+        if scale != 1.0 and {"shortest_edge", "longest_edge"} <= set(size):
+            # As the released code: both edges scaled and rounded to a multiple of 4.
+            image_processor.size = {k: max(4, round(size[k] * scale / 4) * 4) for k in ("shortest_edge", "longest_edge")}
+            logger.info("Grounding DINO input size %s (infer_scale %s)", dict(image_processor.size), scale)
+        elif scale != 1.0:
+            raise ValueError(f"recognizer.infer_scale={scale}: the processor of {self.config.model!r} has no "
+                             f"shortest/longest edge size to scale ({size})")
 
     def _model_class(self) -> Any:
         from transformers import AutoModelForZeroShotObjectDetection
@@ -220,12 +244,23 @@ class Sam3Recognizer(_HFRecognizer):
     """SAM3 promptable-concept detector: one concept prompt per phrase on shared vision features."""
 
     Config = Sam3RecognizerConfig
-    model_types = ("sam3",)
+    model_types = ("sam3", "sam3_video")  # facebook/sam3 is a "sam3_video" checkpoint holding the detector
+    preset_fields: ClassVar[dict[str, str]] = {"box_threshold": "sam3_det_threshold"}
 
     def _model_class(self) -> Any:
         from transformers import Sam3Model
 
         return Sam3Model
+
+    def _load_processor(self, name: str) -> Any:
+        from transformers import Sam3Processor
+
+        # Sam3Processor explicitly: a "sam3_video" checkpoint's own processor is the video one.
+        try:
+            return Sam3Processor.from_pretrained(name, local_files_only=self.config.local_files_only)
+        except (OSError, ValueError, TypeError) as exc:
+            raise RuntimeError(f"recognizer.model={name!r}: processor/tokenizer files missing or unreadable "
+                               f"({type(exc).__name__}: {str(exc)[:200]})") from exc
 
     def _detect(self, image: np.ndarray, phrases: list[str]) -> list[Detection]:
         image_inputs = self._to_device(self.processor(images=image, return_tensors="pt"))

@@ -1,18 +1,22 @@
 """Promptable video Segmenters (paper Fig. 1b) on transformers: SAM2.1 video and the SAM3 tracker.
 
 Streaming, one ``forward(frame=...)`` per frame. ``start`` opens a fresh session per segment (the
-paper's reset at every keyframe), turns the box prompts into masks with the image path (best of the
-multimask outputs, scored by predicted IoU), applies greedy mask-NMS by that score, and registers the
-survivors as objects ``j + 1`` (``prompts[j]``). Inside a segment the session is pruned after every
-frame (``prune_history``): older frames' pixels are dropped (``processed_frames[k] = None``; keys are
-kept because the next frame index is the dict's length) and per-object non-conditioning outputs older
-than the model's memory window are deleted; the conditioning (prompted) frame's outputs stay. Memory is
-then bounded by the object count, not by Δ.
+paper's reset at every keyframe) and, as the released SAM2 variant does, turns each box prompt into a
+mask with the image path (best of the three multimask outputs by predicted IoU), upsamples it to the
+full frame, applies greedy mask-NMS by that score on the full-resolution masks, and prompts the video
+model with the surviving *masks* (``segmenter.prompt: mask``; ``box`` prompts it with the boxes
+instead). Survivors are objects ``j + 1`` (``prompts[j]``). Inside a segment the session is pruned after
+every frame (``prune_history``): older frames' pixels are dropped (``processed_frames[k] = None``; keys
+are kept because the next frame index is the dict's length) and per-object non-conditioning outputs
+older than the model's memory window are deleted; the conditioning (prompted) frame's outputs stay.
+Memory is then bounded by the object count, not by Δ.
 
-``reset_per_segment=False`` is the paper's "native SAM3" baseline, for comparison only: one session
-for the whole stream, ``reset()`` is ignored, and each keyframe's prompts that do not overlap an
-existing object (mask IoU above ``mask_nms_iou``) are added as new objects with stream-unique ids —
-so ``start`` returns every live object under its session id, not ``j + 1`` (see ``last_prompt_ids``).
+``reset_per_segment=False`` is a native (single-session) baseline, for comparison only: one session for
+the whole stream, ``reset()`` is ignored. At each keyframe a prompt whose mask overlaps a live object
+(mask IoU above ``mask_nms_iou``) is handed that object, the others become new objects. ``start`` still
+returns local ids by prompt (``j + 1`` ↔ ``prompts[j]``, as the engine reads them); live objects no
+prompt claimed are returned under ids above ``len(prompts)``, described in ``extra_prompts`` (their
+first prompt's label and score, their box on this keyframe).
 """
 
 from __future__ import annotations
@@ -31,10 +35,13 @@ from aerotrack_ros.backends.hf_common import (
     load_pretrained,
     resolve_device,
     resolve_dtype,
+    writable,
 )
 from aerotrack_ros.core.types import Detection, check_box
 
 logger = logging.getLogger(__name__)
+
+PROMPT_KINDS = ("mask", "box")
 
 
 @dataclass
@@ -44,10 +51,11 @@ class Sam2SegmenterConfig:
     model: str = "facebook/sam2.1-hiera-tiny"  # local save_pretrained/snapshot directory or hub id
     device: str = "cpu"  # 'cpu', 'cuda' or 'cuda:N'
     half: bool = False  # fp16 weights and session state, CUDA only
-    mask_nms_iou: float = 0.2  # greedy keyframe mask-NMS IoU (paper: per category, car 0.20); 1.0 = off
+    prompt: str = "mask"  # mask: keyframe masks prompt the video model (released SAM2 variant) | box: the boxes
+    mask_nms_iou: float = 0.2  # greedy keyframe mask-NMS IoU, full resolution (paper: per category); 1.0 = off
     mask_threshold: float = 0.0  # mask logit threshold for binarisation
     prune_history: bool = True  # keep only the model's memory window inside a segment
-    reset_per_segment: bool = True  # False: the paper's native-SAM3 baseline, comparison only
+    reset_per_segment: bool = True  # False: one session for the whole stream (native baseline, comparison only)
     local_files_only: bool = False  # never contact the hub
 
     def __post_init__(self) -> None:
@@ -56,6 +64,8 @@ class Sam2SegmenterConfig:
             raise ValueError(f"segmenter.mask_nms_iou must be a number in [0, 1], got {v!r}")
         if not isinstance(self.mask_threshold, (int, float)) or not math.isfinite(self.mask_threshold):
             raise ValueError(f"segmenter.mask_threshold must be a finite number, got {self.mask_threshold!r}")
+        if self.prompt not in PROMPT_KINDS:
+            raise ValueError(f"segmenter.prompt must be one of {', '.join(PROMPT_KINDS)}, got {self.prompt!r}")
 
 
 @dataclass
@@ -63,29 +73,54 @@ class Sam3TrackerSegmenterConfig(Sam2SegmenterConfig):
     model: str = "facebook/sam3"
 
 
+def _mask_boxes(masks: np.ndarray) -> np.ndarray:
+    """(n, 4) int boxes [x0, y0, x1, y1) of bool masks (n, H, W); an empty mask gets [0, 0, 0, 0]."""
+    out = np.zeros((len(masks), 4), dtype=np.int64)
+    for i, m in enumerate(masks):
+        rows, cols = np.flatnonzero(m.any(1)), np.flatnonzero(m.any(0))
+        if len(rows):
+            out[i] = (cols[0], rows[0], cols[-1] + 1, rows[-1] + 1)
+    return out
+
+
+def mask_iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Exact IoU between every bool mask of ``a`` (n, H, W) and ``b`` (m, H, W), at full resolution.
+
+    Intersections are counted only for pairs whose bounding boxes overlap, on that overlap: full-frame
+    masks of small objects cost little. Hand-written because torchvision's ops are box-only and a dense
+    (n, H·W) matrix product would need gigabytes at 1080p with 100 objects.
+    """
+    ba, bb = _mask_boxes(a), _mask_boxes(b)
+    area_a = np.array([np.count_nonzero(m) for m in a], dtype=np.float64)
+    area_b = np.array([np.count_nonzero(m) for m in b], dtype=np.float64)
+    inter = np.zeros((len(a), len(b)), dtype=np.float64)
+    x0 = np.maximum(ba[:, None, 0], bb[None, :, 0])
+    y0 = np.maximum(ba[:, None, 1], bb[None, :, 1])
+    x1 = np.minimum(ba[:, None, 2], bb[None, :, 2])
+    y1 = np.minimum(ba[:, None, 3], bb[None, :, 3])
+    for i, j in zip(*np.nonzero((x1 > x0) & (y1 > y0))):
+        ys, xs = slice(y0[i, j], y1[i, j]), slice(x0[i, j], x1[i, j])
+        inter[i, j] = np.count_nonzero(a[i][ys, xs] & b[j][ys, xs])
+    union = area_a[:, None] + area_b[None, :] - inter
+    return np.where(union > 0, inter / np.maximum(union, 1.0), 0.0)
+
+
 def mask_nms(masks: np.ndarray, scores: np.ndarray, iou_threshold: float,
              existing: np.ndarray | None = None) -> list[int]:
     """Greedy mask-NMS: indices of ``masks`` (n, H, W bool) kept, by descending score (stable).
 
     A mask is dropped when its IoU with an already kept mask, or with any of ``existing`` (m, H, W),
-    exceeds ``iou_threshold``. Empty masks are kept only if nothing overlaps them (IoU 0). Hand-written
-    (vectorised numpy) because torchvision's NMS is for boxes only.
+    exceeds ``iou_threshold``. Empty masks are kept only if nothing overlaps them (IoU 0).
     """
     n = len(masks)
     if n == 0:
         return []
-    flat = masks.reshape(n, -1).astype(np.float32)
-    area = flat.sum(1)
-    inter = flat @ flat.T
-    iou = inter / np.maximum(area[:, None] + area[None, :] - inter, 1.0)
+    iou = mask_iou_matrix(masks, masks)
     blocked = np.zeros(n, dtype=bool)
     if existing is not None and len(existing):
-        ex = existing.reshape(len(existing), -1).astype(np.float32)
-        inter_ex = flat @ ex.T
-        iou_ex = inter_ex / np.maximum(area[:, None] + ex.sum(1)[None, :] - inter_ex, 1.0)
-        blocked = (iou_ex > iou_threshold).any(1)
+        blocked = (mask_iou_matrix(masks, existing) > iou_threshold).any(1)
     keep: list[int] = []
-    for i in np.argsort(-scores, kind="stable"):
+    for i in np.argsort(-np.asarray(scores), kind="stable"):
         if blocked[i]:
             continue
         keep.append(int(i))
@@ -98,6 +133,7 @@ class Sam2Segmenter:
 
     Config: ClassVar[type[Sam2SegmenterConfig]] = Sam2SegmenterConfig
     model_types: ClassVar[tuple[str, ...]] = ("sam2_video", "sam2")  # hub SAM2.1 checkpoints say "sam2"
+    preset_fields: ClassVar[dict[str, str]] = {"mask_nms_iou": "mask_nms_iou"}  # recognizer.preset columns
 
     def __init__(self, config: Sam2SegmenterConfig | None = None) -> None:
         import torch
@@ -121,8 +157,11 @@ class Sam2Segmenter:
         self.memory_window = max(int(cfg.num_maskmem), int(cfg.max_object_pointers_in_encoder))
         self.session: Any = None
         self._next_id = 1
-        self.last_prompt_ids: dict[int, int] = {}  # prompts[j] -> object id, from the last start()
-        self._last_masks: dict[int, np.ndarray] = {}
+        self.last_prompt_ids: dict[int, int] = {}  # prompts[j] -> session object id, from the last start()
+        self.extra_prompts: dict[int, Detection] = {}  # native mode: local id > len(prompts) -> its object
+        self._local_to_obj: dict[int, int] = {}  # this segment's local id -> session object id
+        self._obj_prompt: dict[int, Detection] = {}  # session object id -> the prompt that created it
+        self._last_masks: dict[int, np.ndarray] = {}  # session object id -> its last full-frame mask
         self._new_session()
 
     def _classes(self) -> tuple[Any, Any]:
@@ -135,6 +174,8 @@ class Sam2Segmenter:
         self.session = self.processor.init_video_session(inference_device=self.device, dtype=self.dtype)
         self._next_id = 1
         self._last_masks = {}
+        self._obj_prompt = {}
+        self._local_to_obj = {}
 
     def reset(self) -> None:
         """Free all segment state (new empty session). Ignored in native mode (``reset_per_segment=False``)."""
@@ -147,6 +188,7 @@ class Sam2Segmenter:
         """Free everything, in every mode."""
         self._new_session()
         self.last_prompt_ids = {}
+        self.extra_prompts = {}
         if self.device.type == "cuda":
             self._torch.cuda.empty_cache()
 
@@ -189,16 +231,25 @@ class Sam2Segmenter:
     # -- inference ----------------------------------------------------------------------------
     def _pixels(self, image: np.ndarray, boxes: list[list[float]] | None = None) -> Any:
         kwargs = {"input_boxes": [boxes]} if boxes else {}
-        return self.processor(images=image, return_tensors="pt", **kwargs)
+        return self.processor(images=writable(image), return_tensors="pt", **kwargs)
+
+    def _full_res(self, low_res: Any, original_sizes: Any) -> np.ndarray:
+        """Mask logits (n, 1, h, w) → bool masks (n, H, W) at the frame's size."""
+        masks = self.processor.post_process_masks([low_res.float()], original_sizes=original_sizes,
+                                                  binarize=True, mask_threshold=self.config.mask_threshold)[0]
+        return masks[:, 0].cpu().numpy().astype(bool)
 
     def _masks(self, out: Any, original_sizes: Any) -> dict[int, np.ndarray]:
-        masks = self.processor.post_process_masks([out.pred_masks.float()], original_sizes=original_sizes,
-                                                  binarize=True, mask_threshold=self.config.mask_threshold)[0]
-        masks = masks[:, 0].cpu().numpy().astype(bool)
+        """Session object id → full-frame bool mask."""
+        masks = self._full_res(out.pred_masks, original_sizes)
         return {int(obj_id): masks[k] for k, obj_id in enumerate(out.object_ids)}
 
-    def _image_path(self, pixel: Any, frame_idx: int, input_boxes: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Box → mask on the keyframe without memory; returns (low-res masks (n,h,w) bool, scores (n,))."""
+    def _image_path(self, pixel: Any, frame_idx: int, input_boxes: Any,
+                    original_sizes: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Box → mask on the keyframe without memory: (full-frame masks (n, H, W) bool, scores (n,)).
+
+        Best of the three multimask outputs by predicted IoU (the decoder picks it), upsampled to the frame.
+        """
         model = self.model
         feats = model.get_image_features(pixel.unsqueeze(0).to(self.device, self.dtype), return_dict=True)
         # Hand the features to the session so the following forward() does not encode the frame again.
@@ -214,9 +265,35 @@ class Sam2Segmenter:
             out = model._single_frame_forward(image_embeddings=embeds, multimask_output=True,
                                               input_boxes=boxes[:, j : j + 1])
             scores.append(float(out.iou_scores.float().amax()))
-            masks.append((out.pred_masks.float()[0, 0] > self.config.mask_threshold).cpu().numpy())
-        masks, scores = np.stack(masks), np.asarray(scores)
-        return masks, scores
+            masks.append(self._full_res(out.pred_masks[:, :1], original_sizes)[0])
+        return np.stack(masks), np.asarray(scores)
+
+    def _claim(self, masks: np.ndarray, scores: np.ndarray) -> tuple[list[int], dict[int, int]]:
+        """Keyframe mask-NMS: (prompt indices that become new objects, prompt index → live object it claims).
+
+        By descending mask score; a prompt overlapping a kept prompt (IoU > mask_nms_iou) is dropped. In
+        native mode a prompt overlapping a live object takes that object over (once per object) instead.
+        """
+        thr = self.config.mask_nms_iou
+        live = list(self._last_masks) if not self.config.reset_per_segment else []
+        iou = mask_iou_matrix(masks, masks)
+        iou_live = mask_iou_matrix(masks, np.stack([self._last_masks[o] for o in live])) if live else None
+        suppressed = np.zeros(len(masks), dtype=bool)
+        new: list[int] = []
+        claims: dict[int, int] = {}
+        for j in np.argsort(-scores, kind="stable"):
+            j = int(j)
+            if suppressed[j]:
+                continue
+            if iou_live is not None and iou_live[j].max() > thr:
+                k = int(np.argmax(iou_live[j]))
+                if live[k] not in claims.values():
+                    claims[j] = live[k]
+                    suppressed |= iou[j] > thr
+                continue
+            new.append(j)
+            suppressed |= iou[j] > thr
+        return sorted(new), claims
 
     def start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, np.ndarray]:
         check_image(image)
@@ -225,47 +302,60 @@ class Sam2Segmenter:
         native = not self.config.reset_per_segment
         if not native:
             self.clear()
-        self.last_prompt_ids = {}
+        self.last_prompt_ids, self.extra_prompts, self._local_to_obj = {}, {}, {}
         if not boxes and self.num_objects == 0:
             return {}
         with self._torch.inference_mode():
             inputs = self._pixels(image, boxes)
             pixel = inputs.pixel_values[0]
             frame_idx = self.session.add_new_frame(pixel)
-            new_ids: list[int] = []
-            kept: list[int] = []
+            new: list[int] = []
+            claims: dict[int, int] = {}
+            full: np.ndarray | None = None
             if boxes:
-                low, scores = self._image_path(pixel, frame_idx, inputs.input_boxes)
-                existing = None
-                if native and self._last_masks:
-                    existing = np.stack([self._low_res(m, low.shape[-2:]) for m in self._last_masks.values()])
-                kept = sorted(mask_nms(low, scores, self.config.mask_nms_iou, existing))
-                for j in kept:
-                    oid = j + 1
-                    if native:
-                        oid, self._next_id = self._next_id, self._next_id + 1
-                    new_ids.append(oid)
-                    self.last_prompt_ids[j] = oid
-            if new_ids:
+                full, scores = self._image_path(pixel, frame_idx, inputs.input_boxes, inputs.original_sizes)
+                new, claims = self._claim(full, scores)
+            new_ids = []
+            for j in new:
+                oid = j + 1
+                if native:
+                    oid, self._next_id = self._next_id, self._next_id + 1
+                new_ids.append(oid)
+                self.last_prompt_ids[j] = oid
+                self._obj_prompt[oid] = prompts[j]
+            self.last_prompt_ids.update(claims)
+            if new_ids and self.config.prompt == "mask":
+                assert full is not None
                 self.processor.add_inputs_to_inference_session(
                     inference_session=self.session, frame_idx=frame_idx, obj_ids=new_ids,
-                    input_boxes=[[boxes[j] for j in kept]], original_size=inputs.original_sizes[0],
+                    input_masks=[full[j] for j in new],
+                )
+            elif new_ids:
+                self.processor.add_inputs_to_inference_session(
+                    inference_session=self.session, frame_idx=frame_idx, obj_ids=new_ids,
+                    input_boxes=[[boxes[j] for j in new]], original_size=inputs.original_sizes[0],
                 )
             if self.num_objects == 0:
                 self.session.processed_frames[frame_idx] = None
                 return {}
             out = self.model(inference_session=self.session, frame_idx=frame_idx)
             self._prune(frame_idx)
-            masks = self._masks(out, inputs.original_sizes)
-        logger.debug("keyframe: %d prompts, %d kept after mask-NMS, %d objects", len(boxes), len(kept), len(masks))
-        self._last_masks = masks
-        return masks
+            by_obj = self._masks(out, inputs.original_sizes)
+        self._local_to_obj = {j + 1: oid for j, oid in self.last_prompt_ids.items()}
+        if native:  # live objects no prompt claimed keep being tracked under ids above len(prompts)
+            local = len(prompts)
+            for oid in sorted(set(by_obj) - set(self._local_to_obj.values())):
+                local += 1
+                self._local_to_obj[local] = oid
+                first = self._obj_prompt[oid]
+                self.extra_prompts[local] = Detection(_box_of(by_obj[oid], first.box), first.label, first.score)
+        logger.debug("keyframe: %d prompts, %d new objects, %d claimed live ones, %d objects", len(boxes),
+                     len(new), len(claims), len(by_obj))
+        self._last_masks = by_obj
+        return self._by_local(by_obj)
 
-    @staticmethod
-    def _low_res(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-        import cv2
-
-        return cv2.resize(mask.astype(np.uint8), (size[1], size[0]), interpolation=cv2.INTER_NEAREST) > 0
+    def _by_local(self, by_obj: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        return {lo: by_obj[oid] for lo, oid in self._local_to_obj.items() if oid in by_obj}
 
     def track(self, image: np.ndarray) -> dict[int, np.ndarray]:
         check_image(image)
@@ -275,9 +365,16 @@ class Sam2Segmenter:
             inputs = self._pixels(image)
             out = self.model(inference_session=self.session, frame=inputs.pixel_values[0])
             self._prune(int(out.frame_idx))
-            masks = self._masks(out, inputs.original_sizes)
-        self._last_masks = masks
-        return masks
+            by_obj = self._masks(out, inputs.original_sizes)
+        self._last_masks = by_obj
+        return self._by_local(by_obj)
+
+
+def _box_of(mask: np.ndarray, fallback: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    if not len(rows):
+        return tuple(float(v) for v in fallback)  # type: ignore[return-value]
+    return float(cols[0]), float(rows[0]), float(cols[-1] + 1), float(rows[-1] + 1)
 
 
 class Sam3TrackerSegmenter(Sam2Segmenter):

@@ -6,6 +6,7 @@ which is not on PyPI; without either, construction fails with a one-line install
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
 from collections.abc import Sequence
@@ -32,7 +33,7 @@ class YoloWorldConfig:
     device: str = "cpu"
     half: bool = False
     box_threshold: float = 0.003  # paper's YOLO-World score threshold, car row
-    image_size: int = 640
+    image_size: int = 640  # input side (paper presets: 1920 = 640 × infer scale 3.0)
 
     def __post_init__(self) -> None:
         v = self.box_threshold
@@ -46,13 +47,20 @@ class YoloWorldRecognizer:
     """Open-vocabulary YOLO-World; label index → query phrase."""
 
     Config: ClassVar[type[YoloWorldConfig]] = YoloWorldConfig
+    threshold_field: ClassVar[str] = "box_threshold"  # the engine's score filter follows it
+    preset_fields: ClassVar[dict[str, str]] = {"box_threshold": "yolo_world_threshold",
+                                               "image_size": "yolo_world_image_size"}
 
     def __init__(self, config: YoloWorldConfig | None = None) -> None:
         self.config = config if config is not None else YoloWorldConfig()
         try:
             from ultralytics import YOLOWorld
         except ImportError as exc:
-            raise RuntimeError(f"ultralytics is not installed: {INSTALL_HINT}") from exc
+            raise RuntimeError(f"recognizer yolo_world is unavailable: ultralytics is not installed; {INSTALL_HINT}") \
+                from exc
+        if importlib.util.find_spec("clip") is None:  # set_classes would fail on the first keyframe otherwise
+            raise RuntimeError(f"recognizer yolo_world is unavailable: the `clip` package is not installed; "
+                               f"{INSTALL_HINT}")
         self.device = resolve_device(self.config.device, "recognizer.device")
         path = Path(self.config.model).expanduser()
         if not path.is_file():

@@ -42,21 +42,8 @@ class RecognizerConfig:
                 raise ValueError(f"recognizer.{name} must be an integer >= 0, got {v!r}")
 
 
-# The paper's per-category settings (REFERENCE.md): N, max detections, detector box threshold, box NMS.
-CATEGORY_PRESETS: dict[str, RecognizerConfig] = {
-    name: RecognizerConfig(score_threshold=thr, nms_iou=0.25, max_detections=md, budget=n)
-    for name, n, md, thr in [
-        ("person", 100, 150, 0.20),
-        ("car", 60, 80, 0.25),
-        ("truck", 20, 50, 0.25),
-        ("bus", 10, 20, 0.40),
-        ("bicycle", 30, 50, 0.15),
-        ("motorcycle", 30, 50, 0.30),
-        ("tricycle", 20, 40, 0.15),
-        ("boat", 8, 20, 0.35),
-        ("vehicle", 80, 120, 0.10),
-    ]
-}
+# The paper's per-category presets (N, max detections, each back-end's thresholds) live with the back-ends:
+# aerotrack_ros/backends/presets.py (``recognizer.preset``).
 
 
 def parse_query(query: str) -> list[str]:

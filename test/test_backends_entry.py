@@ -1,0 +1,185 @@
+"""Every model back-end by name through the three entry points: build_pipeline, aerotrack-replay, the node.
+
+Each run must get detections into the engine: no Recognizer or Segmenter error, at least one track,
+and masks in the output. YOLO-World cannot be installed here; its entry points must fail with one line.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("transformers")
+
+from backend_cases import (
+    DELTA,
+    DT,
+    N_FRAMES,
+    PAIRS,
+    QUERY,
+    STAMP0,
+    build_models,
+    cli_args,
+    frames,
+    params_for,
+)
+from backend_cases import write_bag as write_model_bag
+
+from aerotrack_ros import rle
+from aerotrack_ros.backends.hf_recognizers import GroundingDinoConfig, Owlv2Config, Sam3RecognizerConfig
+from aerotrack_ros.backends.hf_sam2 import Sam2SegmenterConfig, Sam3TrackerSegmenterConfig
+from aerotrack_ros.backends.hf_sam3_video import Sam3VideoSegmenterConfig
+from aerotrack_ros.bag import open_bag
+from aerotrack_ros.cli.replay import main as replay_main
+from aerotrack_ros.core.recognizer import parse_query
+from aerotrack_ros.pipeline import build_pipeline
+
+CONFIGS = {"grounding_dino": GroundingDinoConfig, "owlv2": Owlv2Config, "sam3": Sam3RecognizerConfig}
+SEG_CONFIGS = {"sam2": Sam2SegmenterConfig, "sam3": Sam3TrackerSegmenterConfig, "sam3_video": Sam3VideoSegmenterConfig}
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    return build_models(tmp_path_factory.mktemp("tiny_backends"))
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_model_bag(tmp_path_factory.mktemp("bag") / "in.mcap")
+
+
+@pytest.mark.parametrize("pair", sorted(PAIRS))
+def test_build_pipeline_by_name(models, pair: str) -> None:
+    rec_name, seg_name, _ = PAIRS[pair]
+    pipe = build_pipeline(params_for(pair, models), threaded=False)
+    # The registry built each back-end with its own config class (not an inherited base one).
+    assert type(pipe.recognizer.config) is CONFIGS[rec_name]
+    assert type(pipe.segmenter.config) is SEG_CONFIGS[seg_name]
+    assert pipe.recognizer.config.box_threshold == 0.0 == pipe.engine.recognizer_config.score_threshold
+    if rec_name == "grounding_dino":
+        assert pipe.recognizer.config.text_threshold == 0.0
+    engine = pipe.engine
+    results = [engine.push(img, STAMP0 + i * DT) for i, img in enumerate(frames())]
+    engine.finish()
+    st = engine.stats
+    assert (st.recognizer_errors, st.segmenter_errors, st.last_error) == (0, 0, "")
+    assert st.segments == -(-N_FRAMES // DELTA)
+    instances = [x for r in results for x in r.instances]
+    assert instances, "no detection reached the output"
+    assert {x.global_id for x in instances} and {x.label for x in instances} <= set(parse_query(QUERY))
+    assert all(x.mask.shape == (240, 320) and x.mask.any() for x in instances)
+    assert any(r.instances for r in results if not r.keyframe)  # propagated, not only the keyframes
+
+
+@pytest.mark.parametrize("pair", sorted(PAIRS))
+def test_replay_by_name(models, bag: Path, tmp_path: Path, pair: str) -> None:
+    out, ytvis = tmp_path / "out.mcap", tmp_path / "r.json"
+    code = replay_main([str(bag), "--output", str(out), "--ytvis", str(ytvis), "--no-progress",
+                        *cli_args(params_for(pair, models))])
+    assert code == 0
+    with open_bag(out) as r:
+        diags = [m.msg for m in r.messages(["/diagnostics"])]
+        inst = [m.msg for m in r.messages(["/aerotrack/instances"])]
+    assert diags and len(inst) == N_FRAMES
+    for d in diags:
+        values = {kv.key: kv.value for kv in d.status[0].values}
+        assert values["recognizer_errors"] == "0"
+    masks = [x for m in inst for x in m.instances]
+    assert masks and all(rle.decode({"size": [x.mask_height, x.mask_width], "counts": x.mask_counts}).any()
+                         for x in masks)
+    tracks = json.loads(ytvis.read_text())
+    assert len(tracks) >= 1
+    assert all(any(s is not None for s in t["segmentations"]) and len(t["segmentations"]) == N_FRAMES
+               for t in tracks)
+    assert {t["label"] for t in tracks} <= set(parse_query(QUERY))
+
+
+@pytest.mark.parametrize("pair", sorted(PAIRS))
+def test_node_by_name(models, pair: str) -> None:
+    pytest.importorskip("rclpy")
+    from aerotrack_msgs.msg import InstanceArray
+    from diagnostic_msgs.msg import DiagnosticArray
+    from test_ros_common import Client, diag_values, domain_env, image_bytes, wait_until
+
+    from aerotrack_ros.ros.node import run_node
+
+    domain, _ = domain_env()
+    client = Client(domain)
+    params = {**params_for(pair, models), "image_qos.reliability": "reliable", "image_qos.depth": 50,
+              "diagnostics_period": 0.2, "publish_overlay": False, "recognizer.threaded": "false"}
+    stop = threading.Event()
+    codes: list[int] = []
+    thread = threading.Thread(target=lambda: codes.append(run_node(params, stop=stop, context=client.context)),
+                              daemon=True)
+    try:
+        got = client.listen("/aerotrack/instances", InstanceArray)
+        diags = client.listen("/diagnostics", DiagnosticArray)
+        thread.start()
+        wait_until(lambda: client.node.count_publishers("/aerotrack/instances") > 0 or codes, 120, "the node")
+        assert not codes, "the node exited at start-up"
+        from sensor_msgs.msg import Image
+
+        pub = client.publisher("/camera/image_raw", Image)
+        wait_until(lambda: pub.get_subscription_count() > 0, 30, "discovery")
+        for i, img in enumerate(frames()):
+            pub.publish(image_bytes(img, STAMP0 + i * DT))
+            wait_until(lambda: len(got) == i + 1, 120, f"the output of frame {i}")  # noqa: B023 - lock-step
+        wait_until(lambda: diags and diag_values(diags[-1]).get("frames_out") == str(N_FRAMES), 30,
+                   "diagnostics of every frame")
+        values = diag_values(diags[-1])
+    finally:
+        stop.set()
+        thread.join(30)
+        client.close()
+    assert codes == [0]
+    assert values["recognizer_errors"] == "0" and values["segmenter_errors"] == "0"
+    assert values["query"] == ", ".join(parse_query(QUERY))
+    instances = [x for m in got for x in m.instances]
+    assert instances and {x.label for x in instances} <= set(parse_query(QUERY))
+    for x in instances:
+        mask = rle.decode({"size": [x.mask_height, x.mask_width], "counts": x.mask_counts})
+        assert mask.shape == (240, 320) and mask.any()
+
+
+# -- YOLO-World: not installable here (its set_classes needs OpenAI's clip from GitHub) ---------------
+YOLO = {"query": "car", "recognizer.backend": "yolo_world", "recognizer.model": "/nonexistent/yolov8s-worldv2.pt"}
+
+
+def _yolo_installed() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("ultralytics") is not None and importlib.util.find_spec("clip") is not None
+
+
+@pytest.mark.skipif(_yolo_installed(), reason="ultralytics and clip are installed")
+def test_yolo_world_unavailable_is_one_line(bag: Path, tmp_path: Path, capfd) -> None:
+    with pytest.raises(RuntimeError, match=r"^recognizer yolo_world is unavailable: .*pip install ultralytics") as e:
+        build_pipeline(YOLO)
+    assert "\n" not in str(e.value)
+    code = replay_main([str(bag), "--output", str(tmp_path / "o.mcap"), "--ytvis", str(tmp_path / "r.json"),
+                        "--no-progress", *cli_args(YOLO)])
+    err = capfd.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("aerotrack-replay: error: recognizer yolo_world is "
+                                                            "unavailable")
+    assert not (tmp_path / "r.json").exists()
+
+    pytest.importorskip("rclpy")
+    from test_ros_common import Client, domain_env
+
+    from aerotrack_ros.ros.node import run_node
+
+    client = Client(domain_env()[0])
+    try:
+        capfd.readouterr()
+        assert run_node(YOLO, stop=threading.Event(), context=client.context) == 2
+    finally:
+        client.close()
+    out = capfd.readouterr()
+    text = out.out + out.err
+    assert "configure failed: recognizer yolo_world is unavailable" in text
+    assert "Traceback" not in text
+
