@@ -238,7 +238,8 @@ def coerce(name: str, value: Any, kind: Any) -> Any:
     node and the Python API (values normally arrive already YAML-parsed, as ROS 2 parses them):
 
     - a *string* given to a bool / int / float parameter is read once as a YAML scalar, as ROS 2 launch
-      files do with substituted values: ``"true"`` → ``True``, ``"0.5"`` → ``0.5``, ``"3"`` → ``3``;
+      files do with substituted values: ``"true"`` → ``True``, ``"0.5"`` → ``0.5``, ``"3"`` → ``3``
+      (and ``"1e-3"`` → ``0.001`` for float parameters, as ROS 2 reads it);
     - bool parameters then take only true / false (an int such as 1 is refused);
     - int parameters take integers and integral floats (``6.0`` → ``6``; ``2.5`` and booleans are refused);
     - float parameters take integers and floats (``1`` → ``1.0``), not booleans;
@@ -255,6 +256,11 @@ def coerce(name: str, value: Any, kind: Any) -> Any:
             parsed = value
         if isinstance(parsed, (bool, int, float)):
             value = parsed
+        elif kind is float:  # YAML 1.1 reads "1e-3" as text; ROS 2 reads it as a double
+            try:
+                value = float(value)
+            except ValueError:
+                pass
     if kind is bool:
         if not isinstance(value, bool):
             raise ValueError(f"parameter {name} must be true or false, got {value!r}")
@@ -350,6 +356,18 @@ def _apply_preset(values: dict[str, Any], is_set: Any, kinds: dict[str, Any], re
             sources[key] = f"preset {name}"
 
 
+def _follow_engine(values: dict[str, Any], is_set: Any, kinds: dict[str, Any], seg_cls: type,
+                   sources: dict[str, str]) -> None:
+    """A segmenter field on an engine column (SAM3 video's object cap on the budget N) follows its value."""
+    from aerotrack_ros.backends.presets import ENGINE_FIELDS
+
+    for f, col in getattr(seg_cls, "preset_fields", {}).items():
+        key, engine_key = f"segmenter.{f}", f"recognizer.{col}"
+        if col in ENGINE_FIELDS.values() and key in values and not is_set(key):
+            values[key] = coerce(key, values[engine_key], kinds.get(key))
+            sources[key] = engine_key
+
+
 def _one_threshold(values: dict[str, Any], is_set: Any, rec_cls: type, sources: dict[str, str]) -> None:
     """The engine's score filter and the back-end's own threshold become one number (explicit values win)."""
     threshold = getattr(rec_cls, "threshold_field", None)
@@ -403,6 +421,7 @@ def resolve(params: Mapping[str, Any] | None = None) -> Settings:
     if values["recognizer.preset"]:
         _apply_preset(values, is_set, kinds, rec_cls, seg_cls, sources)
     _one_threshold(values, is_set, rec_cls, sources)
+    _follow_engine(values, is_set, kinds, seg_cls, sources)
     engine = EngineConfig(query=values["query"], keyframe_interval=values["keyframe_interval"],
                           max_latency_frames=values["recognizer.max_latency_frames"],
                           recognizer_timeout_s=values["recognizer.timeout_s"])
