@@ -183,3 +183,24 @@ def test_yolo_world_unavailable_is_one_line(bag: Path, tmp_path: Path, capfd) ->
     assert "configure failed: recognizer yolo_world is unavailable" in text
     assert "Traceback" not in text
 
+
+
+def test_preset_reaches_the_models(models) -> None:
+    """recognizer.preset:=person sets the back-ends' own thresholds, scale and caps in the built models."""
+    base = {"query": "car", "recognizer.preset": "person", "recognizer.local_files_only": True,
+            "segmenter.local_files_only": True}
+    pipe = build_pipeline({**base, "recognizer.backend": "grounding_dino", "recognizer.model": str(models["gdino"]),
+                           "segmenter.backend": "sam3_video", "segmenter.model": str(models["sam3v"])},
+                          threaded=False)
+    rec, seg, eng = pipe.recognizer, pipe.segmenter, pipe.engine
+    assert (rec.config.box_threshold, rec.config.text_threshold, rec.config.infer_scale) == (0.20, 0.25, 1.1)
+    # the tiny checkpoint's 128 px edges × 1.1, rounded to a multiple of 4 as the released code does
+    assert dict(rec.processor.image_processor.size) == {"shortest_edge": 140, "longest_edge": 140}
+    r = eng.recognizer_config
+    assert (r.score_threshold, r.budget, r.max_detections, r.nms_iou) == (0.20, 100, 150, 0.25)
+    assert (seg.model.new_det_thresh, seg.model.max_num_objects) == (0.65, 100)
+    pipe = build_pipeline({**base, "recognizer.backend": "sam3", "recognizer.model": str(models["sam3v"]),
+                           "segmenter.backend": "sam2", "segmenter.model": str(models["sam2"]),
+                           "recognizer.budget": 5}, threaded=False)
+    assert pipe.recognizer.config.box_threshold == 0.65 == pipe.engine.recognizer_config.score_threshold
+    assert pipe.segmenter.config.mask_nms_iou == 0.40 and pipe.engine.recognizer_config.budget == 5
