@@ -146,7 +146,7 @@ def test_node_by_name(models, pair: str) -> None:
 
 
 # -- YOLO-World: not installable here (its set_classes needs OpenAI's clip from GitHub) ---------------
-YOLO = {"query": "car", "recognizer.backend": "yolo_world", "recognizer.model": "/nonexistent/yolov8s-worldv2.pt"}
+YOLO = {"query": "car", "recognizer.backend": "yolo_world", "recognizer.model": "/nonexistent/yolov8l-worldv2.pt"}
 
 
 def _yolo_installed() -> bool:

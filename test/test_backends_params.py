@@ -194,3 +194,13 @@ def test_every_preset_row_is_the_papers() -> None:
     }
     assert all(dataclasses.astuple(p)[6:] == (0.25, 0.25, 1.1, 3.0) for p in CATEGORY_PRESETS.values())
     assert {p.yolo_world_image_size for p in CATEGORY_PRESETS.values()} == {1920}
+
+
+def test_docs_list_every_model_backend_field() -> None:
+    text = (Path(__file__).resolve().parents[1] / "docs" / "backends.md").read_text()
+    for (kind, name), cfg in EXPECTED.items():
+        if name == "flow":
+            continue
+        assert f"`{name}`" in text, name
+        missing = [f.name for f in dataclasses.fields(cfg) if f"`{f.name}`" not in text]
+        assert not missing, (name, missing)

@@ -48,7 +48,7 @@ PROMPT_KINDS = ("mask", "box")
 class Sam2SegmenterConfig:
     """``segmenter.*`` parameters of the SAM2-family video segmenters."""
 
-    model: str = "facebook/sam2.1-hiera-tiny"  # local save_pretrained/snapshot directory or hub id
+    model: str = "facebook/sam2.1-hiera-large"  # local save_pretrained/snapshot dir or hub id (paper: Hiera-L)
     device: str = "cpu"  # 'cpu', 'cuda' or 'cuda:N'
     half: bool = False  # fp16 weights and session state, CUDA only
     prompt: str = "mask"  # mask: keyframe masks prompt the video model (released SAM2 variant) | box: the boxes

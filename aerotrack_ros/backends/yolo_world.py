@@ -29,7 +29,7 @@ INSTALL_HINT = ("YOLO-World needs `pip install ultralytics` plus OpenAI's `clip`
 class YoloWorldConfig:
     """``recognizer.*`` parameters of the YOLO-World backend."""
 
-    model: str = "yolov8s-worldv2.pt"  # local weights file (ultralytics would otherwise download it)
+    model: str = "yolov8l-worldv2.pt"  # local weights file (ultralytics would otherwise download it); paper: -L
     device: str = "cpu"
     half: bool = False
     box_threshold: float = 0.003  # paper's YOLO-World score threshold, car row
