@@ -71,7 +71,7 @@ def test_build_pipeline_by_name(models, pair: str) -> None:
     instances = [x for r in results for x in r.instances]
     assert instances, "no detection reached the output"
     assert {x.global_id for x in instances} and {x.label for x in instances} <= set(parse_query(QUERY))
-    assert all(x.mask.shape == (240, 320) and x.mask.any() for x in instances)
+    assert all(x.mask.full().shape == (240, 320) and x.mask.area > 0 for x in instances)
     assert any(r.instances for r in results if not r.keyframe)  # propagated, not only the keyframes
 
 
@@ -167,21 +167,34 @@ def test_yolo_world_unavailable_is_one_line(bag: Path, tmp_path: Path, capfd) ->
                                                             "unavailable")
     assert not (tmp_path / "r.json").exists()
 
+    # the node: configure fails with that line, the node stays up unconfigured and says so on /diagnostics
     pytest.importorskip("rclpy")
-    from test_ros_common import Client, domain_env
+    from diagnostic_msgs.msg import DiagnosticArray
+    from test_ros_common import Client, domain_env, wait_until
 
     from aerotrack_ros.ros.node import run_node
 
     client = Client(domain_env()[0])
+    stop = threading.Event()
+    codes: list[int] = []
+    thread = threading.Thread(target=lambda: codes.append(run_node({**YOLO, "diagnostics_period": 0.2}, stop=stop,
+                                                                   context=client.context)), daemon=True)
     try:
-        capfd.readouterr()
-        assert run_node(YOLO, stop=threading.Event(), context=client.context) == 2
+        diags = client.listen("/diagnostics", DiagnosticArray)
+        thread.start()
+        wait_until(lambda: diags or codes, 60, "diagnostics from the node")
+        assert not codes, capfd.readouterr().err
+        status = diags[-1].status[0]
     finally:
+        stop.set()
+        thread.join(30)
         client.close()
-    out = capfd.readouterr()
-    text = out.out + out.err
-    assert "configure failed: recognizer yolo_world is unavailable" in text
-    assert "Traceback" not in text
+    assert codes == [0]
+    level = status.level[0] if isinstance(status.level, bytes) else status.level  # a byte in rclpy
+    assert level == 2 and status.message.startswith("not configured: recognizer yolo_world is unavailable")
+    assert "\n" not in status.message
+    text = capfd.readouterr().err
+    assert "configure failed: recognizer yolo_world is unavailable" in text and "Traceback" not in text
 
 
 

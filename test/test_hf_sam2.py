@@ -153,7 +153,7 @@ def test_native_mode_labels_through_the_engine(models) -> None:
     assert {(x.local_id, x.label) for x in out[1].instances} == {(1, "car")}
     fresh = make(models, "sam2", mask_nms_iou=1.0).start(clip[3], [truck])
     (inst,) = [x for x in out[3].instances if x.local_id == 1]
-    assert inst.label == "truck" and iou(inst.mask, fresh[1]) > 0.99  # the truck's object, labelled truck
+    assert inst.label == "truck" and iou(inst.mask.full(), fresh[1]) > 0.99  # the truck's object, labelled truck
 
 
 def test_mask_and_box_prompts(models) -> None:
