@@ -141,3 +141,21 @@ def test_cv_utils_stand_in() -> None:
     _install_cv_utils_fallback()
     filled = fill_holes_in_mask_scores(scores, max_area=2)
     assert filled[0, 0, 2, 2] > 0  # the hole is filled (by the hub kernel where reachable, else the stand-in)
+
+
+def test_native_sam3_through_the_engine_outputs_its_own_objects(model) -> None:
+    """Native SAM3 (one session, text prompts only): the objects SAM3 finds itself reach the engine as
+    instances labelled with the query phrase that found them (ids above the prompts, ``extra_prompts``)."""
+    from aerotrack_ros.pipeline import build_pipeline
+
+    pipe = build_pipeline({
+        "query": "car, bus", "keyframe_interval": 3, "recognizer.score_threshold": 0.0,
+        "segmenter.backend": "sam3_video", "segmenter.model": str(model), "segmenter.local_files_only": True,
+        "segmenter.reset_per_segment": False, "segmenter.box_prompts": False, "segmenter.new_det_threshold": 0.2,
+        "segmenter.detection_threshold": 0.2, "segmenter.max_objects": 4, "lia.max_mask_area_ratio": 1.0,
+    }, threaded=False)
+    out = [pipe.engine.push(img, 1000 + i) for i, img in enumerate(frames(6))]
+    labels = {inst.label for r in out for inst in r.instances}
+    assert labels and labels <= {"car", "bus"}
+    assert all(inst.local_id >= 1 for r in out for inst in r.instances)
+    assert any(r.instances for r in out[1:3])  # tracked between keyframes, not only on them

@@ -128,6 +128,7 @@ class AeroTrackEngine:
         self._index = 0
         self._segment = -1  # index of the live segment; -1 before the first
         self._prompts: list[Detection] = []
+        self._tracking = False  # the segmenter holds objects of the live segment
         self._pending: _Pending | None = None
         # lia.camera_motion: called per frame, its transform warps the LIA bank (aerotrack_ros.camera_motion)
         self.motion_estimator = motion_estimator if self.lia_config.camera_motion else None
@@ -175,7 +176,7 @@ class AeroTrackEngine:
         self.lia, self._size = None, None
         self._next_gid = next_gid
         self._index = 0
-        self._prompts, self._pending, self._prev_image = [], None, None
+        self._prompts, self._pending, self._prev_image, self._tracking = [], None, None, False
         self.segmenter.reset()
         self.stats.streams += 1
 
@@ -287,7 +288,8 @@ class AeroTrackEngine:
         self._segment += 1
         self.stats.segments += 1
         self._prompts = prompts
-        if not prompts:
+        self._tracking = False
+        if result.error is not None:  # as released: no instances until a keyframe succeeds
             self.segmenter.reset()
             return {}
         frames = list(pending.frames)
@@ -296,15 +298,18 @@ class AeroTrackEngine:
             self.stats.catchup_frames += len(frames) - 2
         try:
             self.segmenter.reset()
+            if hasattr(self.segmenter, "set_phrases"):  # text-promptable segmenters detect the query themselves
+                self.segmenter.set_phrases(list(pending.phrases))
             masks = self.segmenter.start(frames[0], prompts)
             for img in frames[1:]:
                 masks = self.segmenter.track(img)
         except Exception as exc:  # noqa: BLE001 - a failing segmenter costs this segment, not the stream
             return self._segmenter_failed(exc)
+        self._tracking = bool(masks) or bool(prompts)
         return masks
 
     def _track(self, image: np.ndarray) -> dict[int, object]:
-        if self._segment < 0 or not self._prompts:
+        if self._segment < 0 or not self._tracking:
             return {}
         try:
             return self.segmenter.track(image)
@@ -315,7 +320,7 @@ class AeroTrackEngine:
         log.warning("segmenter failed: %s; segment %d ends early", exc, self._segment)
         self.stats.segmenter_errors += 1
         self.stats.last_error = f"{type(exc).__name__}: {exc}"
-        self._prompts = []
+        self._prompts, self._tracking = [], False
         self.segmenter.reset()
         return {}
 
@@ -324,13 +329,17 @@ class AeroTrackEngine:
     ) -> FrameResult:
         assert self.lia is not None and self._size is not None
         ratio = self.lia_config.max_mask_area_ratio
-        boxes = {lo: valid_bbox(m, ratio) for lo, m in masks.items() if 1 <= lo <= len(self._prompts)}
+        # local id j + 1 is prompts[j]; ids above are objects the segmenter found itself (its
+        # ``extra_prompts``: label, score), e.g. SAM3's own detections or a native session's live objects
+        extra = getattr(self.segmenter, "extra_prompts", None) or {}
+        described = {lo: self._prompts[lo - 1] if 1 <= lo <= len(self._prompts) else extra.get(lo) for lo in masks}
+        boxes = {lo: valid_bbox(m, ratio) for lo, m in masks.items() if described[lo] is not None}
         gids = self.lia.assign(max(self._segment, 0), boxes)
         instances: list[Instance] = []
         for lo, gid in gids.items():
             if gid < 0:
                 continue
-            p = self._prompts[lo - 1]
+            p = described[lo]
             state = LifecycleState.NEW if gid in self.lia.new_ids else LifecycleState.ACTIVE
             instances.append(
                 Instance(gid, lo, p.label, p.score, masks[lo], boxes[lo], state, self.lia.frames_seen(gid))  # type: ignore[arg-type]

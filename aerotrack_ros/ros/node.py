@@ -73,6 +73,14 @@ RUNTIME_PARAMS = ({"query", "publish_overlay", "overlay_max_rate", "no_image_war
 _TABLE: dict[str, Param] = {**CORE_PARAMS, **NODE_PARAMS}
 
 
+def with_node_defaults(params: Mapping[str, Any]) -> dict[str, Any]:
+    """``params`` plus the node defaults that apply to its back-ends (``recognizer.wait_s`` is the
+    ``detections`` back-end's own field)."""
+    known = known_params(str(params.get("recognizer.backend", CORE_PARAMS["recognizer.backend"].default)),
+                         str(params.get("segmenter.backend", CORE_PARAMS["segmenter.backend"].default)))
+    return {**{k: v for k, v in NODE_DEFAULTS.items() if k in known}, **params}
+
+
 def _bad_reason(exc: BaseException) -> str:
     return " ".join(str(exc).split()) if str(exc) else type(exc).__name__
 
@@ -104,7 +112,7 @@ class AeroTrackNode(LifecycleNode):
                  segmenter: Segmenter | None = None, node_name: str = NODE_NAME, explicit: Iterable[str] = (),
                  **kwargs: Any) -> None:
         params = dict(params or {})
-        check_params({**NODE_DEFAULTS, **params})
+        check_params(with_node_defaults(params))
         super().__init__(node_name, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
                          **kwargs)
         self._recognizer_override = recognizer
@@ -510,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         ros = parse_ros_args(args)
-        check_params({**NODE_DEFAULTS, **ros.params})
+        check_params(with_node_defaults(ros.params))
     except (ArgsError, ValueError) as exc:
         print(f"aerotrack-node: error: {_bad_reason(exc)}", file=sys.stderr)
         return 2
