@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import cv2
@@ -10,9 +11,16 @@ import numpy as np
 import pytest
 
 from aerotrack_ros.backends import config_from_params, make_recognizer, make_segmenter
+from aerotrack_ros.backends.flow_kernels import (
+    masked_ncc_maps,
+    ncc_template,
+    segment_means,
+    segment_medians,
+    subpixel_peaks,
+)
 from aerotrack_ros.backends.flow_segmenter import FlowSegmenter, FlowSegmenterConfig
 from aerotrack_ros.core.protocols import Segmenter
-from aerotrack_ros.core.types import Detection
+from aerotrack_ros.core.types import CropMask, Detection
 
 
 # ---------------------------------------------------------------------- synthetic clip generator
@@ -111,18 +119,23 @@ def prompts(clip: Clip, t: int = 0) -> list[Detection]:
     return [Detection(b, "car", 0.9) for b in clip.boxes(t)]
 
 
-def iou(a: np.ndarray, b: np.ndarray) -> float:
+def full(m: np.ndarray | CropMask) -> np.ndarray:
+    return m.full() if isinstance(m, CropMask) else m
+
+
+def iou(a: np.ndarray | CropMask, b: np.ndarray | CropMask) -> float:
+    a, b = full(a), full(b)
     union = np.count_nonzero(a | b)
     return np.count_nonzero(a & b) / union if union else 1.0
 
 
-def run(seg: FlowSegmenter, clip: Clip, dets: list[Detection]) -> list[dict[int, np.ndarray]]:
+def run(seg: FlowSegmenter, clip: Clip, dets: list[Detection]) -> list[dict[int, CropMask]]:
     outs = [seg.start(clip.frames[0], dets)]
     outs += [seg.track(f) for f in clip.frames[1:]]
     return outs
 
 
-def mean_iou(out: dict[int, np.ndarray], truth: list[np.ndarray]) -> float:
+def mean_iou(out: dict[int, CropMask], truth: list[np.ndarray]) -> float:
     return float(np.mean([iou(out[j + 1], m) if j + 1 in out else 0.0 for j, m in enumerate(truth)]))
 
 
@@ -138,8 +151,11 @@ def test_propagation_keeps_masks_on_objects(seed: int) -> None:
     assert len(kept) >= 5
     ious = [iou(outs[-1][k + 1], clip.masks[-1][k]) if k + 1 in outs[-1] else 0.0 for k in kept]
     assert np.mean(ious) >= 0.8, ious
-    # every returned mask is a full-frame bool array
-    assert all(m.dtype == bool and m.shape == (360, 480) for m in outs[-1].values())
+    # every returned mask is a tight crop of the 360 x 480 frame, not a full-frame array
+    for m in outs[-1].values():
+        assert isinstance(m, CropMask) and m.image_size == (360, 480) and m.crop.dtype == bool
+        assert m.crop.shape[0] < 60 and m.crop.shape[1] < 60 and m.area == np.count_nonzero(m.crop) > 0
+        assert m.crop[0].any() and m.crop[-1].any() and m.crop[:, 0].any() and m.crop[:, -1].any()
 
 
 def test_protocol_and_state_frames() -> None:
@@ -213,11 +229,11 @@ def test_tiny_and_border_boxes_give_masks_inside_the_box() -> None:
     seg = FlowSegmenter()
     out = seg.start(img, [Detection((50.2, 60.7, 57.9, 66.1), "person", 0.5),
                           Detection((-5.0, -3.0, 30.0, 20.0), "car", 0.5)])
-    tiny = out[1]
+    tiny = out[1].full()
     ys, xs = np.nonzero(tiny)
     assert 20 <= tiny.sum() <= 48 and xs.min() >= 50 and xs.max() <= 57 and ys.min() >= 60 and ys.max() <= 66
-    ys, xs = np.nonzero(out[2])
-    assert out[2].sum() > 0 and xs.max() < 30 and ys.max() < 20
+    ys, xs = np.nonzero(out[2].full())
+    assert out[2].area > 0 and xs.max() < 30 and ys.max() < 20
 
 
 def test_wrong_images_raise_value_error() -> None:
@@ -290,3 +306,110 @@ def test_fast_object_stays_locked_with_colour_masks() -> None:
     clip = grid_clip(h=360, w=480, n=8, seed=2)
     outs = run(FlowSegmenter(FlowSegmenterConfig(mask_method="color")), clip, prompts(clip))
     assert 4 in outs[-1] and iou(outs[-1][4], clip.masks[-1][3]) >= 0.8
+
+
+# ---------------------------------------------------------------------- batched kernels == per-object formulas
+def _reference_ncc(window: np.ndarray, patch: np.ndarray, weights: np.ndarray) -> np.ndarray | None:
+    """The per-object masked NCC the batched kernel replaces (three plain correlations)."""
+    n = float(weights.sum())
+    t = weights * (patch - float((patch * weights).sum()) / n)
+    t_energy = float((t * t).sum())
+    if n < 4 or t_energy < 4.0 * n:
+        return None
+    win = window.astype(np.float32)
+    num = cv2.matchTemplate(win, t, cv2.TM_CCORR)
+    s1 = cv2.matchTemplate(win, weights, cv2.TM_CCORR)
+    s2 = cv2.matchTemplate(win * win, weights, cv2.TM_CCORR)
+    var = np.maximum(s2 - s1 * s1 / n, 1e-6)
+    return num / np.sqrt(var * t_energy)
+
+
+def test_segment_medians_equal_numpy_median_per_object() -> None:
+    rng = np.random.default_rng(0)
+    counts = np.array([1, 2, 3, 4, 7, 150, 263, 1, 2])
+    vals = rng.normal(0, 3, (counts.sum(), 2)).astype(np.float32)
+    vals[5:9] = vals[4]  # ties
+    vals[20:30, 1] = 0.0
+    vals[30:35, 0] = -0.0
+    got = segment_medians(vals, counts)
+    s = np.cumsum(counts) - counts
+    want = np.array([np.median(vals[a:a + c], axis=0) for a, c in zip(s, counts, strict=True)])
+    assert got.dtype == np.float32 and np.array_equal(got, want)
+
+
+def test_segment_means_equal_numpy_mean_per_object() -> None:
+    rng = np.random.default_rng(1)
+    counts = np.array([1, 5, 300, 2])
+    pix = rng.integers(0, 256, (counts.sum(), 3), dtype=np.uint8)
+    s = np.cumsum(counts) - counts
+    want = np.array([pix[a:a + c].mean(axis=0) for a, c in zip(s, counts, strict=True)])
+    assert np.array_equal(segment_means(pix, counts), want)
+
+
+def test_batched_ncc_and_peaks_equal_the_per_object_match() -> None:
+    rng = np.random.default_rng(2)
+    gray = cv2.GaussianBlur(rng.integers(0, 256, (200, 260), dtype=np.uint8), (5, 5), 1.5)
+    r, windows, templates, energy, counts, refs = 4, [], [], [], [], []
+    for ph, pw in [(7, 9), (16, 26), (30, 12), (5, 5), (40, 61)]:
+        y, x = int(rng.integers(0, 200 - ph - 2 * r)), int(rng.integers(0, 260 - pw - 2 * r))
+        patch = gray[y + 3:y + 3 + ph, x + 5:x + 5 + pw] + rng.normal(0, 2, (ph, pw)).astype(np.float32)
+        weights = _ellipse_mask(ph, pw).astype(np.float32)
+        window = gray[y:y + ph + 2 * r, x:x + pw + 2 * r]
+        t, te, n = ncc_template(patch, weights)
+        windows.append(window)
+        templates.append((t, weights))
+        energy.append(te)
+        counts.append(n)
+        refs.append(_reference_ncc(window, patch, weights))
+    res = masked_ncc_maps(windows, templates, np.array(energy), np.array(counts), 2 * r + 1)
+    assert np.array_equal(res, np.stack(refs))
+    prior = (0.25 * ((np.mgrid[0:9, 0:9].astype(np.float32) - 4.0) ** 2).sum(axis=0) / 16.0).astype(np.float32)
+    ix, iy, peak, sub = subpixel_peaks(res, prior)
+    for k, ref in enumerate(refs):
+        _, _, _, (x, y) = cv2.minMaxLoc(ref - prior)
+        assert (ix[k], iy[k], peak[k]) == (x, y, ref[y, x])
+        for axis, (i, n) in enumerate(((x, 9), (y, 9))):
+            if 0 < i < n - 1:
+                a, b, c = ((ref[y, i - 1], ref[y, i], ref[y, i + 1]) if axis == 0
+                           else (ref[i - 1, x], ref[i, x], ref[i + 1, x]))
+                den = a - 2 * b + c
+                assert sub[k, axis] == (0.5 * (a - c) / den if den < 0 else 0.0)
+    flat = np.full((6, 6), 100.0, np.float32)
+    assert ncc_template(flat, np.ones((6, 6), np.float32)) is None  # nothing to lock on to
+
+
+def _ellipse_mask(h: int, w: int) -> np.ndarray:
+    yy, xx = np.mgrid[0:h, 0:w]
+    return ((yy - (h - 1) / 2) / (h / 2)) ** 2 + ((xx - (w - 1) / 2) / (w / 2)) ** 2 <= 1
+
+
+# ---------------------------------------------------------------------- hand-over between threads, immutable outputs
+def test_runs_from_another_thread_with_the_same_masks() -> None:
+    clip = grid_clip(h=360, w=480, n=10, seed=3, n_frames=12)
+    def key(outs: list[dict[int, CropMask]]) -> list[dict]:
+        return [{k: (m.x0, m.y0, m.crop.tobytes()) for k, m in o.items()} for o in outs]
+
+    here = key(run(FlowSegmenter(), clip, prompts(clip)))
+    seg = FlowSegmenter()  # built here, driven from a worker thread only
+    got: list = []
+    worker = threading.Thread(target=lambda: got.extend(run(seg, clip, prompts(clip))))
+    worker.start()
+    worker.join(timeout=120)
+    assert not worker.is_alive()
+    assert key(got) == here
+    assert len(here[-1]) >= 6
+
+
+def test_returned_masks_are_read_only_and_survive_later_frames() -> None:
+    clip = grid_clip(n=4, n_frames=6, seed=1)
+    seg = FlowSegmenter()
+    first = seg.start(clip.frames[0], prompts(clip))
+    kept = {k: (m.x0, m.y0, m.crop.copy()) for k, m in first.items()}
+    for f in clip.frames[1:]:
+        later = seg.track(f)
+    assert set(later) == set(first)
+    for k, m in first.items():  # a consumer may still hold frame 0's masks while later frames run
+        assert (m.x0, m.y0) == kept[k][:2] and np.array_equal(m.crop, kept[k][2])
+        with pytest.raises(ValueError):
+            m.crop[0, 0] = not m.crop[0, 0]
+    assert all(not m.crop.flags.writeable for m in later.values())

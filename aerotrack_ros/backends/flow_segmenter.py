@@ -7,19 +7,33 @@ small objects move rigidly by their median flow (so their shape never erodes), l
 warped with ``cv2.remap`` on their ROI. An object ends when its mask vanishes or explodes, when it
 leaves the image, or when the colour under its mask no longer matches its keyframe colour
 (occluded / gone). State is the previous grayscale frame plus the current ROI masks only.
+
+Propagation is batched: the median flow, the appearance match's normalisation and peak search,
+the motion update and the colour check run once per frame over all objects (flow_kernels.py),
+with the same results as object by object. Masks are returned as :class:`CropMask` (tight crop +
+origin, read-only arrays the segmenter never changes), so no full-frame array is made per object.
+The segmenter may be driven from any one thread at a time (a lock serialises its methods).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import threading
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from aerotrack_ros.core.types import Detection, check_box, check_image
+from aerotrack_ros.backends.flow_kernels import (
+    masked_ncc_maps,
+    ncc_template,
+    segment_means,
+    segment_medians,
+    subpixel_peaks,
+)
+from aerotrack_ros.core.types import CropMask, Detection, check_box, check_image
 
 log = logging.getLogger(__name__)
 
@@ -93,14 +107,14 @@ class FlowSegmenterConfig:
                              f"{self.color_tol_min!r}, {self.color_tol_max!r}")
 
 
-@dataclass
+@dataclass(eq=False)
 class _Object:
     """One live object: tight ROI mask at integer origin (x0, y0) plus its motion/appearance state."""
 
     local_id: int
     x0: int
     y0: int
-    mask: np.ndarray  # bool, tight crop
+    mask: np.ndarray  # bool, tight crop, read-only (handed out in CropMasks)
     area: int
     ext: np.ndarray  # float [x1, y1, x2, y2]: unclipped box estimate (may leave the image)
     color: np.ndarray  # keyframe mean RGB under the mask
@@ -113,6 +127,22 @@ class _Object:
     patch: np.ndarray  # float32 gray keyframe patch: template box + 1 px (appearance anchor)
     weights: np.ndarray  # float32 {0, 1}: template mask (dilated by 1 px for flat objects: outline)
     strikes: int = 0  # consecutive frames with the colour over the tolerance
+    # caches: pixel rows/cols of `mask` and of `template`, the matching template of `patch`
+    ys: np.ndarray = field(init=False, repr=False)
+    xs: np.ndarray = field(init=False, repr=False)
+    t_ys: np.ndarray = field(init=False, repr=False)
+    t_xs: np.ndarray = field(init=False, repr=False)
+    ncc: tuple[np.ndarray, float, float] | None = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.mask.flags.writeable = False
+        self.t_ys, self.t_xs = np.nonzero(self.template)
+        self.ys, self.xs = self.t_ys, self.t_xs
+        self.ncc = ncc_template(self.patch, self.weights)
+
+    def set_patch(self, patch: np.ndarray) -> None:
+        self.patch = patch
+        self.ncc = ncc_template(patch, self.weights)
 
 
 def _ellipse(h: int, w: int) -> np.ndarray:
@@ -142,25 +172,6 @@ def _tight(mask: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | 
     return mask[r0:r1, c0:c1], x0 + int(c0), y0 + int(r0)
 
 
-def _masked_ncc(window: np.ndarray, patch: np.ndarray, weights: np.ndarray) -> np.ndarray | None:
-    """Zero-mean normalised correlation of ``patch`` over ``window`` restricted to ``weights`` > 0.
-
-    Hand-written from three plain correlations because OpenCV's masked TM_CCOEFF_NORMED misplaces the
-    peak; None when the masked patch is flat.
-    """
-    n = float(weights.sum())
-    t = weights * (patch - float((patch * weights).sum()) / n)
-    t_energy = float((t * t).sum())
-    if n < 4 or t_energy < 4.0 * n:  # gray std under 2 levels: nothing to lock on to
-        return None
-    win = window.astype(np.float32)
-    num = cv2.matchTemplate(win, t, cv2.TM_CCORR)
-    s1 = cv2.matchTemplate(win, weights, cv2.TM_CCORR)
-    s2 = cv2.matchTemplate(win * win, weights, cv2.TM_CCORR)
-    var = np.maximum(s2 - s1 * s1 / n, 1e-6)
-    return num / np.sqrt(var * t_energy)
-
-
 def _mask_iou(a: _Object, b: _Object) -> float:
     x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
     x1 = min(a.x0 + a.mask.shape[1], b.x0 + b.mask.shape[1])
@@ -181,11 +192,13 @@ class FlowSegmenter:
     def __init__(self, config: FlowSegmenterConfig | None = None) -> None:
         self.config = config or FlowSegmenterConfig()
         self._dis = cv2.DISOpticalFlow_create(_PRESETS[self.config.flow_preset])
+        self._lock = threading.Lock()  # one caller at a time, from whichever thread
         self._prev: np.ndarray | None = None  # previous grayscale frame (full size) ...
         self._prev_small: np.ndarray | None = None  # ... and the same frame at flow scale
         self._shape: tuple[int, int] | None = None
         self._objects: list[_Object] = []
         self._prior_map: np.ndarray | None = None  # cached match-map penalty (depends on search_px only)
+        self._padded: np.ndarray | None = None  # keyframe gray with a 1 px replicated border (start only)
         self.timings: dict[str, float] = {}  # last frame: flow_ms, warp_ms (for benchmarks)
 
     # ------------------------------------------------------------------ protocol
@@ -194,18 +207,31 @@ class FlowSegmenter:
         return 0 if self._prev is None else 1
 
     def reset(self) -> None:
+        with self._lock:
+            self._clear()
+
+    def _clear(self) -> None:
         self._prev = None
         self._prev_small = None
         self._shape = None
         self._objects = []
 
-    def start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, np.ndarray]:
+    def start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, CropMask]:
+        with self._lock:
+            return self._start(image, prompts)
+
+    def track(self, image: np.ndarray) -> dict[int, CropMask]:
+        with self._lock:
+            return self._track(image)
+
+    def _start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, CropMask]:
         self._check_image(image, keyframe=True)
-        self.reset()
+        self._clear()
         h, w = image.shape[:2]
         self._shape = (h, w)
         self._prev = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         self._prev_small = self._small(self._prev)
+        self._padded = None
         scored: list[tuple[float, _Object]] = []
         for j, det in enumerate(prompts):
             try:
@@ -219,16 +245,17 @@ class FlowSegmenter:
                 log.debug("skipping prompt %d: box %r gives no mask", j, box)
                 continue
             scored.append((score, obj))
+        self._padded = None
         self._objects = self._mask_nms(scored)
-        return self._full_masks()
+        return self._crop_masks()
 
-    def track(self, image: np.ndarray) -> dict[int, np.ndarray]:
+    def _track(self, image: np.ndarray) -> dict[int, CropMask]:
         if self._prev is None:
             return {}
         self._check_image(image, keyframe=False)
         gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         small = self._small(gray)
-        prev, prev_small = self._prev, self._prev_small
+        prev_small = self._prev_small
         self._prev, self._prev_small = gray, small
         if not self._objects:
             self.timings = {"flow_ms": 0.0, "warp_ms": 0.0}
@@ -239,11 +266,11 @@ class FlowSegmenter:
             h, w = self._shape
             flow = cv2.resize(flow, (w, h), interpolation=cv2.INTER_LINEAR) / self.config.flow_scale
         t1 = cv2.getTickCount()
-        self._objects = [o for o in self._objects if self._propagate(o, flow, prev, gray, image)]
+        self._objects = self._propagate(self._objects, np.ascontiguousarray(flow), gray, image)
         t2 = cv2.getTickCount()
         f = 1000.0 / cv2.getTickFrequency()
         self.timings = {"flow_ms": (t1 - t0) * f, "warp_ms": (t2 - t1) * f}
-        return self._full_masks()
+        return self._crop_masks()
 
     # ------------------------------------------------------------------ helpers
     def _check_image(self, image: np.ndarray, keyframe: bool) -> None:
@@ -255,15 +282,10 @@ class FlowSegmenter:
         s = self.config.flow_scale
         return gray if s >= 1.0 else cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
 
-    def _full_masks(self) -> dict[int, np.ndarray]:
-        h, w = self._shape
-        out = {}
-        for o in self._objects:
-            m = np.zeros((h, w), dtype=bool)
-            mh, mw = o.mask.shape
-            m[o.y0:o.y0 + mh, o.x0:o.x0 + mw] = o.mask
-            out[o.local_id] = m
-        return out
+    def _crop_masks(self) -> dict[int, CropMask]:
+        """The live masks as CropMasks (already tight and inside the image: no scan, no copy)."""
+        size = self._shape
+        return {o.local_id: CropMask(o.x0, o.y0, o.mask, size, o.area) for o in self._objects}  # type: ignore[arg-type]
 
     def _mask_nms(self, scored: list[tuple[float, _Object]]) -> list[_Object]:
         thr = self.config.mask_nms_iou
@@ -310,6 +332,7 @@ class FlowSegmenter:
         if tight is None:
             return None
         m, x0, y0 = tight
+        m = m.copy()  # own its memory: the ROI mask it is cut from is dropped
         area = int(np.count_nonzero(m))
         color = image[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m].mean(axis=0)
         ring = ~inbox
@@ -322,8 +345,9 @@ class FlowSegmenter:
 
     def _anchor(self, m: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, np.ndarray]:
         """Keyframe gray patch around the mask (1 px border, edge-replicated) and its match weights."""
-        padded = cv2.copyMakeBorder(self._prev, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
-        patch = padded[y0:y0 + m.shape[0] + 2, x0:x0 + m.shape[1] + 2].astype(np.float32)
+        if self._padded is None:  # once per keyframe, not per object
+            self._padded = cv2.copyMakeBorder(self._prev, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
+        patch = self._padded[y0:y0 + m.shape[0] + 2, x0:x0 + m.shape[1] + 2].astype(np.float32)
         inner = np.pad(m, 1)
         if float(patch[inner].std()) >= 4.0:  # textured object: match the object's own pixels only ...
             k = int(self.config.match_core * min(m.shape))  # ... its core: mask edges may hold background
@@ -352,126 +376,155 @@ class FlowSegmenter:
         fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
         return _largest_filled(fg) & inbox
 
-    # ------------------------------------------------------------------ propagation
-    def _propagate(self, o: _Object, flow: np.ndarray, prev: np.ndarray, gray: np.ndarray,
-                   image: np.ndarray) -> bool:
-        """Move ``o`` to the current frame in place; False when the object ends."""
+    # ------------------------------------------------------------------ propagation (all objects at once)
+    def _propagate(self, objs: list[_Object], flow: np.ndarray, gray: np.ndarray,
+                   image: np.ndarray) -> list[_Object]:
+        """Move every object to the current frame; returns the objects that live on (updated in place)."""
         cfg = self.config
         h, w = self._shape
-        med = self._median_flow(o, flow)
-        d, locked = self._match(o, gray, med + o.rel)
-        if locked:  # own motion from a confident match, limited to a plausible acceleration
-            step = np.clip(d - med - o.rel, -cfg.max_accel_px, cfg.max_accel_px)
-            o.rel = o.rel + cfg.rel_gain * step
-        else:  # unverified: the prediction is not evidence of own motion, let it fade
-            o.rel = o.rel * cfg.rel_decay
-        o.vel = d
-        o.ext += np.array([d[0], d[1], d[0], d[1]])
-        ex = o.ext
-        ext_area = (ex[2] - ex[0]) * (ex[3] - ex[1])
-        inside = (max(0.0, min(ex[2], w) - max(ex[0], 0)) * max(0.0, min(ex[3], h) - max(ex[1], 0)))
-        if ext_area <= 0 or inside / ext_area < cfg.min_inside:
-            log.debug("local id %d leaves the image", o.local_id)
-            return False
-        if o.rigid:
-            o.pos += d
-            new = self._place(o.template, round(o.pos[0]), round(o.pos[1]))
-        else:
-            new = self._warp(o, flow, med, d)
-        if new is None:
-            log.debug("local id %d vanished", o.local_id)
-            return False
-        m, x0, y0 = new
-        area = int(np.count_nonzero(m))
-        if area < cfg.min_area_px or not 1.0 / cfg.max_growth <= area / o.area <= cfg.max_growth:
-            log.debug("local id %d area %d -> %d: ends", o.local_id, o.area, area)
-            return False
-        mean = image[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m].mean(axis=0)
-        drift = float(np.linalg.norm(mean - o.color))
-        tol = o.tol * (cfg.color_locked if locked else 1.0)  # a confident match vouches for the object
-        o.strikes = o.strikes + 1 if drift > tol else 0
-        if drift > cfg.color_hard * tol or o.strikes >= cfg.color_strikes:
-            log.debug("local id %d colour drift %.1f > %.1f: ends", o.local_id, drift, tol)
-            return False
-        o.mask, o.x0, o.y0, o.area = m, x0, y0, area
-        if x0 > 0 and y0 > 0 and x0 + m.shape[1] < w and y0 + m.shape[0] < h:
-            o.ext = np.array([x0, y0, x0 + m.shape[1], y0 + m.shape[0]], float)
-        return True
+        med = self._median_flows(objs, flow)  # (n, 2) float32
+        rel = np.array([o.rel for o in objs])
+        d, locked = self._match(objs, gray, med + rel)
+        step = np.clip(d - med - rel, -cfg.max_accel_px, cfg.max_accel_px)
+        # own motion from a confident match, limited to a plausible acceleration; unverified: it fades
+        rel = np.where(locked[:, None], rel + cfg.rel_gain * step, rel * cfg.rel_decay)
+        ext = np.array([o.ext for o in objs]) + d[:, [0, 1, 0, 1]]
+        ext_area = (ext[:, 2] - ext[:, 0]) * (ext[:, 3] - ext[:, 1])
+        inside = (np.maximum(0.0, np.minimum(ext[:, 2], w) - np.maximum(ext[:, 0], 0))
+                  * np.maximum(0.0, np.minimum(ext[:, 3], h) - np.maximum(ext[:, 1], 0)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            leaving = (ext_area <= 0) | (inside / ext_area < cfg.min_inside)
+        pos = np.array([o.pos for o in objs]) + d
+        corner = np.rint(pos).astype(np.int64)  # round half to even, as round() per object
+        moved: list[tuple[int, np.ndarray, int, int, int, np.ndarray, np.ndarray]] = []
+        for i, o in enumerate(objs):
+            o.rel, o.vel, o.ext = rel[i], d[i], ext[i]
+            if leaving[i]:
+                log.debug("local id %d leaves the image", o.local_id)
+                continue
+            if o.rigid:
+                o.pos = pos[i]
+                new = self._place(o, int(corner[i, 0]), int(corner[i, 1]))
+            else:
+                new = self._warp(o, flow, med[i], d[i])
+            if new is None:
+                log.debug("local id %d vanished", o.local_id)
+                continue
+            m, x0, y0, area, ys, xs = new
+            if area < cfg.min_area_px or not 1.0 / cfg.max_growth <= area / o.area <= cfg.max_growth:
+                log.debug("local id %d area %d -> %d: ends", o.local_id, o.area, area)
+                continue
+            moved.append((i, m, x0, y0, area, ys, xs))
+        if not moved:
+            return []
+        idx = np.array([mv[0] for mv in moved])
+        counts = np.array([mv[5].size for mv in moved])
+        rows = np.concatenate([mv[5] + mv[3] for mv in moved])
+        cols = np.concatenate([mv[6] + mv[2] for mv in moved])
+        mean = segment_means(image.reshape(-1, 3)[rows * w + cols], counts)
+        color = np.array([objs[i].color for i in idx])
+        diff = mean - color
+        drift = np.sqrt(np.vecdot(diff, diff))  # == np.linalg.norm per row, bit for bit
+        tol = np.array([objs[i].tol for i in idx]) * np.where(locked[idx], cfg.color_locked, 1.0)
+        over = drift > tol  # a confident match vouches for the object (color_locked)
+        live: list[_Object] = []
+        for k, (i, m, x0, y0, area, ys, xs) in enumerate(moved):
+            o = objs[i]
+            o.strikes = o.strikes + 1 if over[k] else 0
+            if drift[k] > cfg.color_hard * tol[k] or o.strikes >= cfg.color_strikes:
+                log.debug("local id %d colour drift %.1f > %.1f: ends", o.local_id, drift[k], tol[k])
+                continue
+            o.mask, o.x0, o.y0, o.area, o.ys, o.xs = m, x0, y0, area, ys, xs
+            if x0 > 0 and y0 > 0 and x0 + m.shape[1] < w and y0 + m.shape[0] < h:
+                o.ext = np.array([x0, y0, x0 + m.shape[1], y0 + m.shape[0]], float)
+            live.append(o)
+        return live
 
-    def _median_flow(self, o: _Object, flow: np.ndarray) -> np.ndarray:
-        """Median forward displacement of the dense flow where the mask lands (2 fixed-point steps)."""
+    def _median_flows(self, objs: list[_Object], flow: np.ndarray) -> np.ndarray:
+        """Median forward displacement of the dense flow where each mask lands (2 fixed-point steps)."""
         h, w = self._shape
-        ys, xs = np.nonzero(o.mask)
-        ys, xs = ys + o.y0, xs + o.x0
-        d = o.vel.copy()
+        counts = np.array([o.ys.size for o in objs])
+        ys = np.concatenate([o.ys for o in objs]) + np.repeat([o.y0 for o in objs], counts)
+        xs = np.concatenate([o.xs for o in objs]) + np.repeat([o.x0 for o in objs], counts)
+        samples = flow.reshape(-1, 2)
+        d = np.array([o.vel for o in objs])
         for _ in range(2):
-            sx = np.clip(np.rint(xs + d[0]).astype(np.intp), 0, w - 1)
-            sy = np.clip(np.rint(ys + d[1]).astype(np.intp), 0, h - 1)
-            d = -np.median(flow[sy, sx], axis=0)
+            at = np.repeat(d, counts, axis=0)
+            sx = np.clip(np.rint(xs + at[:, 0]).astype(np.intp), 0, w - 1)
+            sy = np.clip(np.rint(ys + at[:, 1]).astype(np.intp), 0, h - 1)
+            d = -segment_medians(samples[sy * w + sx], counts)
         return d
 
-    def _match(self, o: _Object, gray: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Refine the displacement by matching the keyframe patch of the object around ``guess``.
+    def _match(self, objs: list[_Object], gray: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Refine the displacements by matching each object's keyframe patch around ``guess``.
 
         DIS flow is smooth at the 8 px patch scale, so a 6–40 px object moving against the background
         is dragged towards the background motion; normalised correlation on the ROI fixes that. The
-        keyframe patch is the anchor, so errors do not accumulate over the segment. Falls back to
-        ``guess`` (second value False) when the patch is flat, the window leaves the image, or the
-        peak is weak or on the border of the search window (the true peak may lie outside it).
+        keyframe patch is the anchor, so errors do not accumulate over the segment. An object keeps
+        ``guess`` (locked False) when its patch is flat, its window leaves the image, or the peak is
+        weak or on the border of the search window (the true peak may lie outside it).
         """
-        r = self.config.search_px
+        cfg = self.config
+        r = cfg.search_px
+        d, locked = guess.copy(), np.zeros(len(objs), bool)
         if r <= 0:
-            return guess, False
+            return d, locked
         h, w = self._shape
-        ph, pw = o.patch.shape
-        cur = o.pos if o.rigid else np.array([o.x0, o.y0], float)  # where the anchor mask sits now
-        gx, gy = round(cur[0] + guess[0]) - 1, round(cur[1] + guess[1]) - 1  # patch has +1 px
-        sx0, sy0, sx1, sy1 = gx - r, gy - r, gx + pw + r, gy + ph + r
-        if sx0 < 0 or sy0 < 0 or sx1 > w or sy1 > h or pw < 5 or ph < 5:
-            return guess, False
-        res = _masked_ncc(gray[sy0:sy1, sx0:sx1], o.patch, o.weights)
-        if res is None:
-            return guess, False
-        if self.config.match_prior > 0:  # motion prior: far from the prediction needs a clearly better match
-            _, _, _, (ix, iy) = cv2.minMaxLoc(res - self._prior(r, res.shape))
-            peak = float(res[iy, ix])
-        else:
-            _, peak, _, (ix, iy) = cv2.minMaxLoc(res)
-        if peak < self.config.match_min or ix in (0, res.shape[1] - 1) or iy in (0, res.shape[0] - 1):
-            log.debug("local id %d: weak or border match %.2f, using flow", o.local_id, peak)
-            return guess, False
-        a = self.config.template_rate
-        if a > 0 and peak >= self.config.template_min and o.area >= self.config.template_min_area:  # follow slow appearance change (turning, shading) of a confidently matched object
-            now = gray[sy0 + iy:sy0 + iy + ph, sx0 + ix:sx0 + ix + pw].astype(np.float32)
-            o.patch = cv2.addWeighted(o.patch, 1.0 - a, now, a, 0.0)
-        sub = np.zeros(2)
-        for axis, (i, n) in enumerate(((ix, res.shape[1]), (iy, res.shape[0]))):
-            if 0 < i < n - 1:  # parabola through the peak and its neighbours
-                a, b, c = ((res[iy, i - 1], res[iy, i], res[iy, i + 1]) if axis == 0
-                           else (res[i - 1, ix], res[i, ix], res[i + 1, ix]))
-                den = a - 2 * b + c
-                sub[axis] = 0.5 * (a - c) / den if den < 0 else 0.0
-        return np.array([sx0 + ix + sub[0] + 1, sy0 + iy + sub[1] + 1]) - cur, True
+        cur = np.array([o.pos if o.rigid else (o.x0, o.y0) for o in objs], float)  # where each anchor sits
+        g = np.rint(cur + guess).astype(np.int64) - 1  # patch origin (the patch has +1 px)
+        size = np.array([o.patch.shape for o in objs])  # (ph, pw)
+        sx0, sy0 = g[:, 0] - r, g[:, 1] - r
+        fits = ((sx0 >= 0) & (sy0 >= 0) & (g[:, 0] + size[:, 1] + r <= w) & (g[:, 1] + size[:, 0] + r <= h)
+                & (size.min(axis=1) >= 5) & np.array([o.ncc is not None for o in objs]))
+        sel = np.flatnonzero(fits)
+        if not sel.size:
+            return d, locked
+        ncc = [objs[i].ncc for i in sel]
+        res = masked_ncc_maps(
+            [gray[sy0[i]:sy0[i] + size[i, 0] + 2 * r, sx0[i]:sx0[i] + size[i, 1] + 2 * r] for i in sel],
+            [(c[0], objs[i].weights) for c, i in zip(ncc, sel, strict=True)],  # type: ignore[index]
+            np.array([c[1] for c in ncc]), np.array([c[2] for c in ncc]), 2 * r + 1)  # type: ignore[index]
+        prior = self._prior(r) if cfg.match_prior > 0 else None  # far from the prediction: needs a clearly better match
+        ix, iy, peak, sub = subpixel_peaks(res, prior)
+        ok = (peak >= cfg.match_min) & (ix > 0) & (ix < 2 * r) & (iy > 0) & (iy < 2 * r)
+        a = cfg.template_rate
+        for k in np.flatnonzero(ok):  # follow slow appearance change (turning, shading) of a confident match
+            i = sel[k]
+            o = objs[i]
+            if a > 0 and peak[k] >= cfg.template_min and o.area >= cfg.template_min_area:
+                y, x = sy0[i] + iy[k], sx0[i] + ix[k]
+                now = gray[y:y + size[i, 0], x:x + size[i, 1]].astype(np.float32)
+                o.set_patch(cv2.addWeighted(o.patch, 1.0 - a, now, a, 0.0))
+        if log.isEnabledFor(logging.DEBUG):
+            for k in np.flatnonzero(~ok):
+                log.debug("local id %d: weak or border match %.2f, using flow", objs[sel[k]].local_id, peak[k])
+        hit = sel[ok]
+        d[hit] = np.stack([sx0[hit] + ix[ok] + sub[ok, 0] + 1, sy0[hit] + iy[ok] + sub[ok, 1] + 1], axis=1) - cur[hit]
+        locked[hit] = True
+        return d, locked
 
-    def _prior(self, r: int, shape: tuple[int, int]) -> np.ndarray:
+    def _prior(self, r: int) -> np.ndarray:
         """Quadratic penalty on the match map: ``match_prior`` at distance ``r`` from the prediction."""
-        if self._prior_map is None or self._prior_map.shape != shape:
-            yy, xx = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float32)
-            cy, cx = (shape[0] - 1) / 2.0, (shape[1] - 1) / 2.0
-            self._prior_map = self.config.match_prior * ((yy - cy) ** 2 + (xx - cx) ** 2) / float(r * r)
+        n = 2 * r + 1
+        if self._prior_map is None or self._prior_map.shape != (n, n):
+            yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
+            c = (n - 1) / 2.0
+            self._prior_map = self.config.match_prior * ((yy - c) ** 2 + (xx - c) ** 2) / float(r * r)
         return self._prior_map
 
-    def _place(self, template: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | None:
-        """Clip ``template`` placed at (x0, y0) to the image; None when nothing is left."""
+    def _place(self, o: _Object, x0: int, y0: int) -> tuple | None:
+        """The template placed at (x0, y0), clipped to the image: (mask, x0, y0, area, rows, cols) or None."""
         h, w = self._shape
+        template = o.template
         th, tw = template.shape
+        if x0 >= 0 and y0 >= 0 and x0 + tw <= w and y0 + th <= h:  # inside: the template itself
+            return template, x0, y0, int(o.t_ys.size), o.t_ys, o.t_xs
         cx0, cy0, cx1, cy1 = max(0, x0), max(0, y0), min(w, x0 + tw), min(h, y0 + th)
         if cx1 <= cx0 or cy1 <= cy0:
             return None
-        return _tight(template[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0], cx0, cy0)
+        return _with_pixels(_tight(template[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0], cx0, cy0))
 
-    def _warp(self, o: _Object, flow: np.ndarray, med: np.ndarray,
-              d: np.ndarray) -> tuple[np.ndarray, int, int] | None:
+    def _warp(self, o: _Object, flow: np.ndarray, med: np.ndarray, d: np.ndarray) -> tuple | None:
         """Backward-warp the ROI mask with ``cv2.remap``: the flow's deformation, re-centred on ``d``."""
         h, w = self._shape
         mh, mw = o.mask.shape
@@ -488,7 +541,18 @@ class FlowSegmenter:
         map_y = f[..., 1] + (np.arange(y0 - o.y0, y1 - o.y0, dtype=np.float32) + shift[1])[:, None]
         warped = cv2.remap(o.mask.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-        return _tight(warped > 0.5, x0, y0)
+        return _with_pixels(_tight(warped > 0.5, x0, y0))
+
+
+def _with_pixels(tight: tuple[np.ndarray, int, int] | None) -> tuple | None:
+    """(mask, x0, y0) → (own read-only mask, x0, y0, area, rows, cols); None stays None."""
+    if tight is None:
+        return None
+    m, x0, y0 = tight
+    m = m.copy()
+    m.flags.writeable = False
+    ys, xs = np.nonzero(m)
+    return m, x0, y0, int(ys.size), ys, xs
 
 
 def box_prompt_segmenter(
@@ -507,8 +571,10 @@ def box_prompt_segmenter(
         h, w = image.shape[:2]
         out = []
         for j, b in enumerate(boxes):
-            m = masks.get(j + 1)
-            if m is None:
+            crop = masks.get(j + 1)
+            if crop is not None:
+                m = crop.full()
+            else:
                 m = np.zeros((h, w), bool)
                 x1, y1 = max(0, math.floor(b[0])), max(0, math.floor(b[1]))
                 m[y1 : max(y1, min(h, math.ceil(b[3]))), x1 : max(x1, min(w, math.ceil(b[2])))] = True
