@@ -384,3 +384,65 @@ def test_assign_refuses_malformed_input_and_keeps_state() -> None:
 def test_switches_must_be_booleans(name: str) -> None:
     with pytest.raises(ValueError, match=name):
         LIAConfig(**{name: "no"})
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_refresh_frames_equal_the_literal_reference(seed: int) -> None:
+    """Long segments of many targets (most frames are refresh frames), with invalid and missing boxes
+    and numpy-integer local ids: ids, bank boxes and frames_seen as the literal reference gives them."""
+    rng = random.Random(100 + seed)
+    cfg = [LIAConfig(), LIAConfig.code_defaults()][seed % 2]
+    size = (600, 800)
+    a, ref = LIA(cfg, size), ReferenceLIA(cfg, size)
+    seen: dict[int, int] = {}
+    objs = [[rng.uniform(0, 800), rng.uniform(0, 600), rng.uniform(3, 40)] for _ in range(150)]
+    for seg in range(4):
+        order = rng.sample(range(len(objs)), len(objs))
+        local_of = {k: i + 1 for i, k in enumerate(order)}
+        for f in range(12):
+            boxes: dict = {}
+            for k, o in enumerate(objs):
+                o[0] += rng.gauss(0, 2)
+                o[1] += rng.gauss(0, 2)
+                lo = local_of[k]
+                key = np.int64(lo) if lo % 7 == 0 else lo
+                u = rng.random()
+                if u < 0.03:
+                    boxes[key] = None
+                elif u < 0.05:
+                    boxes[key] = (o[0], o[1], o[0] - 1.0, o[1] + 5.0)  # inverted: no global id this frame
+                elif u < 0.06:
+                    boxes[key] = (0.0, 0.0, 700.0, 500.0)  # over the area cap
+                else:
+                    boxes[key] = box(o[0], o[1], o[2], o[2] * 0.8)
+            got = a.assign(seg, boxes)
+            want = ref.assign(seg, {int(k): v for k, v in boxes.items()})
+            assert got == want, (seg, f)
+            # order: no box, then invalid boxes, then the valid ones, each in input order
+            assert list(got) == ([int(k) for k, v in boxes.items() if v is None]
+                                 + [int(k) for k, v in boxes.items() if v is not None and want[int(k)] == -1]
+                                 + [int(k) for k in boxes if want[int(k)] != -1])
+            for g in got.values():
+                if g >= 0:
+                    seen[g] = seen.get(g, 0) + 1
+            for g, t in ref.bank.items():
+                assert a.track(g)["box"] == tuple(t["box"])
+        a.end_segment(seg)
+        ref.end_segment(seg)
+        assert sorted(a.active_ids + a.lost_ids) == sorted(ref.bank)
+        assert all(a.frames_seen(g) == seen[g] for g in ref.bank)
+
+
+def test_refresh_frame_refuses_bad_keys_and_boxes_and_keeps_state() -> None:
+    lia = LIA(LIAConfig(), image_size=(100, 100))
+    first = {1: (10.0, 10.0, 20.0, 20.0), 2: (40.0, 40.0, 50.0, 52.0)}
+    ids = lia.assign(0, first)
+    assert lia.assign(0, first) == ids
+    for bad in ({2: (10.0, 10.0, 20.0, 20.0), True: (40.0, 40.0, 50.0, 52.0)},
+                {1: (10.0, 10.0, 20.0, 20.0), 2: ("40", "40", "50", "52")},
+                {1: (10.0, 10.0, 20.0, 20.0), 2: (40.0, 40.0, 50.0)}):
+        with pytest.raises(ValueError):
+            lia.assign(0, bad)
+    assert lia.frames_seen(ids[1]) == 2 and lia.track(ids[2])["box"] == (40.0, 40.0, 50.0, 52.0)
+    assert lia.assign(0, {np.int32(1): (11.0, 10.0, 21.0, 20.0), 2: None}) == {2: -1, 1: ids[1]}
+    assert lia.track(ids[1])["box"] == (11.0, 10.0, 21.0, 20.0) and lia.frames_seen(ids[1]) == 3

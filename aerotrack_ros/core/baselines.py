@@ -13,22 +13,19 @@ matching step; only tracks observed in the previous segment (the active set) are
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 
 from aerotrack_ros.core.boxes import box_iou_matrix
 from aerotrack_ros.core.lia import LIA, LIAConfig
-from aerotrack_ros.core.types import Box
 
 
 class _PrevSegmentMatcher(LIA):
-    def _candidates(self, unassigned: list[int], valid: Mapping[int, Box], blocked: set[int]
+    def _candidates(self, unassigned: list[int], b: np.ndarray, blocked: set[int]
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         rows = np.flatnonzero(~self._lost)
         if blocked:
             rows = rows[~np.isin(self._gid[rows], np.fromiter(blocked, dtype=np.int64))]
-        b = np.array([valid[lo] for lo in unassigned], dtype=np.float64).reshape(-1, 4)
+        b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
         iou = box_iou_matrix(b, self._reference()[rows]) if rows.size else np.zeros((len(b), 0))
         return rows, np.asarray(unassigned, dtype=np.int64), iou
 
@@ -38,8 +35,8 @@ class FirstIoUMatcher(_PrevSegmentMatcher):
 
     threshold = 0.8
 
-    def _match(self, unassigned: list[int], valid: Mapping[int, Box], blocked: set[int]) -> list[tuple[int, int]]:
-        rows, locs, iou = self._candidates(unassigned, valid, blocked)
+    def _match(self, unassigned: list[int], b: np.ndarray, blocked: set[int]) -> list[tuple[int, int]]:
+        rows, locs, iou = self._candidates(unassigned, b, blocked)
         order = np.argsort(self._gid[rows], kind="stable")
         used: set[int] = set()
         pairs: list[tuple[int, int]] = []
@@ -58,8 +55,8 @@ class GreedyIoUMatcher(_PrevSegmentMatcher):
 
     threshold = 0.2
 
-    def _match(self, unassigned: list[int], valid: Mapping[int, Box], blocked: set[int]) -> list[tuple[int, int]]:
-        rows, locs, iou = self._candidates(unassigned, valid, blocked)
+    def _match(self, unassigned: list[int], b: np.ndarray, blocked: set[int]) -> list[tuple[int, int]]:
+        rows, locs, iou = self._candidates(unassigned, b, blocked)
         li, tj = np.nonzero(iou >= self.threshold)
         gids = self._gid[rows[tj]]
         order = np.lexsort((gids, locs[li], -iou[li, tj]))

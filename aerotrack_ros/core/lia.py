@@ -9,8 +9,10 @@ Vectorised over (new local ids × bank tracks) with numpy.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
+from itertools import compress
 
 import numpy as np
 
@@ -123,7 +125,7 @@ class LIA:
         self._missed = np.empty(0, dtype=np.int64)
         self._lost = np.empty(0, dtype=bool)
         self._row: dict[int, int] = {}
-        self._frames_seen: dict[int, int] = {}
+        self._frames_seen: Counter[int] = Counter()
         self._next_gid = 1
         self._segment: int | None = None
         self._ended = True
@@ -149,11 +151,11 @@ class LIA:
     # -- read-only views -------------------------------------------------------------------------
     @property
     def active_ids(self) -> list[int]:
-        return [int(g) for g in self._gid[~self._lost]]
+        return self._gid[~self._lost].tolist()
 
     @property
     def lost_ids(self) -> list[int]:
-        return [int(g) for g in self._gid[self._lost]]
+        return self._gid[self._lost].tolist()
 
     def track(self, gid: int) -> dict | None:
         """The bank entry of a global id (box, missed segments, state), or ``None``."""
@@ -208,17 +210,19 @@ class LIA:
         """(local ids with a valid box, their boxes (n, 4), local ids without); ``ValueError`` for bad input."""
         if not isinstance(boxes, Mapping):
             raise ValueError(f"boxes must map local id -> (x1, y1, x2, y2) or None, got {type(boxes).__name__}")
-        given: list[int] = []
-        rows: list[object] = []
-        none: list[int] = []
-        for local, b in boxes.items():
-            if isinstance(local, bool) or not isinstance(local, (int, np.integer)):
-                raise ValueError(f"local ids must be integers, got {local!r}")
-            if b is None:
-                none.append(int(local))
-                continue
-            given.append(int(local))
-            rows.append(b)
+        keys = list(boxes)
+        values = list(boxes.values())
+        if not all(type(k) is int for k in keys):  # the common case costs one pass; others are checked
+            for local in keys:
+                if isinstance(local, bool) or not isinstance(local, (int, np.integer)):
+                    raise ValueError(f"local ids must be integers, got {local!r}")
+            keys = [int(k) for k in keys]
+        if None in values:
+            present = [b is not None for b in values]
+            none = [lo for lo, p in zip(keys, present) if not p]
+            given, rows = list(compress(keys, present)), list(compress(values, present))
+        else:
+            none, given, rows = [], keys, values
         raw = np.asarray(rows) if rows else np.empty((0, 4))
         if raw.dtype.kind not in "iuf" or raw.ndim != 2 or raw.shape[1] != 4:
             bad = next((b for b in rows if isinstance(b, (str, bytes)) or np.asarray(b).dtype.kind not in "iuf"
@@ -226,7 +230,10 @@ class LIA:
             raise ValueError(f"boxes must be 4 numbers (x1, y1, x2, y2) per local id, got {bad!r}")
         arr = as_boxes(raw)
         ok = valid_rows(arr) & (areas(arr) <= self._area_cap) if arr.size else np.zeros(0, bool)
-        return [lo for lo, k in zip(given, ok) if k], arr[ok], none + [lo for lo, k in zip(given, ok) if not k]
+        if ok.all():
+            return given, arr, none
+        flags = ok.tolist()
+        return list(compress(given, flags)), arr[ok], none + [lo for lo, k in zip(given, flags) if not k]
 
     def _check_segment(self, segment: int) -> None:
         if isinstance(segment, bool) or not isinstance(segment, (int, np.integer)) or segment < 0:
@@ -252,7 +259,8 @@ class LIA:
         """Associate one frame's local ids; returns local id → global id (-1 where no valid box).
 
         ``ValueError`` (state untouched) for non-integer local ids, boxes that are not 4 numbers, or a
-        segment older than the current one.
+        segment older than the current one. A refresh frame (every valid local id already has its
+        global id) costs a few whole-array operations, no work per local id beyond dict lookups.
         """
         self._check_segment(segment)
         locals_ok, arr, invalid = self._split_valid(boxes)
@@ -261,43 +269,49 @@ class LIA:
         self.new_ids = set()
         if self._kf is not None:
             self._kf.predict()
-        out: dict[int, int] = {lo: -1 for lo in invalid}
-        valid: dict[int, Box] = {lo: tuple(map(float, b)) for lo, b in zip(locals_ok, arr.tolist())}  # type: ignore[misc]
-        unassigned = [lo for lo in valid if lo not in self._phi]
-        if unassigned:
+        out: dict[int, int] = dict.fromkeys(invalid, -1)
+        phi = self._phi
+        gids = list(map(phi.get, locals_ok))
+        if None in gids:
+            pick = [i for i, g in enumerate(gids) if g is None]
+            unassigned = [locals_ok[i] for i in pick]
             if self.config.enabled:
-                blocked = {self._phi[lo] for lo in valid if lo in self._phi}
-                for local, gid in self._match(unassigned, valid, blocked):
+                blocked = {g for g in gids if g is not None}
+                for local, gid in self._match(unassigned, arr[pick], blocked):
                     old = self._holder.get(gid)
                     if old is not None:  # hand-over: the older local id of this segment lets go
-                        del self._phi[old]
-                    self._phi[local], self._holder[gid] = gid, local
+                        del phi[old]
+                    phi[local], self._holder[gid] = gid, local
                     self._lost[self._row[gid]] = False
-            fresh = [lo for lo in unassigned if lo not in self._phi]
-            for local in fresh:
+            fresh = [(i, lo) for i, lo in zip(pick, unassigned) if lo not in phi]
+            for _, local in fresh:
                 gid = self._new_gid()
-                self._phi[local], self._holder[gid] = gid, local
+                phi[local], self._holder[gid] = gid, local
             if self.config.enabled and fresh:
-                self._add_tracks([self._phi[lo] for lo in fresh], [valid[lo] for lo in fresh])
-        kf_rows: list[int] = []
-        for local, b in valid.items():
-            gid = self._phi[local]
-            out[local] = gid
-            self._frames_seen[gid] = self._frames_seen.get(gid, 0) + 1
-            r = self._row.get(gid)
-            if r is not None:  # Observe: refresh the box inside the segment, no ageing
-                self._box[r] = b
-                self._observed.add(gid)
-                if self._kf is not None and gid not in self.new_ids:
-                    kf_rows.append(r)
-        if kf_rows:
-            rows = np.asarray(kf_rows, dtype=np.int64)
-            self._kf.update(rows, 0.5 * (self._box[rows, :2] + self._box[rows, 2:]))  # type: ignore[union-attr]
+                self._add_tracks([phi[lo] for _, lo in fresh], arr[[i for i, _ in fresh]])
+            gids = list(map(phi.__getitem__, locals_ok))
+        out.update(zip(locals_ok, gids))
+        self._frames_seen.update(gids)
+        if not self._row:
+            return out
+        rows = list(map(self._row.get, gids))
+        if None in rows:  # ids without a bank track (only with the bank disabled)
+            keep = [i for i, r in enumerate(rows) if r is not None]
+            rows, gids, arr = [rows[i] for i in keep], [gids[i] for i in keep], arr[keep]
+        if rows:  # Observe: refresh the boxes inside the segment, no ageing
+            idx = np.asarray(rows, dtype=np.int64)
+            self._box[idx] = arr
+            self._observed.update(gids)
+            if self._kf is not None:
+                if self.new_ids:
+                    idx = idx[[g not in self.new_ids for g in gids]]
+                if idx.size:
+                    self._kf.update(idx, 0.5 * (self._box[idx, :2] + self._box[idx, 2:]))
         return out
 
-    def _add_tracks(self, gids: list[int], boxes: list[Box]) -> None:
+    def _add_tracks(self, gids: list[int], boxes: np.ndarray) -> None:
         n = len(self._gid)
-        self._row.update({g: n + i for i, g in enumerate(gids)})
+        self._row.update(zip(gids, range(n, n + len(gids))))
         self._gid = np.concatenate([self._gid, np.asarray(gids, dtype=np.int64)])
         self._box = np.concatenate([self._box, np.asarray(boxes, dtype=np.float64).reshape(-1, 4)])
         self._missed = np.concatenate([self._missed, np.zeros(len(gids), dtype=np.int64)])
@@ -306,15 +320,14 @@ class LIA:
             nb = self._box[n:]
             self._kf.add(0.5 * (nb[:, :2] + nb[:, 2:]))
 
-    def _match(self, unassigned: list[int], valid: Mapping[int, Box], blocked: set[int]) -> list[tuple[int, int]]:
-        """Gated, scored, greedy one-to-one matching of new local ids against the bank."""
+    def _match(self, unassigned: list[int], b: np.ndarray, blocked: set[int]) -> list[tuple[int, int]]:
+        """Gated, scored, greedy one-to-one matching of new local ids (boxes ``b``, (n, 4)) against the bank."""
         cfg = self.config
         rows = np.flatnonzero(~(self._lost & (self._missed > cfg.t_lost)))
         if blocked:
             rows = rows[~np.isin(self._gid[rows], np.fromiter(blocked, dtype=np.int64))]
         if rows.size == 0:
             return []
-        b = np.array([valid[lo] for lo in unassigned], dtype=np.float64)
         r = self._reference()[rows]
         scale = self._gate_scale(rows)
         ui, ti = self._gated_pairs(b, r, scale)
@@ -348,8 +361,7 @@ class LIA:
         used_l: set[int] = set()
         used_g: set[int] = set()
         pairs: list[tuple[int, int]] = []
-        for k in order:
-            lo, g = int(locals_arr[k]), int(gids[k])
+        for lo, g in zip(locals_arr[order].tolist(), gids[order].tolist()):
             if lo in used_l or g in used_g:
                 continue
             used_l.add(lo)
@@ -419,13 +431,13 @@ class LIA:
             self._lost = ~seen
             keep = self._missed <= self.config.t_lost
             if not keep.all():
-                for g in self._gid[~keep]:
-                    self._frames_seen.pop(int(g), None)
+                for g in self._gid[~keep].tolist():
+                    self._frames_seen.pop(g, None)
                 self._gid, self._box = self._gid[keep], self._box[keep]
                 self._missed, self._lost = self._missed[keep], self._lost[keep]
                 if self._kf is not None:
                     self._kf.keep(keep)
-                self._row = {int(g): i for i, g in enumerate(self._gid)}
+                self._row = dict(zip(self._gid.tolist(), range(len(self._gid))))
         elif not self.config.enabled:
             self._frames_seen.clear()
         self._ended = True
