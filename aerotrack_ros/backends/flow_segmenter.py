@@ -314,9 +314,6 @@ class FlowSegmenter:
         roi = image[ry0:ry1, rx0:rx1]
         inbox = np.zeros(roi.shape[:2], bool)
         inbox[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = True
-        fallback = np.zeros(roi.shape[:2], bool)
-        fallback[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = (
-            np.ones((bh, bw), bool) if cfg.mask_method == "box" else _ellipse(bh, bw))
         mask = None
         if cfg.mask_method != "box" and min(bw, bh) >= cfg.tiny_px and (~inbox).any():
             try:
@@ -326,8 +323,10 @@ class FlowSegmenter:
                 log.debug("local id %d: %s failed (%s), using ellipse", local_id, cfg.mask_method, exc)
             if mask is not None and np.count_nonzero(mask) < cfg.min_fill * bw * bh:
                 mask = None
-        if mask is None:
-            mask = fallback
+        if mask is None:  # the box itself, or its inscribed ellipse
+            mask = np.zeros(roi.shape[:2], bool)
+            mask[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = (
+                np.ones((bh, bw), bool) if cfg.mask_method == "box" else _ellipse(bh, bw))
         tight = _tight(mask, rx0, ry0)
         if tight is None:
             return None
