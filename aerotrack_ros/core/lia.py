@@ -12,7 +12,8 @@ import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
-from itertools import compress
+from itertools import compress, repeat
+from operator import is_, is_not
 
 import numpy as np
 
@@ -212,14 +213,14 @@ class LIA:
             raise ValueError(f"boxes must map local id -> (x1, y1, x2, y2) or None, got {type(boxes).__name__}")
         keys = list(boxes)
         values = list(boxes.values())
-        if not all(type(k) is int for k in keys):  # the common case costs one pass; others are checked
+        if not set(map(type, keys)) <= {int}:  # plain ints: one C-level pass; anything else is checked
             for local in keys:
                 if isinstance(local, bool) or not isinstance(local, (int, np.integer)):
                     raise ValueError(f"local ids must be integers, got {local!r}")
             keys = [int(k) for k in keys]
-        if None in values:
-            present = [b is not None for b in values]
-            none = [lo for lo, p in zip(keys, present) if not p]
+        if None in values:  # C-level passes (map/compress), not per-item Python
+            present = list(map(is_not, values, repeat(None)))
+            none = list(compress(keys, map(is_, values, repeat(None))))
             given, rows = list(compress(keys, present)), list(compress(values, present))
         else:
             none, given, rows = [], keys, values
