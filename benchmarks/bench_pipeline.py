@@ -1,17 +1,18 @@
 """Embedded CPU pipeline per stage on the bundled bags, against the physical floor measured in the same run.
 
-Stages per frame (medians over the frames of one pass): JPEG decode, DIS flow, per-object propagation
+Stages per frame (means over the frames, and medians over the propagation frames): JPEG decode, DIS flow, per-object propagation
 (the segmenter's work besides the flow), keyframe masks (segmenter ``start``), LIA (assign +
 end_segment), the rest of ``engine.push`` (ValidBBox, prompt post-processing, FrameResult) and RLE
 encoding. The floor is what no implementation of this design can avoid: decode the JPEG and compute
-one DIS flow field (grayscale conversion included), measured frame by frame in the same process.
-``ratio`` = pipeline ms/frame / floor ms/frame. Per-object cost: least-squares slope of the
+one DIS flow field (grayscale conversion included), measured on every frame just before the pipeline
+processes that frame, with its own DIS instance. ``ratio`` = mean pipeline ms/frame over mean floor
+ms/frame. Per frame, the fastest of ``--repeats`` passes counts. Per-object cost: least-squares slope of the
 propagation-frame time (segmenter track + LIA + RLE) over the number of live objects, fitted over
-the propagation frames of all bags together (light_pan has 12-28 objects, dense 120-131).
+the propagation frames of all bags together (light_pan has about 10-28 live objects, dense up to 60).
 
 Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_pipeline.py [--repeats 3] [--threads 1]
-→ prints JSON, writes benchmarks/results/pipeline.{json,png}. The host may be shared: each figure is
-the median over ``--repeats`` passes, and ratios are taken within a pass.
+→ prints JSON, writes benchmarks/results/pipeline.{json,png}. The host may be shared: floor and
+pipeline are timed side by side on each frame, so a slower host moves both.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -83,38 +84,25 @@ class Timer:
         return ms
 
 
-@dataclass
-class Pass:
-    rows: list[dict] = field(default_factory=list)  # one per frame
-    floor_ms: list[float] = field(default_factory=list)
-
-
-def floor_pass(bag: Recorded) -> list[float]:
-    """decode + gray + one DIS flow (the segmenter's preset) per frame."""
-    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
-    prev = None
-    out = []
-    for msg in bag.images:
-        t0 = time.perf_counter()
-        gray = cv2.cvtColor(image_to_rgb(msg), cv2.COLOR_RGB2GRAY)
-        if prev is not None:
-            dis.calc(gray, prev, None)
-        out.append(1e3 * (time.perf_counter() - t0))
-        prev = gray
-    return out[1:]
-
-
 def pipeline_pass(bag: Recorded) -> list[dict]:
     pipe = build_pipeline(resolve({"query": bag.query, "recognizer.wait_s": 0.0}), threaded=False)
     engine, seg = pipe.engine, pipe.segmenter
     for stamp, dets in bag.detections:
         pipe.recognizer.add(stamp, dets)  # type: ignore[attr-defined]
+    floor_dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)  # the floor's own flow
+    floor_prev = None
     t_start, t_track, t_lia = Timer(), Timer(), Timer()
     seg.start = t_start.wrap(seg.start)  # type: ignore[method-assign]
     seg.track = t_track.wrap(seg.track)  # type: ignore[method-assign]
     rows = []
     for msg in bag.images:
+        tf = time.perf_counter()  # the floor of this frame, measured just before the pipeline does it
+        gray = cv2.cvtColor(image_to_rgb(msg), cv2.COLOR_RGB2GRAY)
+        if floor_prev is not None:
+            floor_dis.calc(gray, floor_prev, None)
+        floor_prev = gray
         t0 = time.perf_counter()
+        floor_ms = 1e3 * (t0 - tf)
         rgb = image_to_rgb(msg)
         t1 = time.perf_counter()
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -135,7 +123,7 @@ def pipeline_pass(bag: Recorded) -> list[dict]:
             "decode": 1e3 * (t1 - t0), "flow": flow_ms, "propagation": max(0.0, track_ms - flow_ms),
             "keyframe": start_ms, "lia": lia_ms,
             "engine_other": max(0.0, 1e3 * (t2 - t1) - start_ms - track_ms - lia_ms),
-            "rle": 1e3 * (t3 - t2), "total": 1e3 * (t3 - t0),
+            "rle": 1e3 * (t3 - t2), "total": 1e3 * (t3 - t0), "floor": floor_ms,
         })
     engine.finish()
     return rows
@@ -144,34 +132,43 @@ def pipeline_pass(bag: Recorded) -> list[dict]:
 STAGES = ("decode", "flow", "propagation", "keyframe", "lia", "engine_other", "rle")
 
 
-def summarise(rows: list[dict], floor: list[float]) -> dict:
-    track = [r for r in rows[1:] if not r["keyframe_masks"]]
+def best_of(passes: list[list[dict]]) -> list[dict]:
+    """Per frame, the pass where the frame was fastest (the host is shared: a preempted frame is not the
+    pipeline's cost); its floor is that frame's fastest floor."""
+    out = []
+    for frames in zip(*passes, strict=True):
+        row = dict(min(frames, key=lambda r: r["total"]))
+        row["floor"] = min(r["floor"] for r in frames)
+        out.append(row)
+    return out
+
+
+def summarise(rows: list[dict]) -> dict:
+    rows = rows[1:]  # frame 0 has no flow in the floor
+    track = [r for r in rows if not r["keyframe_masks"]]
     out: dict[str, Any] = {"frames": len(rows), "objects_median": float(np.median([r["objects"] for r in rows]))}
     out["stage_ms_mean"] = {s: round(float(np.mean([r[s] for r in rows])), 3) for s in STAGES}
     out["stage_ms_median_propagation_frames"] = {s: round(float(np.median([r[s] for r in track])), 3)
                                                  for s in STAGES}
     out["pipeline_ms_mean"] = round(float(np.mean([r["total"] for r in rows])), 3)
     out["pipeline_ms_median"] = round(float(np.median([r["total"] for r in rows])), 3)
-    out["floor_ms_median"] = round(float(np.median(floor)), 3)
-    out["ratio_mean_over_floor"] = round(out["pipeline_ms_mean"] / out["floor_ms_median"], 3)
+    out["floor_ms_mean"] = round(float(np.mean([r["floor"] for r in rows])), 3)
+    out["floor_ms_median"] = round(float(np.median([r["floor"] for r in rows])), 3)
+    out["ratio_mean_over_floor"] = round(out["pipeline_ms_mean"] / out["floor_ms_mean"], 3)
     out["ratio_median_over_floor"] = round(out["pipeline_ms_median"] / out["floor_ms_median"], 3)
     return out
 
 
 def per_object_fit(rows_by_bag: dict[str, list[dict]]) -> dict:
-    n, t = [], []
-    for rows in rows_by_bag.values():
-        for r in rows[1:]:
-            if not r["keyframe_masks"] and r["objects"] > 0:
-                n.append(r["objects"])
-                t.append(r["flow"] + r["propagation"] + r["lia"] + r["rle"])
-    slope, icpt = np.polyfit(np.asarray(n, float), np.asarray(t, float), 1)
-    prop_slope = float(np.polyfit(np.asarray(n, float), np.asarray(
-        [r["propagation"] for rows in rows_by_bag.values() for r in rows[1:]
-         if not r["keyframe_masks"] and r["objects"] > 0], float), 1)[0])
+    """Least squares over the propagation frames of all bags: ms = fixed + per_object * live objects."""
+    rows = [r for rs in rows_by_bag.values() for r in rs[1:] if not r["keyframe_masks"] and r["objects"] > 0]
+    n = np.asarray([r["objects"] for r in rows], float)
+    total = np.asarray([r["flow"] + r["propagation"] + r["lia"] + r["rle"] for r in rows], float)
+    prop = np.asarray([r["propagation"] for r in rows], float)
+    slope, icpt = np.polyfit(n, total, 1)
     return {"per_object_ms": round(float(slope), 4), "fixed_ms": round(float(icpt), 3),
-            "per_object_propagation_only_ms": round(prop_slope, 4), "points": len(n),
-            "objects_range": [int(min(n)), int(max(n))]}
+            "per_object_propagation_only_ms": round(float(np.polyfit(n, prop, 1)[0]), 4), "points": len(rows),
+            "objects_range": [int(n.min()), int(n.max())]}
 
 
 def main() -> int:
@@ -185,41 +182,25 @@ def main() -> int:
     args = ap.parse_args()
     cv2.setNumThreads(args.threads)
     bags = {name: load(BAGS[name]) for name in args.bags}
-    passes: list[dict] = []
+    per_bag: dict[str, list[list[dict]]] = {name: [] for name in bags}
     for _ in range(args.repeats):
-        rows_by_bag, result = {}, {}
         for name, bag in bags.items():
-            floor = floor_pass(bag)
-            rows = pipeline_pass(bag)
-            rows_by_bag[name] = rows
-            result[name] = summarise(rows, floor)
-        result["fit"] = per_object_fit(rows_by_bag)
-        passes.append(result)
-
-    def med(get: Callable[[dict], float]) -> float:
-        return round(float(np.median([get(p) for p in passes])), 4)
-
+            per_bag[name].append(pipeline_pass(bag))
+    best = {name: best_of(p) for name, p in per_bag.items()}
     report: dict[str, Any] = {"label": args.label, "threads": args.threads, "repeats": args.repeats}
     for name in bags:
-        report[name] = {
-            "pipeline_ms_mean": med(lambda p, n=name: p[n]["pipeline_ms_mean"]),
-            "floor_ms_median": med(lambda p, n=name: p[n]["floor_ms_median"]),
-            "ratio_mean_over_floor": med(lambda p, n=name: p[n]["ratio_mean_over_floor"]),
-            "ratio_median_over_floor": med(lambda p, n=name: p[n]["ratio_median_over_floor"]),
-            "objects_median": passes[0][name]["objects_median"],
-            "stage_ms_mean": {s: med(lambda p, n=name, s=s: p[n]["stage_ms_mean"][s]) for s in STAGES},
-            "stage_ms_median_propagation_frames": {
-                s: med(lambda p, n=name, s=s: p[n]["stage_ms_median_propagation_frames"][s]) for s in STAGES},
-        }
-    report["per_object_ms"] = med(lambda p: p["fit"]["per_object_ms"])
-    report["per_object_propagation_only_ms"] = med(lambda p: p["fit"]["per_object_propagation_only_ms"])
-    report["fit_fixed_ms"] = med(lambda p: p["fit"]["fixed_ms"])
-    report["fit_objects_range"] = passes[0]["fit"]["objects_range"]
-    report["passes"] = passes
+        report[name] = summarise(best[name])
+        report[name]["ratio_mean_over_floor_per_pass"] = [summarise(p)["ratio_mean_over_floor"] for p in per_bag[name]]
+    fit = per_object_fit(best)
+    report["per_object_ms"] = fit["per_object_ms"]
+    report["per_object_propagation_only_ms"] = fit["per_object_propagation_only_ms"]
+    report["fit_fixed_ms"] = fit["fixed_ms"]
+    report["fit_objects_range"] = fit["objects_range"]
+    report["fit_points"] = fit["points"]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2))
-    print(json.dumps({k: v for k, v in report.items() if k != "passes"}, indent=2))
+    print(json.dumps(report, indent=2))
     try:
         import matplotlib
 
@@ -235,7 +216,7 @@ def main() -> int:
         ax.bar(names, v, bottom=bottom, label=s)
         bottom += v
     for i, n in enumerate(names):
-        ax.hlines(report[n]["floor_ms_median"], i - 0.4, i + 0.4, colors="k", linestyles="--")
+        ax.hlines(report[n]["floor_ms_mean"], i - 0.4, i + 0.4, colors="k", linestyles="--")
         ax.text(i, bottom[i], f"{report[n]['ratio_mean_over_floor']:.2f}x floor", ha="center", va="bottom")
     ax.set_ylabel("ms / frame (mean)")
     ax.set_title(f"pipeline per stage, {args.threads} thread(s); dashed = decode + DIS floor "
