@@ -32,7 +32,10 @@ class Segmenter(Protocol):
     ``start`` resets any previous state, segments ``prompts`` on the keyframe and returns
     ``{local_id: mask}`` where local id ``j + 1`` belongs to ``prompts[j]`` (prompts it rejects,
     e.g. by mask-NMS, are simply absent). ``track`` propagates causally to the next frame and
-    returns a bool mask per still-live local id. ``reset`` frees all segment state.
+    returns a mask per still-live local id. A mask is a ``CropMask`` (tight crop + origin: the form
+    every encoder uses) or a full-frame H x W bool array. Objects the segmenter finds itself get ids
+    above ``len(prompts)`` and are described (label, score) in an optional ``extra_prompts`` mapping.
+    ``reset`` frees all segment state.
     ``state_frames`` reports how many frames of history the segmenter currently holds.
     """
 
