@@ -16,6 +16,7 @@ and emit byte-identical messages. No rclpy here: ``ros/`` and ``cli/`` import th
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import queue
@@ -242,7 +243,8 @@ class FrameProcessor:
 
     # -- settings ---------------------------------------------------------------------------------
     def stage(self, **changes: Any) -> None:
-        """Stage ``query=str``, ``recognizer=RecognizerConfig``, ``lia=LIAConfig``, ``overlay_max_rate``,
+        """Stage ``query=str``, ``recognizer=RecognizerConfig``, ``recognizer_fields={name: value}`` (the
+        Recognizer back-end's own fields, e.g. its threshold), ``lia=LIAConfig``, ``overlay_max_rate``,
         ``publish_overlay`` (thread-safe); they apply before the next frame (the engine uses a new query
         and Recognizer thresholds from its next keyframe). A bad query raises ``ValueError`` here."""
         if "query" in changes:
@@ -258,6 +260,13 @@ class FrameProcessor:
         if "query" in staged:
             self.engine.set_query(staged["query"])
         self.engine.reconfigure(recognizer_config=staged.get("recognizer"), lia_config=staged.get("lia"))
+        fields = staged.get("recognizer_fields")
+        rec = self.pipeline.recognizer
+        if fields and dataclasses.is_dataclass(getattr(rec, "config", None)):
+            # the back-end's own threshold follows a runtime score_threshold (one effective threshold)
+            own = {k: v for k, v in fields.items() if hasattr(rec.config, k)}
+            if own:
+                rec.config = dataclasses.replace(rec.config, **own)  # type: ignore[union-attr]
         if "overlay_max_rate" in staged:
             self.options.overlay_max_rate = float(staged["overlay_max_rate"])
         if "publish_overlay" in staged:

@@ -217,3 +217,42 @@ def test_preset_reaches_the_models(models) -> None:
                            "recognizer.budget": 5}, threaded=False)
     assert pipe.recognizer.config.box_threshold == 0.65 == pipe.engine.recognizer_config.score_threshold
     assert pipe.segmenter.config.mask_nms_iou == 0.40 and pipe.engine.recognizer_config.budget == 5
+
+
+def test_runtime_score_threshold_moves_the_backend_threshold(models) -> None:
+    """One effective threshold at run time too: `ros2 param set ... recognizer.score_threshold` also moves the
+    live back-end's own box threshold (from the next frame)."""
+    pytest.importorskip("rclpy")
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Image
+    from test_ros_common import Client, domain_env, image_bytes, wait_until
+    from test_ros_inprocess import spin_node
+
+    from aerotrack_ros.ros.node import AeroTrackNode
+
+    domain, _ = domain_env()
+    client = Client(domain)
+    params = {**params_for("owlv2+sam3", models), "image_qos.reliability": "reliable", "publish_overlay": False,
+              "recognizer.threaded": "false", "recognizer.score_threshold": 0.05}
+    node = AeroTrackNode(params, context=client.context)
+    ex, spin, t = spin_node(node, client.context)
+    try:
+        rec = node.processor.pipeline.recognizer
+        assert rec.config.box_threshold == 0.05
+        assert node.set_parameters([Parameter("recognizer.score_threshold", value=0.3)])[0].successful
+        from aerotrack_msgs.msg import InstanceArray
+
+        got = client.listen("/aerotrack/instances", InstanceArray)
+        pub = client.publisher("/camera/image_raw", Image)
+        wait_until(lambda: pub.get_subscription_count() > 0, 30, "discovery")
+        pub.publish(image_bytes(frames(1)[0], STAMP0))
+        wait_until(lambda: len(got) == 1, 120, "one output")
+        assert node.processor.pipeline.recognizer.config.box_threshold == 0.3
+        assert node.processor.engine.recognizer_config.score_threshold == 0.3
+    finally:
+        spin.set()
+        t.join(5)
+        node.shutdown()
+        ex.shutdown()
+        node.destroy_node()
+        client.close()

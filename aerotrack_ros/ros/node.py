@@ -398,6 +398,7 @@ class AeroTrackNode(LifecycleNode):
             staged["query"] = str(changes["query"])
         if any(n.startswith("recognizer.") for n in changes):
             staged["recognizer"] = RecognizerConfig(**dataclasses.asdict(settings.recognizer))
+            staged["recognizer_fields"] = dict(settings.recognizer_params)  # the back-end's threshold follows
         if any(n.startswith("lia.") for n in changes):
             staged["lia"] = settings.lia
         for key in ("overlay_max_rate", "publish_overlay"):
