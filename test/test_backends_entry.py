@@ -256,3 +256,21 @@ def test_runtime_score_threshold_moves_the_backend_threshold(models) -> None:
         ex.shutdown()
         node.destroy_node()
         client.close()
+
+
+def test_replay_exits_6_when_the_recognizer_fails_on_every_keyframe(models, bag: Path, tmp_path: Path,
+                                                                     capsys) -> None:
+    """A back-end that fails on every keyframe must not look like an empty scene: replay's own exit code 6,
+    the count and the reason on stderr, ERROR diagnostics in the output. (Every call here runs past a
+    recognizer.timeout_s of one microsecond: no model returns that fast.)"""
+    out, ytvis = tmp_path / "out.mcap", tmp_path / "r.json"
+    code = replay_main([str(bag), "--output", str(out), "--ytvis", str(ytvis), "--no-progress",
+                        *cli_args({**params_for("owlv2+sam3", models), "recognizer.timeout_s": 1e-6})])
+    captured = capsys.readouterr()
+    assert code == 6, captured.err
+    assert "failed on every keyframe" in captured.err and "timeout_s" in captured.err
+    assert "recognizer failed on" in captured.out
+    with open_bag(out) as r:
+        last = [m.msg for m in r.messages(["/diagnostics"])][-1].status[0]
+    assert last.level in (2, b"\x02") and "recognizer" in last.message
+    assert json.loads(ytvis.read_text()) == []
