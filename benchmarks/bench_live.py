@@ -42,7 +42,7 @@ def one_run(bag: Path, tmp: Path, extra: list[str]) -> dict:
     time.sleep(3)  # the node and recorder come up (play then waits for its subscribers itself)
     t0 = time.monotonic()
     play = subprocess.run([*py, "aerotrack_ros.ros.play", str(bag), "--wait-subscribers", "30", "--settle", "3"],
-                          cwd=ROOT, env=env, capture_output=True, text=True)
+                          check=False, cwd=ROOT, env=env, capture_output=True, text=True)
     wall = time.monotonic() - t0
     time.sleep(3)  # the last frames through the node and into the recorder
     for p in (rec, node):
