@@ -32,10 +32,11 @@
       max_latency_frames: 25                  # a Recognizer result later than this many frames is discarded
       timeout_s: 30.0                         # a Recognizer call running longer is abandoned (keyframe failed; 0 = no limit)
       model: ""                               # local path or hub id of the Recognizer model ('' = the backend's own)
-      threaded: auto                          # auto | true | false: run the Recognizer in a worker thread
+      threaded: auto                          # auto | true | false: Recognizer in a worker thread (auto: node always, replay for models)
       detections_topic: detections            # backend detections: vision_msgs/Detection2DArray or aerotrack_msgs/DetectionArray
       wait_s: 0.5                             # backend detections: how long a keyframe waits for its detections (node; replay uses 0)
       max_stamps: 512                         # backend detections: detection stamps kept (bounded memory)
+      stamp_tolerance_s: 0.0                  # backend detections: detections stamped within this of an image match it (0 = exact)
     segmenter:
       backend: flow                           # flow (embedded CPU default) | sam2 | sam3
       model: ""                               # local path or hub id of the Segmenter model ('' = the backend's own)

@@ -2,14 +2,20 @@
 
 Detections arrive per image stamp (a topic, or a bag); ``detect`` returns those of the keyframe's
 stamp whose label equals a query phrase (case-insensitive), labelled with the phrase as given.
+A detector that re-stamps its output (its own clock, a resampled camera) is matched with
+``stamp_tolerance_s``: the stored stamp nearest the image's, if within the tolerance (0 = exact).
+Detections are expected in stamp order (one detector): once detections stamped beyond the
+tolerance window have arrived, the keyframe's can no longer come and ``detect`` stops waiting.
 """
 
 from __future__ import annotations
 
+import bisect
 import logging
+import math
 import threading
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,12 +32,30 @@ class DetectionsRecognizerConfig:
     detections_topic: str = "detections"  # relative: resolves in the node's namespace
     wait_s: float = 0.5  # how long detect() waits for the keyframe's detections to arrive (live node)
     max_stamps: int = 512  # stamps kept; older ones are evicted (memory stays bounded)
+    stamp_tolerance_s: float = 0.0  # detections stamped within this of the image match it (0 = exact)
 
     def __post_init__(self) -> None:
         if not (self.wait_s >= 0):
             raise ValueError(f"recognizer.wait_s must be >= 0, got {self.wait_s!r}")
         if self.max_stamps < 1:
             raise ValueError(f"recognizer.max_stamps must be >= 1, got {self.max_stamps!r}")
+        t = self.stamp_tolerance_s
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not (0 <= t < math.inf):
+            raise ValueError(f"recognizer.stamp_tolerance_s must be a finite number >= 0, got {t!r}")
+
+    @property
+    def tolerance_ns(self) -> int:
+        return round(self.stamp_tolerance_s * 1e9)
+
+
+def nearest_stamp(stamps: Iterable[int], stamp: int, tolerance_ns: int) -> int | None:
+    """The stamp of ``stamps`` nearest ``stamp`` if within ``tolerance_ns`` (ties: the earlier), else None."""
+    best: int | None = None
+    for s in stamps:
+        d = abs(s - stamp)
+        if d <= tolerance_ns and (best is None or d < abs(best - stamp) or (d == abs(best - stamp) and s < best)):
+            best = s
+    return best
 
 
 class DetectionsRecognizer:
@@ -42,25 +66,59 @@ class DetectionsRecognizer:
     def __init__(self, config: DetectionsRecognizerConfig | None = None) -> None:
         self.config = config or DetectionsRecognizerConfig()
         self._store: OrderedDict[int, list[Detection]] = OrderedDict()
+        self._sorted: list[int] = []  # the stored stamps, sorted (nearest-stamp look-up)
+        self._latest: int | None = None  # the stamp added last (a looped source restarts it)
         self._cond = threading.Condition()
         self.missing_stamps = 0  # keyframes for which no detections arrived
 
     def add(self, stamp: int, detections: Sequence[Detection]) -> None:
         """Store the detections computed on the image stamped ``stamp`` (ns); thread-safe."""
+        stamp = int(stamp)
         with self._cond:
-            self._store[int(stamp)] = list(detections)
-            self._store.move_to_end(int(stamp))
+            if stamp not in self._store:
+                bisect.insort(self._sorted, stamp)
+            self._store[stamp] = list(detections)
+            self._store.move_to_end(stamp)
             while len(self._store) > self.config.max_stamps:
-                self._store.popitem(last=False)
+                old, _ = self._store.popitem(last=False)
+                del self._sorted[bisect.bisect_left(self._sorted, old)]
+            self._latest = stamp
             self._cond.notify_all()
+
+    def _lookup(self, stamp: int) -> int | None:
+        """Caller holds the lock: the stored stamp matching ``stamp``, or None."""
+        if stamp in self._store:
+            return stamp
+        tol = self.config.tolerance_ns
+        if tol <= 0:
+            return None
+        i = bisect.bisect_left(self._sorted, stamp)
+        return nearest_stamp(self._sorted[max(0, i - 1):i + 1], stamp, tol)
+
+    def decided(self, stamp: int) -> bool:
+        """True when ``detect(…, stamp)`` would answer without waiting: the stamp's detections are in,
+        or a later stamp beyond the tolerance has arrived (so they will not come)."""
+        with self._cond:
+            return self._decided(int(stamp))
+
+    def _decided(self, stamp: int) -> bool:
+        return self._lookup(stamp) is not None or (
+            self._latest is not None and self._latest > stamp + self.config.tolerance_ns)
+
+    def matched_stamp(self, stamp: int) -> int | None:
+        """The stored detection stamp that an image stamped ``stamp`` would use, or None."""
+        with self._cond:
+            return self._lookup(int(stamp))
 
     def detect(self, image: np.ndarray, phrases: Sequence[str], stamp: int) -> list[Detection]:
         if not phrases:
             raise ValueError("no query phrases to match detections against")
+        stamp = int(stamp)
         with self._cond:
-            if stamp not in self._store and self.config.wait_s > 0:
-                self._cond.wait_for(lambda: stamp in self._store, timeout=self.config.wait_s)
-            dets = self._store.get(int(stamp))
+            if not self._decided(stamp) and self.config.wait_s > 0:
+                self._cond.wait_for(lambda: self._decided(stamp), timeout=self.config.wait_s)
+            key = self._lookup(stamp)
+            dets = self._store.get(key) if key is not None else None
         if dets is None:
             self.missing_stamps += 1
             log.debug("no detections for stamp %d", stamp)

@@ -49,6 +49,21 @@ _FLAGS = ("--enable-rosout-logs", "--disable-rosout-logs", "--enable-stdout-logs
           "--enable-external-lib-logs", "--disable-external-lib-logs")
 
 
+# Parameters every rclpy node declares itself (or on demand): accepted on the command line, in params
+# files and at run time, and left to rclpy (``use_sim_time`` switches the node's clock to /clock).
+ROS_PARAMS = ("use_sim_time", "start_type_description_service")
+ROS_PARAM_PREFIXES = ("qos_overrides.",)
+
+
+def is_ros_param(name: str) -> bool:
+    return name in ROS_PARAMS or name.startswith(ROS_PARAM_PREFIXES)
+
+
+def own_params(params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` without the standard ROS ones (those are not in the pipeline's table)."""
+    return {k: v for k, v in params.items() if not is_ros_param(k)}
+
+
 class ArgsError(ValueError):
     """A bad command line (one line, names the argument)."""
 
@@ -139,9 +154,15 @@ def parse_ros_args(argv: list[str]) -> RosArgs:
 
 
 def check_params(params: dict[str, Any]) -> None:
-    """Refuse unknown names (with a suggestion) and bad values, as every CLI does (one line)."""
+    """Refuse unknown names (with a suggestion) and bad values, as every CLI does (one line).
+
+    The standard ROS parameters (``use_sim_time``, ...) are accepted; a non-boolean ``use_sim_time``
+    is refused here rather than by rclpy's traceback.
+    """
+    if "use_sim_time" in params and not isinstance(params["use_sim_time"], bool):
+        raise ArgsError(f"parameter use_sim_time must be true or false, got {params['use_sim_time']!r}")
     try:
-        resolve(params)
+        resolve(own_params(params))
     except ValueError as exc:
         raise ArgsError(str(exc)) from None
 

@@ -31,6 +31,7 @@ import rclpy
 from aerotrack_msgs.srv import SetQuery
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -38,6 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
 
+from aerotrack_ros.backends.detections import nearest_stamp
 from aerotrack_ros.bag import detections_from_msg
 from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE, INSTANCES_TYPE
 from aerotrack_ros.core.lia import LIA, LIAConfig
@@ -50,6 +52,8 @@ from aerotrack_ros.pipeline import Pipeline, build_pipeline
 from aerotrack_ros.ros.cli_args import (
     ArgsError,
     check_params,
+    is_ros_param,
+    own_params,
     parse_ros_args,
     unknown_hint,
     usage,
@@ -58,6 +62,7 @@ from aerotrack_ros.ros.cli_args import (
 from aerotrack_ros.ros.diagnostics import rss_bytes
 from aerotrack_ros.ros.msgtypes import AEROTRACK_DETECTIONS, VISION_DETECTIONS, cdr_stamp_ns, rclpy_class
 from aerotrack_ros.ros.qos import profile, silent_topic_hint
+from aerotrack_ros.ros.runner import PromptRunner, install_runner
 from aerotrack_ros.ros.worker import FrameWorker, RclpySink
 
 log = logging.getLogger("aerotrack_ros.node")
@@ -112,12 +117,13 @@ class AeroTrackNode(LifecycleNode):
                  segmenter: Segmenter | None = None, node_name: str = NODE_NAME, explicit: Iterable[str] = (),
                  **kwargs: Any) -> None:
         params = dict(params or {})
-        check_params(with_node_defaults(params))
+        check_params(with_node_defaults(params))  # accepts use_sim_time & co., which rclpy declares
         super().__init__(node_name, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
                          **kwargs)
         self._recognizer_override = recognizer
         self._segmenter_override = segmenter
-        self._explicit = set(explicit) | set(params)
+        # the standard ROS parameters (use_sim_time, ...) are rclpy's own: declared and handled by it
+        self._explicit = {n for n in set(explicit) | set(params) if not is_ros_param(n)}
         # the back-end names first: their fields are the rest of the parameters
         rec = self._declare("recognizer.backend", CORE_PARAMS["recognizer.backend"].default)
         seg = self._declare("segmenter.backend", CORE_PARAMS["segmenter.backend"].default)
@@ -143,12 +149,17 @@ class AeroTrackNode(LifecycleNode):
         self._lock = threading.Lock()
         self._last_warn: dict[str, float] = {}
         self._det_type = AEROTRACK_DETECTIONS
+        self._det_tol_ns = 0
         self._activated_mono = 0.0
         self._diag_problems = 0
         self.last_error = ""  # why configure / activate failed (diagnostics)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._diag_timer = self.create_timer(float(self.value("diagnostics_period")), self._on_diagnostics)
-        self._watchdog = self.create_timer(1.0, self._on_watchdog)
+        # steady timers: with use_sim_time the node keeps reporting (and its watchdog keeps watching)
+        # while /clock is paused or gone; the diagnostics stamps are the node clock's (sim time then)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(float(self.value("diagnostics_period")), self._on_diagnostics,
+                                             clock=steady)
+        self._watchdog = self.create_timer(1.0, self._on_watchdog, clock=steady)
         self.create_service(SetQuery, "~/set_query", self._on_set_query)
         change_state = self._service_change_state
         inner = change_state.callback
@@ -201,9 +212,15 @@ class AeroTrackNode(LifecycleNode):
             return resp
 
     # -- lifecycle --------------------------------------------------------------------------------
-    def _build(self) -> Pipeline:
+    def _build(self, recognizer: Recognizer | None = None, segmenter: Segmenter | None = None) -> Pipeline:
+        """The pipeline from the parameters as they are now; the Recognizer never runs inline unless
+        ``recognizer.threaded:=false`` (see ``ros/runner.py``: a late detector must not stall frames)."""
         settings = resolve(self.settings_params())
-        return build_pipeline(settings, recognizer=self._recognizer_override, segmenter=self._segmenter_override)
+        threaded = str(settings.node["recognizer.threaded"]).lower() != "false"
+        pipeline = build_pipeline(settings, threaded=threaded, recognizer=recognizer or self._recognizer_override,
+                                  segmenter=segmenter or self._segmenter_override)
+        install_runner(pipeline.engine, threaded)
+        return pipeline
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
@@ -230,6 +247,7 @@ class AeroTrackNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _image_type(self) -> tuple[type, str]:
+        # resolve_topic_name applies the namespace and the -r from:=to remaps (as the subscription will)
         topic = self.resolve_topic_name(self.value("image_topic"))
         transport = str(self.value("image_transport")).lower()
         advertised = dict(self.get_topic_names_and_types()).get(topic, [])
@@ -242,13 +260,15 @@ class AeroTrackNode(LifecycleNode):
         if self.pipeline.engine.stats.frames or self.worker is not None:
             # a fresh stream per activation, from the parameters as they are now (runtime changes kept);
             # the loaded models are reused
-            settings = resolve(self.settings_params())
-            self.pipeline = build_pipeline(settings, recognizer=self.pipeline.recognizer,
-                                           segmenter=self.pipeline.segmenter)
+            self.pipeline = self._build(self.pipeline.recognizer, self.pipeline.segmenter)
         msg_cls, msgtype = self._image_type()
         self.processor = FrameProcessor(self.pipeline, RclpySink(self._pubs), FrameOptions.from_settings(
             self.pipeline.settings.node), self.factory, self.counters)
         self.worker = FrameWorker(self.processor, msgtype, self.value("queue_size"))
+        runner = self.pipeline.engine.runner
+        if isinstance(runner, PromptRunner):  # a keyframe waits for its detections only while no frame is queued
+            runner.more_input = self.worker.has_input
+            self.worker.wake = runner.nudge
         self.worker.start()
         self._image_msgtype = msgtype
         self._subs = [
@@ -263,7 +283,8 @@ class AeroTrackNode(LifecycleNode):
         return super().on_activate(state)
 
     def _subscribe_detections(self, msgtype: str | None = None) -> None:
-        topic = self.resolve_topic_name(self.pipeline.settings.recognizer_params["detections_topic"])  # type: ignore
+        name = str(self.pipeline.settings.recognizer_params["detections_topic"])  # type: ignore[union-attr]
+        topic = self.resolve_topic_name(name)  # namespace and remaps applied, as for the subscription
         advertised = dict(self.get_topic_names_and_types()).get(topic, [])
         vision = rclpy_class(VISION_DETECTIONS)
         # vision_msgs (the common detector output) when it is installed, unless the topic already
@@ -272,9 +293,13 @@ class AeroTrackNode(LifecycleNode):
             msgtype = VISION_DETECTIONS if (vision is not None and AEROTRACK_DETECTIONS not in advertised) \
                 else AEROTRACK_DETECTIONS
         self._det_type = msgtype
-        self._det_topic = topic
-        self._det_sub = self.create_subscription(rclpy_class(msgtype), topic, self._on_detections,
+        # subscribe by the parameter's name (rcl resolves and remaps it once); the graph look-ups
+        # (type following, hints) then use the name the subscription really got
+        self._det_sub = self.create_subscription(rclpy_class(msgtype), name, self._on_detections,
                                                  self._detections_qos(), raw=True)
+        self._det_topic = self._det_sub.topic_name
+        tol = self.pipeline.settings.recognizer_params.get("stamp_tolerance_s", 0.0)  # type: ignore[union-attr]
+        self._det_tol_ns = round(float(tol) * 1e9)
         self._subs.append(self._det_sub)
 
     def _follow_detections_type(self) -> None:
@@ -328,6 +353,10 @@ class AeroTrackNode(LifecycleNode):
             with self._lock:
                 self._image_stamps[stamp] = None
                 self._det_pending.pop(stamp, None)
+                if self._det_tol_ns and self._det_pending:  # detections stamped near this image match it
+                    near = nearest_stamp(self._det_pending, stamp, self._det_tol_ns)
+                    if near is not None:
+                        del self._det_pending[near]
                 while len(self._image_stamps) > 1024:
                     self._image_stamps.popitem(last=False)
         worker = self.worker
@@ -348,7 +377,9 @@ class AeroTrackNode(LifecycleNode):
         if rec is not None and hasattr(rec, "add"):
             rec.add(stamp, dets)
         with self._lock:
-            if stamp not in self._image_stamps:
+            known = stamp in self._image_stamps or (self._det_tol_ns > 0 and nearest_stamp(
+                reversed(self._image_stamps), stamp, self._det_tol_ns) is not None)
+            if not known:
                 self._det_pending[stamp] = None
                 while len(self._det_pending) > 1024:
                     self._det_pending.popitem(last=False)
@@ -378,6 +409,7 @@ class AeroTrackNode(LifecycleNode):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes = {}
+        params = [p for p in params if not is_ros_param(p.name)]  # rclpy's own (use_sim_time, ...)
         for p in params:
             if p.name not in self._known:
                 return SetParametersResult(successful=False, reason=f"unknown parameter {p.name!r}"
@@ -432,7 +464,7 @@ class AeroTrackNode(LifecycleNode):
         with self._lock:
             # images come in stamp order: a detection stamp older than the newest image never matches
             newest = max(self._image_stamps) if self._image_stamps else None
-            stale = [s for s in self._det_pending if newest is not None and s < newest]
+            stale = [s for s in self._det_pending if newest is not None and s + self._det_tol_ns < newest]
             for s in stale:
                 del self._det_pending[s]
         for _ in stale:
@@ -523,7 +555,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ArgsError, ValueError) as exc:
         print(f"aerotrack-node: error: {_bad_reason(exc)}", file=sys.stderr)
         return 2
-    return run_node(args=["aerotrack-node", *args], explicit=ros.params)
+    return run_node(args=["aerotrack-node", *args], explicit=own_params(ros.params))
 
 
 if __name__ == "__main__":

@@ -54,6 +54,7 @@ class FrameWorker:
         self.msgtype = msgtype
         self.queue_size = max(1, int(queue_size))
         self.on_frame = on_frame
+        self.wake: Callable[[], None] | None = None  # called when input arrives or stop is asked (runner)
         self._queue: deque[InputFrame] = deque()
         self._cond = threading.Condition()
         self._stop = threading.Event()
@@ -71,10 +72,16 @@ class FrameWorker:
             self._queue.append(InputFrame(raw, self.msgtype, recv_ns=recv_ns, index=self._index))
             self._index += 1
             self._cond.notify()
+        if self.wake is not None:
+            self.wake()
 
     @property
     def queue_depth(self) -> int:
         return len(self._queue)
+
+    def has_input(self) -> bool:
+        """A frame is waiting, or the worker is stopping (a keyframe's wait for its detections ends)."""
+        return bool(self._queue) or self._stop.is_set()
 
     # -- thread --------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -85,6 +92,8 @@ class FrameWorker:
         self._stop.set()
         with self._cond:
             self._cond.notify_all()
+        if self.wake is not None:
+            self.wake()
         if self._thread.is_alive():
             self._thread.join(timeout)
         self._runner.close()
