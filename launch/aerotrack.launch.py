@@ -1,59 +1,84 @@
-"""Launch the AeroTrack node (needs launch_ros: a sourced ROS 2 Jazzy install, not the pip wheels).
+"""Launch the AeroTrack lifecycle node (needs launch_ros: a sourced ROS 2 Jazzy install, not the pip wheels).
 
-    ros2 launch aerotrack_ros aerotrack.launch.py query:="car, person" image_topic:=/camera/image_raw
-    ros2 launch aerotrack_ros aerotrack.launch.py params_file:=/path/to/aerotrack.yaml
+    ros2 launch aerotrack_ros aerotrack.launch.py query:="car, person"
+    ros2 launch aerotrack_ros aerotrack.launch.py namespace:=uav1 params_file:=/path/to/fleet.yaml
+    ros2 launch aerotrack_ros aerotrack.launch.py use_sim_time:=true      # with `ros2 bag play --clock`
+    ros2 launch aerotrack_ros aerotrack.launch.py managed:=true           # then `ros2 lifecycle set ...`
+
+The params file is the base; an argument overrides the file's value only when it is given
+(``query:=...``); left out, the file's value (or the node's default) stays. Topics are relative
+(``camera/image_raw``, ``detections``, ``~/query``), so ``namespace:=uav1`` gives a drone's own
+``/uav1/camera/image_raw`` → ``/uav1/aerotrack/instances``.
 
 Without launch_ros (pip set-up) run the same node directly:
-    .venv/bin/aerotrack-node --ros-args --params-file config/aerotrack.yaml -p query:="car, person"
+    .venv/bin/aerotrack-node --ros-args --params-file config/aerotrack.yaml -r __ns:=/uav1 -p query:="car, person"
 """
 
 from __future__ import annotations
 
 import os
+from typing import Any
 
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import (
-    EqualsSubstitution,
-    LaunchConfiguration,
-    NotEqualsSubstitution,
-    PythonExpression,
-)
-from launch_ros.actions import Node
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import LifecycleNode
 
 from launch import LaunchDescription
+
+# launch argument → node parameter; each overrides the params file only when given (not '')
+OVERRIDES: dict[str, tuple[str, str]] = {
+    "query": ("query", "comma-separated phrases, e.g. 'car, person'"),
+    "image_topic": ("image_topic", "input images (relative: under the namespace)"),
+    "detections_topic": ("recognizer.detections_topic", "external detector output (relative: under the namespace)"),
+    "recognizer": ("recognizer.backend", "detections | grounding_dino | owlv2 | sam3 | yolo_world"),
+    "keyframe_interval": ("keyframe_interval", "Δ: frames between Recognizer runs"),
+    "hardware_id": ("hardware_id", "diagnostics hardware_id"),
+    "use_sim_time": ("use_sim_time", "true: the node's clock follows /clock (ros2 bag play --clock)"),
+}
+NOT_GIVEN = ""
 
 
 def _default_params_file() -> str:
     try:
         return os.path.join(get_package_share_directory("aerotrack_ros"), "config", "aerotrack.yaml")
-    except PackageNotFoundError:  # running from a source checkout
+    except (PackageNotFoundError, OSError):  # a source checkout (OSError: no AMENT_PREFIX_PATH at all)
         return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config", "aerotrack.yaml")
 
 
+def node_parameters(given: dict[str, str]) -> dict[str, str]:
+    """The launch arguments that were given (not '') → node parameter name: value.
+
+    Values stay strings: launch_ros reads each as YAML (``7`` → int, ``true`` → bool), as ``-p`` does.
+    """
+    params = {OVERRIDES[k][0]: v for k, v in given.items() if k in OVERRIDES and v != NOT_GIVEN}
+    managed = given.get("managed", "false").strip().lower()
+    if managed not in ("true", "false"):
+        raise ValueError(f"launch argument managed must be true or false, got {given['managed']!r}")
+    if managed == "true":
+        params["auto_start"] = "false"
+    return params
+
+
+def _launch_node(context: Any, *args: Any, **kwargs: Any) -> list:  # OpaqueFunction signature
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    given = {name: arg(name) for name in (*OVERRIDES, "managed")}
+    overrides = node_parameters(given)
+    params: list = [arg("params_file")] + ([overrides] if overrides else [])
+    return [LifecycleNode(package="aerotrack_ros", executable="aerotrack-node", name="aerotrack",
+                          namespace=arg("namespace"), output="screen", emulate_tty=True, parameters=params)]
+
+
 def generate_launch_description() -> LaunchDescription:
-    args = [
-        DeclareLaunchArgument("params_file", default_value=_default_params_file(), description="ROS 2 params YAML"),
-        DeclareLaunchArgument("query", default_value="", description="comma-separated phrases ('' = from the file)"),
-        DeclareLaunchArgument("image_topic", default_value="/camera/image_raw", description="input images"),
-        DeclareLaunchArgument("namespace", default_value="", description="node namespace"),
+    return LaunchDescription([
+        DeclareLaunchArgument("params_file", default_value=_default_params_file(),
+                              description="ROS 2 params YAML (the base; arguments given override it)"),
+        DeclareLaunchArgument("namespace", default_value="", description="node namespace, e.g. uav1 (a fleet)"),
         DeclareLaunchArgument("managed", default_value="false",
                               description="true: auto_start:=false, configure/activate with `ros2 lifecycle set`"),
-    ]
-    query = LaunchConfiguration("query")
-    params = [LaunchConfiguration("params_file"),
-              {"image_topic": LaunchConfiguration("image_topic"),
-               "auto_start": PythonExpression(["'", LaunchConfiguration("managed"), "'.lower() != 'true'"])}]
-
-    def node(extra: list, condition: IfCondition) -> Node:
-        # the node is a lifecycle node itself; a plain Node action starts it (ros2 lifecycle works on it)
-        return Node(package="aerotrack_ros", executable="aerotrack-node", name="aerotrack",
-                    namespace=LaunchConfiguration("namespace"), output="screen", emulate_tty=True,
-                    parameters=[*params, *extra], condition=condition)
-
-    return LaunchDescription([
-        *args,
-        node([], IfCondition(EqualsSubstitution(query, ""))),  # query from the params file
-        node([{"query": query}], IfCondition(NotEqualsSubstitution(query, ""))),
+        *[DeclareLaunchArgument(name, default_value=NOT_GIVEN, description=f"{param}: {doc} ('' = from the file)")
+          for name, (param, doc) in OVERRIDES.items()],
+        OpaqueFunction(function=_launch_node),
     ])

@@ -58,6 +58,17 @@ def nearest_stamp(stamps: Iterable[int], stamp: int, tolerance_ns: int) -> int |
     return best
 
 
+def matched_stamps(stamps: Iterable[int], targets: Iterable[int], tolerance_ns: int) -> set[int]:
+    """The ``stamps`` that have a ``targets`` stamp within ``tolerance_ns`` (exact when 0)."""
+    ordered = sorted(set(targets))
+    out = set()
+    for s in stamps:
+        i = bisect.bisect_left(ordered, s)
+        if nearest_stamp(ordered[max(0, i - 1):i + 1], s, max(0, tolerance_ns)) is not None:
+            out.add(s)
+    return out
+
+
 class DetectionsRecognizer:
     """Matches externally computed detections to the query phrases, looked up by image stamp."""
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Self
 
+from aerotrack_ros.backends.detections import matched_stamps
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
 from aerotrack_ros.bag.names import IMAGE_TYPES
 from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
@@ -260,9 +261,11 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     summary.frames_out = counters.frames_out
     summary.skipped = {**{f"skipped.{k}": v for k, v in counters.skipped.items()},
                        **{f"dropped.{k}": v for k, v in counters.dropped.items()}}
-    summary.detections_unmatched = len(det_stamps - sink.stamps)
+    tol_ns = round(float(pipe.settings.recognizer_params.get("stamp_tolerance_s", 0.0)) * 1e9)
+    matched = matched_stamps(det_stamps, sink.stamps, tol_ns)  # recognizer.stamp_tolerance_s, as detect() matches
+    summary.detections_unmatched = len(det_stamps - matched)
     summary.seconds = time.perf_counter() - t_start
-    return _exit_code(summary, proc, image_topic, det_topic, bool(det_stamps & sink.stamps))
+    return _exit_code(summary, proc, image_topic, det_topic, bool(matched))
 
 
 def _exit_code(s: ReplaySummary, proc: FrameProcessor, image_topic: str, det_topic: str | None,

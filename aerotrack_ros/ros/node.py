@@ -302,6 +302,24 @@ class AeroTrackNode(LifecycleNode):
         self._det_tol_ns = round(float(tol) * 1e9)
         self._subs.append(self._det_sub)
 
+    def _follow_image_type(self) -> None:
+        """``image_transport: auto``: re-subscribe when the image topic is published only with the other
+        image type (a camera that came up after this node activated, so the type was not known yet)."""
+        if str(self.value("image_transport")).lower() != "auto" or self.worker is None or not self._subs:
+            return
+        sub = self._subs[0]
+        if sub.get_publisher_count() > 0:
+            return
+        offered = {p.topic_type for p in self.get_publishers_info_by_topic(sub.topic_name)}  # not our own sub's
+        other = IMAGE_TYPE if self._image_msgtype == COMPRESSED_TYPE else COMPRESSED_TYPE
+        if other not in offered or self._image_msgtype in offered:
+            return
+        self.get_logger().info(f"{sub.topic_name} is published as {other}: subscribing with that type")
+        self.destroy_subscription(sub)
+        self._subs[0] = self.create_subscription(CompressedImage if other == COMPRESSED_TYPE else Image,
+                                                 self.value("image_topic"), self._on_image, self._image_qos, raw=True)
+        self._image_msgtype = self.worker.msgtype = other
+
     def _follow_detections_type(self) -> None:
         """Re-subscribe when the detections topic is published only with the other accepted type."""
         if self.count_publishers(self._det_topic) == 0 or self._det_sub.get_publisher_count() > 0:
@@ -444,6 +462,7 @@ class AeroTrackNode(LifecycleNode):
     def _on_watchdog(self) -> None:
         if self.worker is None:
             return
+        self._follow_image_type()
         limit = float(self.value("no_image_warn_s"))
         last = self.counters.last_image_mono or self._activated_mono
         if limit > 0 and time.monotonic() - last > limit:

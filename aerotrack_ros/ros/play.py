@@ -2,12 +2,20 @@
 
     aerotrack-play BAG [--topics T ...] [--rate R] [--wait-subscribers S] [--settle S] [--reliable]
                        [--convert-detections | --no-convert-detections]
+                       [--namespace NS] [--remap FROM:=TO ...] [--clock [HZ]]
 
 Messages go out as the recorded raw CDR bytes with the recorded types. rclpy can only publish a
 type whose interface package is installed, so topics of other types are skipped with a warning,
 except vision_msgs/msg/Detection2DArray, which (when vision_msgs is not importable) is converted on
 the fly to aerotrack_msgs/msg/DetectionArray on the same topic (``--convert-detections``, the default
 then). Before publishing, waits (at most S seconds) until every topic has a subscriber.
+
+Fleets: ``--namespace /uav1`` publishes every recorded topic under ``/uav1`` (``/camera/image_raw`` →
+``/uav1/camera/image_raw``), where a node started with ``-r __ns:=/uav1`` listens; ``--remap FROM:=TO``
+renames one recorded topic (a relative TO goes under the namespace). Time: ``--clock`` publishes
+``/clock`` (rosgraph_msgs/Clock, never namespaced) from the bag's log times at the playback rate,
+HZ times a second (default 40) and just before every message, for nodes run with
+``use_sim_time:=true``.
 """
 
 from __future__ import annotations
@@ -25,6 +33,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
+from rclpy.validate_full_topic_name import InvalidTopicNameException, validate_full_topic_name
+from rclpy.validate_namespace import InvalidNamespaceException, validate_namespace
 
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
 from aerotrack_ros.bag.names import IMAGE_TYPES
@@ -40,14 +50,19 @@ from aerotrack_ros.ros.qos import profile
 log = logging.getLogger("aerotrack_ros.play")
 
 
+CLOCK_TOPIC = "/clock"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+
 @dataclass
 class PlayTopic:
-    name: str
+    name: str  # as recorded
     recorded_type: str
     published_type: str
     publisher: Any = None
     convert: bool = False
     sent: int = 0
+    out_name: str = ""  # as published (namespace, remaps)
 
 
 @dataclass
@@ -74,7 +89,83 @@ def build_parser() -> argparse.ArgumentParser:
     conv.add_argument("--convert-detections", dest="convert", action="store_true", default=None,
                       help=f"publish {VISION_DETECTIONS} as {AEROTRACK_DETECTIONS}")
     conv.add_argument("--no-convert-detections", dest="convert", action="store_false")
+    ap.add_argument("--namespace", default="/", metavar="NS",
+                    help="publish every recorded topic under this namespace (e.g. /uav1; default /)")
+    ap.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
+                    help="publish recorded topic FROM as TO (relative TO: under --namespace); repeatable")
+    ap.add_argument("--clock", nargs="?", type=float, const=40.0, default=None, metavar="HZ",
+                    help="publish /clock from the bag's log times at the playback rate, HZ per second "
+                         "(default 40) and before every message, for use_sim_time nodes")
     return ap
+
+
+def normalize_namespace(namespace: str) -> str:
+    """``uav1`` / ``/uav1/`` → ``/uav1`` (``ValueError``, one line, for a name ROS refuses)."""
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else "/"
+    try:
+        validate_namespace(ns)
+    except InvalidNamespaceException as exc:
+        raise ValueError(f"--namespace {namespace!r}: {str(exc).splitlines()[0]}") from None
+    return ns
+
+
+def topic_names(recorded: list[str], namespace: str = "/", remaps: list[str] | None = None) -> dict[str, str]:
+    """Recorded topic → published name (``ValueError``, one line, for a bad namespace, remap or name)."""
+    ns = normalize_namespace(namespace)
+    rules: dict[str, str] = {}
+    for r in remaps or []:
+        src, sep, dst = r.partition(":=")
+        if not sep or not src or not dst:
+            raise ValueError(f"--remap {r!r} must look like FROM:=TO")
+        src = src if src.startswith("/") else "/" + src
+        if src not in recorded:
+            raise ValueError(f"--remap {r!r}: no topic {src} in the bag (topics: {', '.join(recorded) or 'none'})")
+        rules[src] = dst
+    base = "" if ns == "/" else ns
+    out = {}
+    for name in recorded:
+        dst = rules.get(name, name.lstrip("/"))
+        full = dst if dst.startswith("/") else f"{base}/{dst}"
+        try:
+            validate_full_topic_name(full)
+        except InvalidTopicNameException as exc:
+            raise ValueError(f"topic {full!r}: {str(exc).splitlines()[0]}") from None
+        out[name] = full
+    return out
+
+
+class ClockPublisher:
+    """``/clock`` from bag log times: ``bag_time = first log time + rate * (wall time since start)``,
+    never past the next message still to go out (sim time never runs ahead of the data)."""
+
+    def __init__(self, node: Node, hz: float, rate: float) -> None:
+        if not hz > 0:
+            raise ValueError(f"--clock must be > 0 Hz, got {hz}")
+        cls = rclpy_class(CLOCK_TYPE)
+        self._msg_cls = cls
+        self._time = rclpy_class("builtin_interfaces/msg/Time")
+        self.publisher = node.create_publisher(cls, CLOCK_TOPIC, 10)
+        self.period = 1.0 / hz
+        self.rate = rate
+        self.last_ns: int | None = None
+        self.sent = 0
+
+    def publish(self, t_ns: int) -> None:
+        if self.last_ns is not None and t_ns < self.last_ns:
+            t_ns = self.last_ns  # a bag out of log-time order never makes the clock go back
+        self.last_ns = t_ns
+        self.publisher.publish(self._msg_cls(clock=self._time(sec=t_ns // 1_000_000_000,
+                                                              nanosec=t_ns % 1_000_000_000)))
+        self.sent += 1
+
+    def sleep_until(self, due_mono: float, wall0: float, bag0: int, cap_ns: int, stop: list[bool]) -> None:
+        """Sleep until ``due_mono``, publishing the running bag time every period."""
+        while not stop[0]:
+            now = time.monotonic()
+            if now >= due_mono:
+                return
+            self.publish(min(cap_ns, bag0 + int((now - wall0) * self.rate * 1e9)))
+            time.sleep(min(self.period, due_mono - now))
 
 
 def plan_topics(recorded: dict[str, str], wanted: list[str] | None, convert: bool) -> tuple[list[PlayTopic], dict]:
@@ -118,22 +209,26 @@ def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
         raise ValueError(f"--rate must be > 0, got {args.rate}")
     reader = open_bag(args.bag)
     convert = (not vision_msgs_installed()) if args.convert is None else args.convert
-    plan, skipped = plan_topics(reader.list_topics(), args.topics, convert)
+    recorded = reader.list_topics()
+    names = topic_names(list(recorded), args.namespace, args.remap)
+    plan, skipped = plan_topics(recorded, args.topics, convert)
     for name, why in skipped.items():
         log.warning("skipping %s: %s", name, why)
     if not plan:
         raise ValueError("nothing to publish: no topic of an installed type")
+    clock = ClockPublisher(node, args.clock, args.rate) if args.clock is not None else None
     for t in plan:
         reliable = args.reliable or t.recorded_type not in IMAGE_TYPES
         qos: QoSProfile = profile("reliable" if reliable else "best_effort", args.depth)
-        t.publisher = node.create_publisher(rclpy_class(t.published_type), t.name, qos)
+        t.out_name = names[t.name]
+        t.publisher = node.create_publisher(rclpy_class(t.published_type), t.out_name, qos)
     by_name = {t.name: t for t in plan}
     deadline = time.monotonic() + args.wait_subscribers
     while time.monotonic() < deadline and not stop[0]:
         if all(t.publisher.get_subscription_count() > 0 for t in plan):
             break
         time.sleep(0.05)
-    lonely = [t.name for t in plan if t.publisher.get_subscription_count() == 0]
+    lonely = [t.out_name for t in plan if t.publisher.get_subscription_count() == 0]
     if lonely:
         log.warning("no subscriber on %s after %.1f s; publishing anyway", ", ".join(lonely), args.wait_subscribers)
     # Matching is not symmetric in time: a subscriber may learn of these publishers seconds after
@@ -152,9 +247,15 @@ def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
             t = by_name[m.topic]
             t_bag0 = m.log_time_ns if t_bag0 is None else t_bag0
             due = t_wall0 + (m.log_time_ns - t_bag0) / 1e9 / args.rate
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            if clock is not None:
+                clock.sleep_until(due, t_wall0, t_bag0, m.log_time_ns, stop)
+                if stop[0]:
+                    break
+                clock.publish(m.log_time_ns)  # sim time = this message's log time when it goes out
+            else:
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
             try:
                 data = convert_fn(m.data) if t.convert and convert_fn else m.data
             except Exception as exc:  # noqa: BLE001 - a message that does not convert is skipped
@@ -165,7 +266,9 @@ def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
     finally:
         for t in plan:  # reliable subscribers get everything before the publishers go
             t.publisher.wait_for_all_acked(Duration(seconds=5))
-        summary.sent = {t.name: t.sent for t in plan}
+        summary.sent = {t.out_name: t.sent for t in plan}
+        if clock is not None:
+            summary.sent[CLOCK_TOPIC] = clock.sent
         summary.seconds = time.monotonic() - t_wall0
     return summary
 
@@ -173,11 +276,17 @@ def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = build_parser().parse_args(argv)
+    try:
+        namespace = normalize_namespace(args.namespace)
+    except ValueError as exc:
+        print(f"aerotrack-play: error: {exc}", file=sys.stderr)
+        return 2
     stop = [False]
-    rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
+    # not sys.argv: rcl would read this tool's own FROM:=TO arguments as (deprecated) remap rules
+    rclpy.init(args=["aerotrack-play"], signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.__setitem__(0, True))
-    node = rclpy.create_node("aerotrack_play")
+    node = rclpy.create_node("aerotrack_play", namespace=namespace)  # one player per drone: distinct names
     try:
         summary = play(args, node, stop)
     except (ValueError, BagError, OSError) as exc:

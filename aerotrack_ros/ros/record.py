@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aerotrack-record: error: {exc}", file=sys.stderr)
         return 2
     stop = [False]
-    rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=["aerotrack-record"], signal_handler_options=SignalHandlerOptions.NO)  # not sys.argv (rcl would parse it)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.__setitem__(0, True))
     node = rclpy.create_node("aerotrack_record")
