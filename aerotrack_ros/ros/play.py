@@ -264,8 +264,8 @@ def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
             t.publisher.publish(data)
             t.sent += 1
     finally:
-        for t in plan:  # reliable subscribers get everything before the publishers go
-            t.publisher.wait_for_all_acked(Duration(seconds=5))
+        for pub in [t.publisher for t in plan] + ([clock.publisher] if clock else []):
+            pub.wait_for_all_acked(Duration(seconds=5))  # reliable subscribers get everything before we go
         summary.sent = {t.out_name: t.sent for t in plan}
         if clock is not None:
             summary.sent[CLOCK_TOPIC] = clock.sent

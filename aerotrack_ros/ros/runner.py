@@ -34,12 +34,14 @@ class _Notifying:
 
     def __init__(self, inner: Any, wake: threading.Condition) -> None:
         self.inner, self.wake = inner, wake
+        self.returned = 0  # detect calls that have returned (or raised)
 
     def detect(self, image: Any, phrases: Sequence[str], stamp: int) -> list[Detection]:
         try:
             return self.inner.detect(image, phrases, stamp)
         finally:
             with self.wake:
+                self.returned += 1
                 self.wake.notify_all()
 
 
@@ -55,7 +57,9 @@ class PromptRunner(ThreadedRunner):
     def __init__(self, recognizer: Any, timeout_s: float = 0.0,
                  more_input: Callable[[], bool] | None = None) -> None:
         self._wake = threading.Condition()
-        super().__init__(_Notifying(recognizer, self._wake), timeout_s)
+        self._notifying = _Notifying(recognizer, self._wake)
+        super().__init__(self._notifying, timeout_s)
+        self._expect = 0  # ``returned`` once the submitted job's detect has returned
         self.inner = recognizer
         self.more_input: Callable[[], bool] = more_input or (lambda: False)
         self._ready: RecognizerResult | None = None
@@ -73,6 +77,7 @@ class PromptRunner(ThreadedRunner):
             self._ready = run_job(self.inner, job)
             self.inline_results += 1
         else:
+            self._expect = self._notifying.returned + 1
             super().submit(job)
             self._fresh = True
 
@@ -83,8 +88,11 @@ class PromptRunner(ThreadedRunner):
         call, fresh, self._fresh = self._call, self._fresh, False
         if fresh and call is not None:  # the keyframe's own frame: wait while nothing else is queued
             with self._wake:
-                self._wake.wait_for(lambda: call.done.is_set() or self.more_input(),
+                self._wake.wait_for(lambda: self._notifying.returned >= self._expect or self.more_input(),
                                     timeout=self.timeout_s if self.timeout_s > 0 else None)
+                returned = self._notifying.returned >= self._expect
+            if returned:  # detect has returned: the thread marks the call done right after
+                call.done.wait(5.0)
         return super().poll()
 
     def close(self) -> None:
