@@ -271,12 +271,16 @@ class AeroTrackNode(LifecycleNode):
             self.worker.wake = runner.nudge
         self.worker.start()
         self._image_msgtype = msgtype
-        self._subs = [
+        self._subs = []
+        if self.pipeline.settings.recognizer_backend == "detections":
+            # created first: rclpy's executor serves ready subscriptions in creation order, so a keyframe's
+            # detections waiting beside the next image are stored before that image can end the
+            # keyframe's wait for them (ros/runner.py)
+            self._subscribe_detections()
+        self._subs[0:0] = [  # _subs[0] is the image subscription
             self.create_subscription(msg_cls, self.value("image_topic"), self._on_image, self._image_qos, raw=True),
             self.create_subscription(String, self.value("query_topic"), self._on_query, 10),
         ]
-        if self.pipeline.settings.recognizer_backend == "detections":
-            self._subscribe_detections()
         self._activated_mono = time.monotonic()
         self.get_logger().info(f"active: {self._subs[0].topic_name} [{msgtype}] -> "
                                f"{self._pubs['instances'].topic_name}")

@@ -17,6 +17,10 @@ default, ``recognizer.threaded: auto``) a keyframe is handled like this:
 
 So the queue never grows because of the detector, whatever its latency, and no wall-clock grace
 period is involved (``recognizer.wait_s`` only bounds how long the worker thread waits at all).
+"Arrived first" is decided in the executor thread: the node creates its detections subscription
+before the image subscription, and rclpy serves ready subscriptions in creation order, so a
+keyframe's detections and the next image that are both waiting are taken detections first; once
+they are stored the keyframe's frame takes its result even if the next image is queued meanwhile.
 """
 
 from __future__ import annotations
@@ -60,6 +64,7 @@ class PromptRunner(ThreadedRunner):
         self._notifying = _Notifying(recognizer, self._wake)
         super().__init__(self._notifying, timeout_s)
         self._expect = 0  # ``returned`` once the submitted job's detect has returned
+        self._stamp = 0  # the submitted job's image stamp
         self.inner = recognizer
         self.more_input: Callable[[], bool] = more_input or (lambda: False)
         self._ready: RecognizerResult | None = None
@@ -78,6 +83,7 @@ class PromptRunner(ThreadedRunner):
             self.inline_results += 1
         else:
             self._expect = self._notifying.returned + 1
+            self._stamp = job.stamp
             super().submit(job)
             self._fresh = True
 
@@ -91,7 +97,9 @@ class PromptRunner(ThreadedRunner):
                 self._wake.wait_for(lambda: self._notifying.returned >= self._expect or self.more_input(),
                                     timeout=self.timeout_s if self.timeout_s > 0 else None)
                 returned = self._notifying.returned >= self._expect
-            if returned:  # detect has returned: the thread marks the call done right after
+            # detect has returned, or its answer is in (the detections were stored before the next
+            # image was queued, and the worker thread has not run yet): take the result now
+            if returned or self.inner.decided(self._stamp):
                 call.done.wait(5.0)
         return super().poll()
 
