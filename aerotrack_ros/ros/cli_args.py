@@ -31,6 +31,8 @@ topics (relative names resolve in the node's namespace; shown at the root namesp
   out  ~/overlay                sensor_msgs/Image rgb8, rate-limited (built only while subscribed)
   out  /diagnostics             diagnostic_msgs/DiagnosticArray
   srv  ~/set_query              aerotrack_msgs/SetQuery
+  in   /clock                   rosgraph_msgs/Clock, with use_sim_time:=true (aerotrack-play --clock)
+namespaces: -r __ns:=/uav1 puts every relative name above under /uav1; -r from:=to remaps one
 """
 
 
@@ -72,7 +74,8 @@ def usage(doc: str) -> str:
     lines = [doc.strip(), "", "parameters (name, default: meaning):"]
     for name, p in {**CORE_PARAMS, **NODE_PARAMS}.items():
         lines.append(f"  {name} = {p.default!r}: {p.doc}")
-    lines += ["  recognizer.<field>, segmenter.<field>: the chosen back-end's own fields", "", TOPICS_HELP]
+    lines += ["  recognizer.<field>, segmenter.<field>: the chosen back-end's own fields",
+              "  use_sim_time = False: (standard ROS parameter) the node's clock follows /clock", "", TOPICS_HELP]
     return "\n".join(lines)
 
 

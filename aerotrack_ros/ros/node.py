@@ -9,6 +9,8 @@ Subscribes to ``image_topic`` (Image, or CompressedImage on ``.../compressed`` o
 when the vision_msgs interface package is installed, else aerotrack_msgs/DetectionArray). Publishes
 ``~/instances``, ``~/label_image`` (mono16), ``~/overlay`` (rgb8, rate-limited), ``/diagnostics``;
 serves ``~/set_query``. Input names are relative: under ``-r __ns:=/uav1`` every topic is the drone's own.
+``use_sim_time:=true`` stamps diagnostics from ``/clock``. The detections Recognizer never holds frames up
+(``ros/runner.py``): a late detector's result is applied through the engine's late-result path.
 Lifecycle: configure builds the pipeline (loads models), activate starts processing, deactivate
 stops it and ends the stream, cleanup frees the models; ``auto_start`` (default true) configures and
 activates at start-up (a failure leaves the node unconfigured, the reason logged and on /diagnostics).
