@@ -509,6 +509,10 @@ class ThreadedFrames:
         if self.error is not None:
             raise self.error
 
+    def waiting(self) -> int:
+        """Frames submitted that the engine stage has not taken yet (decoding or decoded)."""
+        return self._engine_q.qsize()
+
     def flush(self) -> None:
         """Wait until every submitted frame went through all stages."""
         self._engine_q.join()
@@ -532,6 +536,10 @@ class SerialFrames:
 
     def submit(self, frame: InputFrame) -> None:
         self.processor.process(frame)
+
+    def waiting(self) -> int:
+        """Nothing waits: the caller's thread runs each frame through."""
+        return 0
 
     def flush(self) -> None:
         """Nothing is in flight."""

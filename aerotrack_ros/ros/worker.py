@@ -80,8 +80,9 @@ class FrameWorker:
         return len(self._queue)
 
     def has_input(self) -> bool:
-        """A frame is waiting, or the worker is stopping (a keyframe's wait for its detections ends)."""
-        return bool(self._queue) or self._stop.is_set()
+        """A frame is waiting (queued, or in the pipelined frame path before the engine), or the worker is
+        stopping: a keyframe's wait for its detections ends (ros/runner.py)."""
+        return bool(self._queue) or self._runner.waiting() > 0 or self._stop.is_set()
 
     # -- thread --------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -111,5 +112,7 @@ class FrameWorker:
                     continue
                 frame = self._queue.popleft()
             self._runner.submit(frame)  # never raises: bad frames are skipped and counted
+            if self.wake is not None:  # the frame moved from the queue into the frame path: re-check
+                self.wake()
             if self.on_frame is not None:
                 self.on_frame()
