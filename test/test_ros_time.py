@@ -142,7 +142,7 @@ def test_detector_three_frames_late_never_holds_frames_up(clip: tuple[list, list
     image i + 1 once frame i - 1 is out, so at most two frames are ever queued: with the old inline
     wait, frame 0 would have waited for detections that come only after image 3 (a stall). Every frame
     comes out, none is dropped; within the tolerance the late detections are applied (instances from
-    frame 3 on), with exact matching (tolerance 0) they match nothing and are counted."""
+    frame 2 or 3 on), with exact matching (tolerance 0) they match nothing and are counted."""
     frames, truth = clip
     domain, _ = domain_env()
     client = Client(domain)
@@ -178,10 +178,12 @@ def test_detector_three_frames_late_never_holds_frames_up(clip: tuple[list, list
         client.close()
     assert [stamp_ns(m.header) for m in got] == [STAMP0 + i * DT for i in range(n)]
     assert vals["dropped_frames"] == "0" and "dropped.queue_full" not in vals
-    assert not any(m.instances for m in got[:late])  # their detections had not been sent yet
+    # frames 0 and 1 were out before frame 0's detections were sent (with image 3, while frame 2 may
+    # still be in the frame path: it may already start the late segment)
+    assert not any(m.instances for m in got[:late - 1])
     if tolerance:
         first = next(k for k, m in enumerate(got) if m.instances)
-        assert first >= late and {x.label for m in got for x in m.instances} == {"car"}
+        assert first >= late - 1 and {x.label for m in got for x in m.instances} == {"car"}
         assert int(vals["late_results"]) >= 1 and vals["keyframes_without_detections"] == "0"
         assert "skipped.detections_unknown_stamp" not in vals
     else:
