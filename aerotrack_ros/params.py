@@ -182,9 +182,9 @@ def load_params_file(path: str | Path, node_name: str = NODE_NAME, fq_name: str 
     ros_style = any(isinstance(v, Mapping) and "ros__parameters" in v for v in doc.values())
     sections = [v["ros__parameters"] for k, v in doc.items()
                 if isinstance(v, Mapping) and "ros__parameters" in v and _key_matches(str(k), fq)]
-    if ros_style and not sections:
-        raise ValueError(f"params file {str(p)!r} has no section for node {fq!r} (use the key '/**' to "
-                         "apply a section to every node name and namespace)")
+    if ros_style and not sections:  # as rcl: such a file sets nothing for this node (a fleet file's other drones)
+        log.warning("params file %r has no section for node %r (the key '/**' applies a section to every node "
+                    "name and namespace); nothing set from it", str(p), fq)
     out: dict[str, Any] = {}
     for s in sections if ros_style else [doc]:
         if not isinstance(s, Mapping):

@@ -45,7 +45,9 @@ def test_overrides_presets_and_errors(tmp_path: Path) -> None:
         parse_overrides(["query=car"])
     f = tmp_path / "p.yaml"
     f.write_text("other_node:\n  ros__parameters:\n    query: car\n")
-    with pytest.raises(ValueError, match="no section for node"):
-        load_params_file(f)
+    assert load_params_file(f) == {}  # as rcl: nothing for this node (a fleet file's section for another one)
+    f.write_text("/uav1/aerotrack:\n  ros__parameters:\n    keyframe_interval: 7\n")
+    assert load_params_file(f, fq_name="/uav1/aerotrack") == {"keyframe_interval": 7}
+    assert load_params_file(f, fq_name="/uav2/aerotrack") == {}
     f.write_text("/**:\n  ros__parameters:\n    lia: {t_lost: 3}\n")
     assert load_params_file(f) == {"lia.t_lost": 3}
