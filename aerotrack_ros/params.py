@@ -1,6 +1,6 @@
 """One parameter table for config YAML, ``-p name:=value`` on the CLIs, the node and the Python API.
 
-Names are the ROS parameter names of CONTRACTS.md §2 (dotted; nested YAML is flattened).
+Names are the ROS parameter names of docs/interfaces.md (dotted; nested YAML is flattened).
 Backend-specific names are the fields of the chosen backend's config dataclass, prefixed with
 ``recognizer.`` or ``segmenter.`` (e.g. ``recognizer.model``, ``segmenter.flow_preset``).
 """

@@ -1,4 +1,4 @@
-"""Tracks → YouTube-VIS results (CONTRACTS.md §5, score as in REFERENCE.md's evaluation protocol)."""
+"""Tracks → YouTube-VIS results (format and score: docs/interfaces.md, docs/paper_fidelity.md)."""
 
 from __future__ import annotations
 

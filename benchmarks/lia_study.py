@@ -12,7 +12,7 @@ objects the simulated detector missed, and absorbs common traffic flow where mos
 Metrics: aerotrack_ros.eval's TrackEval-exact HOTA/IDF1 on box IoU (= IoU of box masks up to pixel
 rounding; ``--check`` compares with evaluate() on box-mask RLE for one configuration), one class.
 
-Run: .venv/bin/python benchmarks/lia_study.py [--data ../shared/data/uavdt] [--frames N] [--check]
+Run: .venv/bin/python benchmarks/lia_study.py --data DIR (UAVDT M*_gt_whole.txt files) [--frames N] [--check]
 → prints JSON, writes docs/lia_study.json and docs/lia_study.png
 """
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 import sys
 import time
 from multiprocessing import Pool
@@ -35,7 +36,8 @@ from aerotrack_ros.core.lia import LIAConfig
 from aerotrack_ros.eval.hota import SeqData, hota_combine, hota_sequence, identity_counts, idf1
 
 SIZE = (540, 1024)  # UAVDT frames, H x W
-DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "uavdt"
+# UAVDT ground truth is not redistributed with the project: pass --data or set UAVDT_GT_DIR
+DEFAULT_DATA = Path(os.environ.get("UAVDT_GT_DIR", "data/uavdt"))
 METHODS: dict[str, dict] = {
     "w/o LIA": {"enabled": False},
     "iou_first (G-SAM-2 rule)": {"method": "iou_first"},
@@ -247,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     seqs = sorted(args.data.glob("M*_gt_whole.txt")) if args.data.is_dir() else []
     if not seqs:
-        print(json.dumps({"skipped": f"no UAVDT GT under {args.data}"}))
+        print(json.dumps({"skipped": f"no UAVDT M*_gt_whole.txt under {args.data} (pass --data DIR or set UAVDT_GT_DIR)"}))
         return 0
     t0 = time.perf_counter()
     jobs = [(str(p), args.frames, d, m, 1000 * s + 17 * k)

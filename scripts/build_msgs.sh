@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build the aerotrack_msgs interface package (msg_defs/) and install it into the venv prefix,
 # so that `.venv/bin/python -c "from aerotrack_msgs.msg import InstanceArray"` works with no
-# environment variables (see /work/shared/ROS_NOTES.md, "A custom interface package").
+# environment variables (docs/install.md: the wheels' CMake exports are rewritten to this venv).
 #
 # Usage: bash scripts/build_msgs.sh [--force]
 # Idempotent: skips the build when the installed package was built from identical msg_defs/ files

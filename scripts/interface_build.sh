@@ -1,5 +1,5 @@
 # Shared by build_msgs.sh and build_vision_msgs.sh: build one ROS 2 interface package with CMake
-# into the venv prefix, following /work/shared/ROS_NOTES.md ("A custom interface package").
+# into the venv prefix, as docs/install.md describes (pip route).
 #
 #   TAG=build_x; source "$(dirname "${BASH_SOURCE[0]}")/interface_build.sh" "$@"   # sets ROOT VENV PY FORCE
 #   build_interface NAME SRC_DIR HASH IMPORT_STMT

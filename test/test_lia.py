@@ -1,4 +1,4 @@
-"""LIA against hand-made cases for every rule of REFERENCE.md, and against a literal reference."""
+"""LIA against hand-made cases for every rule of the released code (docs/paper_fidelity.md), and against a literal reference."""
 
 from __future__ import annotations
 
@@ -271,7 +271,7 @@ def test_presets_and_validation() -> None:
 
 # -- literal reference ---------------------------------------------------------------------------------
 class ReferenceLIA:
-    """Pure-Python transcription of REFERENCE.md, to check the vectorised version against."""
+    """Pure-Python transcription of the released code's rules (docs/paper_fidelity.md), to check the vectorised version against."""
 
     def __init__(self, cfg: LIAConfig, size):
         self.c, self.cap = cfg, cfg.max_mask_area_ratio * size[0] * size[1]

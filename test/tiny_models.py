@@ -2,8 +2,8 @@
 
 No pretrained weights are reachable offline, so every test of the model backends builds a tiny model
 from its config, saves it with ``save_pretrained`` (safetensors) and loads it back *by path*, through
-the same code path a user's ``recognizer.model`` / ``segmenter.model`` takes. Config constraints are in
-/work/shared/BACKENDS.md. Random weights give arbitrary boxes and masks: tests check plumbing
+the same code path a user's ``recognizer.model`` / ``segmenter.model`` takes. Config constraints found
+for these tiny models are noted at each builder (and in docs/backends.md). Random weights give arbitrary boxes and masks: tests check plumbing
 (mapping, thresholds, ids, memory), never accuracy.
 """
 
@@ -24,7 +24,7 @@ def _seed(seed: int) -> None:
 def clip_tokenizer(cls: type, max_length: int) -> object:
     """In-memory CLIP BPE tokenizer whose merges build each word of ``WORDS`` from its characters.
 
-    bos must not have id 0 and eos must not be id 2 (BACKENDS.md); vocab size stays under 64.
+    bos must not have id 0 and eos must not be id 2 (found by trial); vocab size stays under 64.
     """
     vocab = {"!": 0, "<pad>": 1, "<unk>": 2, "<|startoftext|>": 3, "<|endoftext|>": 4}
     merges: list[tuple[str, str]] = []
@@ -117,7 +117,7 @@ def _keep_objects(model: object) -> None:
 
 
 def _sam2_parts(image_size: int) -> dict:
-    """Shared tiny Hiera + heads for Sam2Video (hidden 128, memory channels 64; see BACKENDS.md)."""
+    """Shared tiny Hiera + heads for Sam2Video (hidden 128, memory channels 64; smaller ones fail)."""
     from transformers import Sam2HieraDetConfig, Sam2VisionConfig
 
     s4, s8, s16 = image_size // 4, image_size // 8, image_size // 16

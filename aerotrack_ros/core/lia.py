@@ -27,7 +27,7 @@ ASSOCIATORS = ("lia", "iou_first", "greedy_iou")  # lia.method: the paper's LIA 
 
 @dataclass
 class LIAConfig:
-    """``lia.*`` parameters; defaults are the values of the paper's tables (REFERENCE.md)."""
+    """``lia.*`` parameters; defaults are the values of the paper's tables (docs/paper_fidelity.md)."""
 
     enabled: bool = True
     tau_life: float = 0.10
@@ -111,7 +111,7 @@ def valid_bbox(mask: np.ndarray | CropMask, max_mask_area_ratio: float) -> Box |
 
 
 class LIA:
-    """The lifecycle bank and the per-frame association (CONTRACTS.md §6)."""
+    """The lifecycle bank and the per-frame association (docs/interfaces.md, "LIA as a Python plug-in")."""
 
     def __init__(self, config: LIAConfig | None = None, image_size: tuple[int, int] = (0, 0)) -> None:
         self.config = config or LIAConfig()
@@ -410,7 +410,7 @@ class LIA:
         if not out_u:
             return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
         ui, ti = np.concatenate(out_u), np.concatenate(out_t)
-        # exact gates of REFERENCE.md on the survivors
+        # the released code's exact gates on the survivors
         ab, ar = area_b[ui], area_r[ti]
         ratio = ab / ar
         dist = np.hypot(cbx[ui] - crx[ti], cby[ui] - cry[ti])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-# AeroVIS category order (REFERENCE.md): GT category id = 1-based position here = position in QUERY.
+# AeroVIS category order (the paper's dataset): GT category id = 1-based position here = position in QUERY.
 CATEGORIES: tuple[str, ...] = ("person", "car", "truck", "bus", "bicycle", "motorcycle", "tricycle", "boat")
 QUERY = ", ".join(CATEGORIES)
 ROAD_CATEGORIES = ("car", "truck", "bus", "bicycle", "motorcycle", "tricycle")
