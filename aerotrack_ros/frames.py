@@ -34,9 +34,14 @@ from aerotrack_ros.core.errors import DeserializeError, DuplicateStamp, InputErr
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.core.types import FrameResult
 from aerotrack_ros.messages import (
+    CAMERA_INFO_TYPE,
+    COMPRESSED_TYPE,
     DIAGNOSTICS_TYPE,
+    IMAGE_ANNOTATIONS_TYPE,
     IMAGE_TYPE,
     INSTANCES_TYPE,
+    TRACKS_TYPE,
+    VISION_DETECTIONS,
     MessageFactory,
     encode_instances,
 )
@@ -47,12 +52,19 @@ log = logging.getLogger("aerotrack_ros.frames")
 
 # Output keys → message type. The node publishes ``~/KEY`` (``/diagnostics`` absolute), replay writes
 # ``/<node name>/KEY``: the same topics for a node named ``aerotrack`` at the root namespace.
+# Every one but instances and diagnostics is built only while consumed (a subscriber; replay: always).
 OUTPUTS: dict[str, str] = {
     "instances": INSTANCES_TYPE,
+    "detections": VISION_DETECTIONS,
+    "tracks": TRACKS_TYPE,
     "label_image": IMAGE_TYPE,
     "overlay": IMAGE_TYPE,
+    "overlay/compressed": COMPRESSED_TYPE,
+    "annotations": IMAGE_ANNOTATIONS_TYPE,
+    "camera_info": CAMERA_INFO_TYPE,
     "diagnostics": DIAGNOSTICS_TYPE,
 }
+OVERLAYS = ("overlay", "overlay/compressed")  # one rendering, one rate limit
 DIAG_OK, DIAG_WARN, DIAG_ERROR = 0, 1, 2
 RECOGNIZER_ERROR_AFTER = 3  # failed keyframes in a row that raise the diagnostic to ERROR
 WARN_PERIOD_S = 5.0
@@ -91,6 +103,7 @@ class FrameOutput:
     t0: float = 0.0  # perf_counter when its decoding ended (processing time)
     stream: dict[str, object] = field(default_factory=dict)  # stream_values() right after its engine stage
     health: tuple[bool, int, int, str] = (False, 0, 0, "")  # the engine's failure state then
+    camera_info: object | None = None  # the CameraInfo received last before this frame (deserialised)
     _overlay: np.ndarray | None = None
 
     def overlay(self) -> np.ndarray:
@@ -200,11 +213,13 @@ class FrameOptions:
     stamp_jump_s: float = 1.0
 
     threads: int = 1  # 1 = the three stages in a row; more: pipelined (decode workers = threads - 1)
+    overlay_jpeg_quality: int = 80  # ~/overlay/compressed
 
     @classmethod
     def from_settings(cls, node: dict[str, Any]) -> FrameOptions:
         return cls(int(node["max_image_pixels"]), bool(node["publish_overlay"]), float(node["overlay_max_rate"]),
-                   float(node["stamp_jump_s"]), resolve_threads(int(node["threads"])))
+                   float(node["stamp_jump_s"]), resolve_threads(int(node["threads"])),
+                   int(node.get("overlay_jpeg_quality", 80)))
 
 
 def resolve_threads(threads: int) -> int:
@@ -235,6 +250,7 @@ class FrameProcessor:
         self._staged_lock = threading.Lock()
         self._last_stamp: int | None = None
         self._last_overlay: int | None = None
+        self._camera_info: object | None = None  # the last CameraInfo staged (stage 2 hands it to its frame)
         self._last_warn: dict[str, float] = {}
         self.last_result: FrameResult | None = None  # the last frame emitted
         self._engine_result: FrameResult | None = None  # the last frame through the engine
@@ -245,8 +261,9 @@ class FrameProcessor:
     def stage(self, **changes: Any) -> None:
         """Stage ``query=str``, ``recognizer=RecognizerConfig``, ``recognizer_fields={name: value}`` (the
         Recognizer back-end's own fields, e.g. its threshold), ``lia=LIAConfig``, ``overlay_max_rate``,
-        ``publish_overlay`` (thread-safe); they apply before the next frame (the engine uses a new query
-        and Recognizer thresholds from its next keyframe). A bad query raises ``ValueError`` here."""
+        ``publish_overlay``, ``camera_info=CDR bytes`` (thread-safe); they apply before the next frame (the
+        engine uses a new query and Recognizer thresholds from its next keyframe). A bad query raises
+        ``ValueError`` here."""
         if "query" in changes:
             parse_query(str(changes["query"]))
         with self._staged_lock:
@@ -271,6 +288,12 @@ class FrameProcessor:
             self.options.overlay_max_rate = float(staged["overlay_max_rate"])
         if "publish_overlay" in staged:
             self.options.publish_overlay = bool(staged["publish_overlay"])
+        if "camera_info" in staged:
+            try:
+                self._camera_info = self.factory.store.deserialize_cdr(bytes(staged["camera_info"]), CAMERA_INFO_TYPE)
+            except Exception as exc:  # noqa: BLE001 - a bad message is skipped (the last good one stays)
+                self.counters.skip("bad_camera_info")
+                self.warn_throttled("camera_info", f"CameraInfo message skipped: does not deserialise: {exc}")
 
     # -- one frame ------------------------------------------------------------------------------------
     def decode(self, frame: InputFrame) -> tuple[np.ndarray, int, str]:
@@ -319,7 +342,7 @@ class FrameProcessor:
             self._last_stamp = d.stamp
             self._engine_result = result
             return FrameOutput(d.frame, d.rgb, result, {}, t0=d.t0, stream=self.stream_values(),  # type: ignore[arg-type]
-                               health=self._health_state())
+                               health=self._health_state(), camera_info=self._camera_info)
         except InputError as exc:
             self._skip(d.frame, cause_of(exc), str(exc))
         except Exception as exc:  # a bug on one frame must not end the stream: counted, logged
@@ -366,13 +389,25 @@ class FrameProcessor:
             self.counters.mark_built(key)
 
         emit("instances", f.instances(r, out.rles), INSTANCES_TYPE)
+        if sink.wants("detections"):
+            emit("detections", f.detections(r), VISION_DETECTIONS)
+        if sink.wants("tracks"):
+            emit("tracks", f.tracks(r), TRACKS_TYPE)
+        if sink.wants("annotations"):
+            emit("annotations", f.annotations(r), IMAGE_ANNOTATIONS_TYPE)
+        if out.camera_info is not None and sink.wants("camera_info"):
+            emit("camera_info", f.camera_info(out.camera_info, r.stamp, r.frame_id), CAMERA_INFO_TYPE)
         if sink.wants("label_image"):
             emit("label_image", f.label_image(r), IMAGE_TYPE)
         period = int(1e9 / self.options.overlay_max_rate) if self.options.overlay_max_rate > 0 else 0
-        if (self.options.publish_overlay and sink.wants("overlay")
-                and (self._last_overlay is None or r.stamp - self._last_overlay >= period)):
+        wanted = [k for k in OVERLAYS if sink.wants(k)] if self.options.publish_overlay else []
+        if wanted and (self._last_overlay is None or r.stamp - self._last_overlay >= period):
             self._last_overlay = r.stamp
-            emit("overlay", f.image(out.overlay(), "rgb8", r.stamp, r.frame_id), IMAGE_TYPE)
+            if "overlay" in wanted:
+                emit("overlay", f.image(out.overlay(), "rgb8", r.stamp, r.frame_id), IMAGE_TYPE)
+            if "overlay/compressed" in wanted:
+                emit("overlay/compressed", f.compressed(out.overlay(), self.options.overlay_jpeg_quality, r.stamp,
+                                                        r.frame_id), COMPRESSED_TYPE)
 
     def warn_throttled(self, key: str, text: str) -> None:
         now = time.monotonic()

@@ -6,26 +6,40 @@ with rclpy, byte-identical to rclpy's own serialisation), so both emit exactly t
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from functools import lru_cache
 from pathlib import Path
 
+import cv2
 import numpy as np
 from rosbags.typesys.store import Typestore
 
 from aerotrack_ros import rle
 from aerotrack_ros.bag import jazzy_typestore, register_msgdefs
 from aerotrack_ros.bag.names import (  # noqa: F401 - re-exported for callers of messages
+    CAMERA_INFO_TYPE,
+    COMPRESSED_TYPE,
     DETECTION_ARRAY_TYPE,
     DETECTION_TYPE,
     DIAGNOSTICS_TYPE,
+    IMAGE_ANNOTATIONS_TYPE,
     IMAGE_TYPE,
     INSTANCE_TYPE,
     INSTANCES_TYPE,
+    TRACK_TYPE,
+    TRACKS_TYPE,
+    VISION_DETECTIONS,
 )
-from aerotrack_ros.core.types import FrameResult, LifecycleState
+from aerotrack_ros.core.types import FrameResult, LifecycleState, TrackState
+from aerotrack_ros.overlay import id_colour, outline_polygons
 
 STATE_CODE = {LifecycleState.NEW: 0, LifecycleState.ACTIVE: 1, LifecycleState.LOST: 2}
+# aerotrack_msgs/Track STATE_* (NEW, ACTIVE, LOST share Instance's values)
+TRACK_STATE_CODE = {TrackState.NEW: 0, TrackState.ACTIVE: 1, TrackState.LOST: 2, TrackState.RECOVERED: 3,
+                    TrackState.ENDED: 4}
+LINE_LOOP = 2  # foxglove_msgs/PointsAnnotation.LINE_LOOP
+OUTLINE_THICKNESS, FONT_SIZE, FILL_ALPHA = 2.0, 12.0, 0.2
 
 
 def encode_instances(result: FrameResult) -> dict[int, dict]:
@@ -72,7 +86,7 @@ def aerotrack_msgdefs() -> dict[str, str]:
 
 
 def typestore() -> Typestore:
-    """ROS 2 Jazzy types + vision_msgs + aerotrack_msgs."""
+    """ROS 2 Jazzy types + vision_msgs + foxglove_msgs + aerotrack_msgs."""
     store = jazzy_typestore()
     register_msgdefs(store, aerotrack_msgdefs())
     return store
@@ -92,6 +106,11 @@ class MessageFactory:
         self._DiagArray = t[DIAGNOSTICS_TYPE]
         self._DiagStatus = t["diagnostic_msgs/msg/DiagnosticStatus"]
         self._KeyValue = t["diagnostic_msgs/msg/KeyValue"]
+        self._Track, self._TrackArray = t[TRACK_TYPE], t[TRACKS_TYPE]
+        self._Compressed = t[COMPRESSED_TYPE]
+
+    def _t(self, name: str) -> type:
+        return self.store.types[name]
 
     def header(self, stamp_ns: int, frame_id: str) -> object:
         return self._Header(stamp=self._Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)),
@@ -125,6 +144,78 @@ class MessageFactory:
     def label_image(self, r: FrameResult) -> object:
         """mono16, pixel = global id (0 = background), header of the source image."""
         return self.image(r.label_image(), "mono16", r.stamp, r.frame_id)
+
+    def compressed(self, arr_rgb: np.ndarray, quality: int, stamp_ns: int, frame_id: str) -> object:
+        """sensor_msgs/CompressedImage, JPEG of an RGB image at ``quality`` (1-100)."""
+        ok, enc = cv2.imencode(".jpg", cv2.cvtColor(arr_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+        if not ok:
+            raise ValueError(f"OpenCV could not encode a {arr_rgb.shape} image as JPEG")
+        return self._Compressed(header=self.header(stamp_ns, frame_id), format="jpeg", data=enc.reshape(-1))
+
+    def detections(self, r: FrameResult) -> object:
+        """vision_msgs/Detection2DArray: one Detection2D per instance, ``id`` = global id (decimal),
+        ``results[0].hypothesis`` = (label, score), ``bbox`` = the mask's box (centre, size), pose unset."""
+        t = self._t
+        header = self.header(r.stamp, r.frame_id)
+        out = []
+        for inst in r.instances:
+            x1, y1, x2, y2 = (float(v) for v in inst.box)
+            pose = t("geometry_msgs/msg/PoseWithCovariance")(
+                pose=t("geometry_msgs/msg/Pose")(position=t("geometry_msgs/msg/Point")(x=0.0, y=0.0, z=0.0),
+                                                 orientation=t("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=0.0,
+                                                                                                w=1.0)),
+                covariance=np.zeros(36, dtype=np.float64))
+            hyp = t("vision_msgs/msg/ObjectHypothesisWithPose")(
+                hypothesis=t("vision_msgs/msg/ObjectHypothesis")(class_id=inst.label, score=float(inst.score)),
+                pose=pose)
+            bbox = t("vision_msgs/msg/BoundingBox2D")(
+                center=t("vision_msgs/msg/Pose2D")(position=t("vision_msgs/msg/Point2D")(x=(x1 + x2) / 2,
+                                                                                        y=(y1 + y2) / 2),
+                                                   theta=0.0),
+                size_x=x2 - x1, size_y=y2 - y1)
+            out.append(t("vision_msgs/msg/Detection2D")(header=header, results=[hyp], bbox=bbox,
+                                                         id=str(inst.global_id)))
+        return t(VISION_DETECTIONS)(header=header, detections=out)
+
+    def tracks(self, r: FrameResult) -> object:
+        """aerotrack_msgs/TrackArray: the frame's track lifecycle (``FrameResult.tracks``)."""
+        out = []
+        for tr in r.tracks:
+            x1, y1, x2, y2 = tr.box
+            out.append(self._Track(
+                global_id=int(tr.global_id), label=tr.label, score=float(tr.score), state=TRACK_STATE_CODE[tr.state],
+                visible=bool(tr.visible), x1=float(x1), y1=float(y1), x2=float(x2), y2=float(y2),
+                frames_seen=int(tr.frames_seen), segments_since_seen=int(tr.segments_since_seen),
+                last_seen_frame=int(tr.last_seen_frame)))
+        return self._TrackArray(header=self.header(r.stamp, r.frame_id), frame_index=int(r.frame_index),
+                                segment_index=int(r.segment_index), tracks=out)
+
+    def annotations(self, r: FrameResult, epsilon: float = 0.5) -> object:
+        """foxglove_msgs/ImageAnnotations for Foxglove's Image panel: per instance its mask outline (one
+        LINE_LOOP per connected part, colour per id, lightly filled) and a ``#id label`` text above its
+        box; stamped with the image's stamp (the panel pairs annotations and image by it)."""
+        t = self._t
+        stamp = self.header(r.stamp, "").stamp
+        color, point = t("foxglove_msgs/msg/Color"), t("foxglove_msgs/msg/Point2")
+        clear = color(r=0.0, g=0.0, b=0.0, a=0.6)
+        points, texts = [], []
+        for inst in r.instances:
+            rgb = [c / 255.0 for c in id_colour(inst.global_id)]
+            line, fill = color(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0), color(r=rgb[0], g=rgb[1], b=rgb[2], a=FILL_ALPHA)
+            for poly in outline_polygons(inst.mask, epsilon):
+                points.append(t("foxglove_msgs/msg/PointsAnnotation")(
+                    timestamp=stamp, type=LINE_LOOP, points=[point(x=float(x), y=float(y)) for x, y in poly.tolist()],
+                    outline_color=line, outline_colors=[], fill_color=fill, thickness=OUTLINE_THICKNESS, metadata=[]))
+            x1, y1, _, y2 = (float(v) for v in inst.box)
+            at = point(x=x1, y=y1 - 2.0 if y1 >= FONT_SIZE + 2 else y2 + FONT_SIZE)  # bottom-left of the text
+            texts.append(t("foxglove_msgs/msg/TextAnnotation")(
+                timestamp=stamp, position=at, text=f"#{inst.global_id} {inst.label}", font_size=FONT_SIZE,
+                text_color=line, background_color=clear, metadata=[]))
+        return t(IMAGE_ANNOTATIONS_TYPE)(timestamp=stamp, circles=[], points=points, texts=texts, metadata=[])
+
+    def camera_info(self, msg: object, stamp_ns: int, frame_id: str) -> object:
+        """A received sensor_msgs/CameraInfo with the image's header (stamp and frame_id)."""
+        return dataclasses.replace(msg, header=self.header(stamp_ns, frame_id))  # type: ignore[type-var]
 
     def diagnostics(self, stamp_ns: int, name: str, level: int, message: str, values: dict[str, object],
                     hardware_id: str = "aerotrack") -> object:

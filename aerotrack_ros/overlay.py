@@ -1,4 +1,5 @@
-"""Overlay for people: masks tinted per global id, contours, ``#id label`` tags (OpenCV)."""
+"""Overlay for people: masks tinted per global id, contours, ``#id label`` tags (OpenCV); mask outlines
+as polygons for annotation messages."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ import colorsys
 import cv2
 import numpy as np
 
-from aerotrack_ros.core.types import FrameResult
+from aerotrack_ros.core.types import CropMask, FrameResult
+
+_3x3 = np.ones((3, 3), np.uint8)
 
 
 def id_colour(gid: int) -> tuple[int, int, int]:
@@ -15,6 +18,34 @@ def id_colour(gid: int) -> tuple[int, int, int]:
     h = (gid * 0.618033988749895) % 1.0
     r, g, b = colorsys.hsv_to_rgb(h, 0.85, 1.0)
     return int(r * 255), int(g * 255), int(b * 255)
+
+
+def outline_polygons(mask: CropMask, epsilon: float = 0.5) -> list[np.ndarray]:
+    """The outer outline of each connected part of ``mask`` as a closed polygon, (n, 2) float64 x, y.
+
+    Coordinates are pixel corners with the origin at the top-left corner of the top-left pixel (the
+    convention of foxglove_msgs annotations), so the polygon of a mask without holes encloses exactly its
+    pixels (a pixel centre (x + 0.5, y + 0.5) lies inside iff the pixel is set); holes are not outlined.
+    ``epsilon`` > 0 simplifies each polygon (Douglas-Peucker, at most ``epsilon`` px off the exact one):
+    straight staircase edges become one segment, which keeps messages small.
+
+    OpenCV traces the centres of boundary pixels; to trace pixel edges instead, each mask pixel (x, y)
+    becomes the closed square [2x, 2x + 2]^2 of a grid twice as fine (the crop placed on odd cells, then
+    a 3 x 3 dilation), whose boundary-cell centres / 2 are the pixel corners.
+    """
+    if not mask.area:
+        return []
+    h, w = mask.crop.shape
+    grid = np.zeros((2 * h + 1, 2 * w + 1), np.uint8)
+    grid[1::2, 1::2] = mask.crop
+    grid = cv2.dilate(grid, _3x3)
+    contours, _ = cv2.findContours(grid, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = []
+    for c in contours:
+        if epsilon > 0 and len(c) > 4:
+            c = cv2.approxPolyDP(c, 2.0 * epsilon, True)
+        out.append(c.reshape(-1, 2).astype(np.float64) * 0.5 + (mask.x0, mask.y0))
+    return out
 
 
 def render(image_rgb: np.ndarray, result: FrameResult, alpha: float = 0.45) -> np.ndarray:

@@ -99,6 +99,9 @@ NODE_PARAMS: dict[str, Param] = {
     "output_qos.depth": Param(10, "depth of the published topics", 1, 10_000),
     "publish_overlay": Param(True, "publish ~/overlay (rgb8)"),
     "overlay_max_rate": Param(5.0, "overlay rate limit, Hz (0 = every frame)", 0.0, 1000.0),
+    "overlay_jpeg_quality": Param(80, "JPEG quality of ~/overlay/compressed (1-100)", 1, 100),
+    "camera_info_topic": Param("camera/camera_info", "sensor_msgs/CameraInfo input, re-published as ~/camera_info "
+                                                     "with each processed image's header ('' = none); relative"),
     "queue_size": Param(8, "frames waiting for processing; beyond it the oldest is dropped (counted)", 1, 10_000),
     "auto_start": Param(True, "configure and activate on start-up"),
     "recognizer.threaded": Param("auto", "auto | true | false: run the Recognizer in a worker thread",

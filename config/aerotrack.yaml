@@ -13,7 +13,9 @@
     image_transport: auto                     # auto (by topic name / recorded type) | raw | compressed
     query_topic: ~/query                      # std_msgs/String query input (~ = the node's name)
     publish_overlay: true                     # publish ~/overlay (rgb8)
-    overlay_max_rate: 5.0                     # overlay rate limit, Hz
+    overlay_max_rate: 5.0                     # overlay rate limit, Hz (~/overlay and ~/overlay/compressed)
+    overlay_jpeg_quality: 80                  # JPEG quality of ~/overlay/compressed (1-100)
+    camera_info_topic: camera/camera_info     # CameraInfo input, re-published as ~/camera_info re-stamped ('' = none)
     queue_size: 8                             # frames waiting for processing; beyond it the oldest is dropped (counted)
     auto_start: true                          # configure and activate on start-up
     diagnostics_period: 1.0                   # seconds between /diagnostics messages

@@ -12,6 +12,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/InstanceArray.msg"
   "msg/Detection.msg"
   "msg/DetectionArray.msg"
+  "msg/Track.msg"
+  "msg/TrackArray.msg"
   "srv/SetQuery.srv"
   DEPENDENCIES std_msgs
 )

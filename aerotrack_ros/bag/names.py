@@ -10,3 +10,7 @@ AEROTRACK_DETECTIONS = DETECTION_ARRAY_TYPE = "aerotrack_msgs/msg/DetectionArray
 DETECTION_TYPE = "aerotrack_msgs/msg/Detection"
 INSTANCES_TYPE = "aerotrack_msgs/msg/InstanceArray"
 INSTANCE_TYPE = "aerotrack_msgs/msg/Instance"
+TRACK_TYPE = "aerotrack_msgs/msg/Track"
+TRACKS_TYPE = "aerotrack_msgs/msg/TrackArray"
+IMAGE_ANNOTATIONS_TYPE = "foxglove_msgs/msg/ImageAnnotations"
+CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"

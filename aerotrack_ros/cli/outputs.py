@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aerotrack_ros.bag import BagWriter
-from aerotrack_ros.frames import OUTPUTS, FrameOutput, InputFrame
+from aerotrack_ros.frames import OUTPUTS, OVERLAYS, FrameOutput, InputFrame
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.overlay import VideoSink
 from aerotrack_ros.results import YtvisResults
@@ -114,15 +114,18 @@ def _remove(p: Path) -> None:
 
 class BagSink:
     """Replay's sink: the node's topics into an MCAP (or rosbag2 directory), tracks into YouTube-VIS results,
-    overlay frames into a video; all under temporary names until :meth:`close` commits them."""
+    overlay frames into a video; all under temporary names until :meth:`close` commits them.
+
+    Every output of the node is written (replay "subscribes" to all), except the overlays without
+    ``publish_overlay`` and ``camera_info`` without a recorded CameraInfo topic (``camera_info``)."""
 
     def __init__(self, output: Path, ytvis: Path, results: YtvisResults, factory: MessageFactory,
                  fmt: str = "mcap", overlay_video: Path | None = None, publish_overlay: bool = True,
-                 node_name: str = "aerotrack", video_fps: float = 30.0) -> None:
+                 node_name: str = "aerotrack", video_fps: float = 30.0, camera_info: bool = False) -> None:
         self.results = results
         self.topics = {k: (f"/{k}" if k == "diagnostics" else f"/{node_name}/{k}") for k in OUTPUTS}
-        if not publish_overlay:
-            del self.topics["overlay"]
+        for key in (OVERLAYS if not publish_overlay else ()) + (("camera_info",) if not camera_info else ()):
+            del self.topics[key]
         self._files = [AtomicPath(output), AtomicPath(ytvis)] + ([AtomicPath(overlay_video)] if overlay_video else [])
         self.writer = BagWriter(self._files[0].tmp, fmt=fmt, typestore=factory.store)
         for key, topic in self.topics.items():

@@ -3,9 +3,10 @@
     aerotrack-replay IN.mcap --output OUT.mcap --ytvis RESULTS.json [--params-file F.yaml] [-p name:=value ...]
                      [--overlay FILE.mp4]
 
-Writes the node's topics (/aerotrack/instances, /aerotrack/label_image, /aerotrack/overlay,
-/diagnostics) to OUT.mcap and the tracks as YouTube-VIS results, through the same FrameProcessor as
-the live node (same messages, counters and bad-input policy). Every input frame yields an output or
+Writes the node's topics (/aerotrack/instances, /aerotrack/detections, /aerotrack/tracks,
+/aerotrack/label_image, /aerotrack/overlay[/compressed], /aerotrack/annotations, /aerotrack/camera_info
+when the bag has camera_info_topic, /diagnostics) to OUT.mcap and the tracks as YouTube-VIS results,
+through the same FrameProcessor as the live node (same messages, counters and bad-input policy). Every input frame yields an output or
 a counted skip. Outputs are written under temporary names and renamed when complete; an output that
 is, contains or lies inside the input is refused before anything is written.
 
@@ -31,7 +32,7 @@ from typing import Any, Self
 
 from aerotrack_ros.backends.detections import matched_stamps
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
-from aerotrack_ros.bag.names import IMAGE_TYPES
+from aerotrack_ros.bag.names import CAMERA_INFO_TYPE, IMAGE_TYPES
 from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.frames import FrameProcessor, InputFrame, frame_runner
@@ -135,6 +136,8 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     query_topic = resolve_topic(settings.node["query_topic"])
     det_topic = (resolve_topic(settings.recognizer_params["detections_topic"])
                  if settings.recognizer_backend == "detections" else None)
+    cam_topic = resolve_topic(settings.node["camera_info_topic"]) if settings.node["camera_info_topic"] else None
+    cam_topic = cam_topic if cam_topic and topics.get(cam_topic) == CAMERA_INFO_TYPE else None
     if det_topic is not None and det_topic not in topics:
         raise BagError(f"detections topic {det_topic!r} is not in the bag (topics: {', '.join(topics)}); "
                        "set -p recognizer.detections_topic:=... or another recognizer.backend")
@@ -156,20 +159,22 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     fps = 1e9 / (first_logs[1] - first_logs[0]) if len(first_logs) == 2 and first_logs[1] > first_logs[0] else 30.0
     sink = BagSink(Path(args.output), Path(args.ytvis), results, factory, fmt=args.format,
                    overlay_video=Path(args.overlay) if args.overlay else None,
-                   publish_overlay=bool(settings.node["publish_overlay"]), video_fps=fps)
+                   publish_overlay=bool(settings.node["publish_overlay"]), video_fps=fps,
+                   camera_info=cam_topic is not None)
     try:
         code = _run(args, reader, pipe, sink, factory, summary, image_topic, det_topic,
-                    query_topic if not explicit_query else None)
+                    query_topic if not explicit_query else None, cam_topic)
     except BaseException:
         sink.close(commit=False)
         raise
     sink.close()
-    _print_summary(args, summary, results, pipe.engine)
+    _print_summary(args, summary, results, pipe.engine, list(sink.topics.values()))
     return code, summary
 
 
 def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factory: MessageFactory,
-         summary: ReplaySummary, image_topic: str, det_topic: str | None, query_topic: str | None) -> int:
+         summary: ReplaySummary, image_topic: str, det_topic: str | None, query_topic: str | None,
+         cam_topic: str | None = None) -> int:
     proc = FrameProcessor(pipe, sink, factory=factory)
     recognizer, counters = pipe.recognizer, proc.counters
     node = pipe.settings.node
@@ -216,7 +221,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     t_start = time.perf_counter()
     pending: deque[InputFrame] = deque()
     next_settings: dict[str, Any] = {}
-    wanted = [t for t in (image_topic, det_topic, query_topic) if t]
+    wanted = [t for t in (image_topic, det_topic, query_topic, cam_topic) if t]
     decode = {t for t in (det_topic, query_topic) if t}
     try:
         with _Stop() as stop:
@@ -229,6 +234,8 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                         recognizer.add(stamp, dets)  # type: ignore[attr-defined]
                         det_stamps.add(stamp)
                         summary.detections_msgs += 1
+                    elif m.topic == cam_topic:  # re-published with the next image's header, as the node does
+                        next_settings["camera_info"] = m.data
                     elif m.topic == query_topic:
                         try:  # from the next recorded image on, whatever runs ahead in the pipeline
                             sink.results.add_phrases(parse_query(str(m.msg.data)))
@@ -292,7 +299,8 @@ def _exit_code(s: ReplaySummary, proc: FrameProcessor, image_topic: str, det_top
     return 0
 
 
-def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisResults, engine: Any) -> None:
+def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisResults, engine: Any,
+                   topics: list[str]) -> None:
     lengths = results.track_lengths()
     fps = s.frames_out / s.seconds if s.seconds else 0.0
     st = engine.stats
@@ -307,7 +315,7 @@ def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisRes
               f"{sum(n >= 10 * engine.config.keyframe_interval for n in lengths)}")
     if s.detections_unmatched:
         print(f"note: {s.detections_unmatched} detection stamps match no image")
-    print(f"wrote {args.output} (topics {TOPIC_INSTANCES}, {TOPIC_LABELS}, {TOPIC_OVERLAY}, {TOPIC_DIAG})")
+    print(f"wrote {args.output} (topics {', '.join(topics)})")
     print(f"wrote {args.ytvis} (YouTube-VIS results, {len(lengths)} tracks)")
     if args.overlay:
         print(f"wrote {args.overlay} (overlay video)")

@@ -40,6 +40,8 @@ from aerotrack_ros.core.types import (
     FrameResult,
     Instance,
     LifecycleState,
+    TrackState,
+    TrackStatus,
     as_crop_mask,
     check_image,
 )
@@ -134,6 +136,10 @@ class AeroTrackEngine:
         self.motion_estimator = motion_estimator if self.lia_config.camera_motion else None
         self._prev_image: np.ndarray | None = None
         self._next_gid = 1  # first global id of the next associator (reset_stream keeps ids unique)
+        # lifecycle report (FrameResult.tracks): per id its last instance (label, score, box, frames_seen,
+        # frame) and what the previous frame reported (state, segments since seen); ids leave when ENDED
+        self._track_last: dict[int, tuple[str, float, tuple, int, int]] = {}
+        self._reported: dict[int, tuple[TrackState, int]] = {}
 
     # -- controls --------------------------------------------------------------------------------
     @property
@@ -354,7 +360,45 @@ class AeroTrackEngine:
             instances=instances,
             active_tracks=len(self.lia.active_ids),
             lost_tracks=len(self.lia.lost_ids),
+            tracks=self._lifecycle(instances, i),
         )
+
+    def _lifecycle(self, instances: list[Instance], i: int) -> list[TrackStatus]:
+        """The bank's tracks (and the ids of the current segment, LIA disabled) with their lifecycle
+        state, plus ENDED once for every id reported on the previous frame that is gone (read-only
+        views of LIA: its association is untouched)."""
+        assert self.lia is not None
+        last = self._track_last
+        for inst in instances:
+            last[inst.global_id] = (inst.label, inst.score, inst.box, inst.frames_seen, i)
+        bank = self.lia.bank()
+        in_segment = self.lia.segment_ids
+        new_ids = self.lia.new_ids
+        visible = {inst.global_id for inst in instances}
+        prev, reported = self._reported, {}
+        out: list[TrackStatus] = []
+        for gid in sorted(bank.keys() | in_segment):
+            if gid not in last:  # defensive: every id had an instance when it was issued
+                continue
+            if gid in new_ids:
+                state, since = TrackState.NEW, 0
+            elif gid in in_segment:
+                was = prev.get(gid)
+                state, since = (TrackState.RECOVERED if was and was[0] == TrackState.LOST else TrackState.ACTIVE), 0
+            else:
+                state, since = TrackState.LOST, bank[gid][1] + 1 if gid in bank else 1
+            label, score, box, seen, frame = last[gid]
+            out.append(TrackStatus(gid, state, label, score, bank[gid][0] if gid in bank else box, seen, since,
+                                   frame, gid in visible))
+            reported[gid] = (state, since)
+        ended = sorted(prev.keys() - reported.keys())
+        for gid in ended:
+            label, score, box, seen, frame = last.pop(gid)
+            out.append(TrackStatus(gid, TrackState.ENDED, label, score, box, seen, prev[gid][1] + 1, frame, False))
+        if ended:
+            out.sort(key=lambda t: t.global_id)
+        self._reported = reported
+        return out
 
     @property
     def segment_index(self) -> int:

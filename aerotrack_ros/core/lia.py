@@ -173,6 +173,16 @@ class LIA:
         return self._frames_seen.get(gid, 0)
 
     @property
+    def segment_ids(self) -> set[int]:
+        """Global ids matched or issued in the current segment (a copy)."""
+        return set(self._holder)
+
+    def bank(self) -> dict[int, tuple[Box, int, bool]]:
+        """Every bank track: global id → (box, missed segments, lost), in bank order (a copy)."""
+        return dict(zip(self._gid.tolist(), zip(map(tuple, self._box.tolist()), self._missed.tolist(),
+                                                self._lost.tolist())))
+
+    @property
     def next_id(self) -> int:
         """The global id the next new track gets (ids are never reused)."""
         return self._next_gid

@@ -11,7 +11,7 @@ from aerotrack_ros.core.boxes import Box, check_box
 from aerotrack_ros.core.errors import ImageTooLarge, InputError
 
 __all__ = ["LABEL_IMAGE_MAX_ID", "MAX_IMAGE_PIXELS", "Box", "CropMask", "Detection", "FrameResult", "Instance",
-           "LifecycleState", "as_crop_mask", "check_box", "check_image", "label_value"]
+           "LifecycleState", "TrackState", "TrackStatus", "as_crop_mask", "check_box", "check_image", "label_value"]
 
 MAX_IMAGE_PIXELS = 4096 * 4096
 LABEL_IMAGE_MAX_ID = 65535  # mono16: ids wrap around to 1 after this (0 stays background)
@@ -23,6 +23,22 @@ class LifecycleState(str, Enum):
     NEW = "new"
     ACTIVE = "active"
     LOST = "lost"
+
+
+class TrackState(str, Enum):
+    """Lifecycle event of a global track in one frame (``FrameResult.tracks``).
+
+    NEW: issued on this frame. ACTIVE: matched in the current segment. LOST: in LIA's bank but not
+    matched in the current segment (still matchable). RECOVERED: matched again on this frame after
+    frames reported LOST (once; ACTIVE afterwards). ENDED: dropped by LIA (expired, or the bank was
+    cleared by a new stream) — reported once, on the first frame without it; the id is never reused.
+    """
+
+    NEW = "new"
+    ACTIVE = "active"
+    LOST = "lost"
+    RECOVERED = "recovered"
+    ENDED = "ended"
 
 
 def check_image(image: object, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
@@ -141,6 +157,21 @@ class Instance:
     frames_seen: int = 1
 
 
+@dataclass(frozen=True)
+class TrackStatus:
+    """One global track as of one frame: its lifecycle state and what is known of it."""
+
+    global_id: int
+    state: TrackState
+    label: str  # query phrase of its last instance
+    score: float  # recognizer confidence of its last instance
+    box: Box  # last box: LIA's reference box (the last valid box; moved with the camera under lia.camera_motion)
+    frames_seen: int  # frames with a valid mask so far
+    segments_since_seen: int  # 0 = matched in the current segment; k = last matched k segments ago
+    last_seen_frame: int  # frame_index of its last instance
+    visible: bool  # has an instance in this frame
+
+
 @dataclass
 class FrameResult:
     """Everything the engine knows about one input frame; every pushed frame yields one."""
@@ -154,6 +185,7 @@ class FrameResult:
     instances: list[Instance] = field(default_factory=list)
     active_tracks: int = 0
     lost_tracks: int = 0
+    tracks: list[TrackStatus] = field(default_factory=list)  # the bank's tracks + those ended now, by id
 
     def label_image(self) -> np.ndarray:
         """uint16 image, pixel = global id of the instance covering it (0 = background).

@@ -38,16 +38,16 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import CompressedImage, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
 
 from aerotrack_ros.backends.detections import nearest_stamp
 from aerotrack_ros.bag import detections_from_msg
-from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE, INSTANCES_TYPE
+from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE
 from aerotrack_ros.core.lia import LIA, LIAConfig
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
-from aerotrack_ros.frames import WARN_PERIOD_S, FrameCounters, FrameOptions, FrameProcessor
+from aerotrack_ros.frames import OUTPUTS, WARN_PERIOD_S, FrameCounters, FrameOptions, FrameProcessor
 from aerotrack_ros.messages import DIAGNOSTICS_TYPE, MessageFactory
 from aerotrack_ros.params import CORE_PARAMS, NODE_NAME, NODE_PARAMS, Param, known_params, resolve
 from aerotrack_ros.pipeline import Pipeline, build_pipeline
@@ -235,18 +235,39 @@ class AeroTrackNode(LifecycleNode):
             self.pipeline = None
             return TransitionCallbackReturn.FAILURE
         self.last_error = ""
-        self._pubs = {
-            "instances": self.create_lifecycle_publisher(rclpy_class(INSTANCES_TYPE),
-                                                         "~/instances", out_qos),
-            "label_image": self.create_lifecycle_publisher(Image, "~/label_image", out_qos),
-            "overlay": self.create_lifecycle_publisher(Image, "~/overlay", out_qos),
-        }
+        self._create_output_publishers(out_qos)
         s = self.pipeline.settings
         self.get_logger().info(
             f"configured: recognizer {s.recognizer_backend}, segmenter {s.segmenter_backend}, "
             f"query {s.engine.query!r}, keyframe_interval {s.engine.keyframe_interval}, "
             f"score_threshold {s.recognizer.score_threshold}")
         return TransitionCallbackReturn.SUCCESS
+
+    def _create_output_publishers(self, qos: Any) -> None:
+        """``~/KEY`` for every output of the frame path (``frames.OUTPUTS`` but /diagnostics) whose interface
+        package is installed (vision_msgs, foxglove_msgs: built by scripts/setup.sh or a ROS install); and
+        the ``camera_info_topic`` subscription whose messages ``~/camera_info`` re-publishes."""
+        self._pubs = {}
+        for key, msgtype in OUTPUTS.items():
+            if key == "diagnostics":  # absolute /diagnostics, created with the node
+                continue
+            cls = rclpy_class(msgtype)
+            if cls is None:
+                self.get_logger().warn(f"~/{key} not published: {msgtype} is not installed for rclpy "
+                                       "(scripts/build_vision_msgs.sh builds it)")
+                continue
+            self._pubs[key] = self.create_lifecycle_publisher(cls, f"~/{key}", qos)
+        topic = str(self.value("camera_info_topic"))
+        if topic and not getattr(self, "_camera_info_sub", None):
+            # the image QoS (best effort by default) also matches reliable publishers
+            self._camera_info_sub = self.create_subscription(CameraInfo, topic, self._on_camera_info,
+                                                             self._image_qos, raw=True)
+
+    def _on_camera_info(self, raw: bytes) -> None:
+        """The latest CameraInfo goes with the next processed image (re-stamped with its header)."""
+        self._camera_info_raw = raw  # a new activation's processor may be handed it (stage(camera_info=...))
+        if self.processor is not None:
+            self.processor.stage(camera_info=raw)
 
     def _image_type(self) -> tuple[type, str]:
         # resolve_topic_name applies the namespace and the -r from:=to remaps (as the subscription will)
