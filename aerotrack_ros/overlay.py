@@ -29,9 +29,10 @@ def outline_polygons(mask: CropMask, epsilon: float = 0.5) -> list[np.ndarray]:
     ``epsilon`` > 0 simplifies each polygon (Douglas-Peucker, at most ``epsilon`` px off the exact one):
     straight staircase edges become one segment, which keeps messages small.
 
-    OpenCV traces the centres of boundary pixels; to trace pixel edges instead, each mask pixel (x, y)
-    becomes the closed square [2x, 2x + 2]^2 of a grid twice as fine (the crop placed on odd cells, then
-    a 3 x 3 dilation), whose boundary-cell centres / 2 are the pixel corners.
+    OpenCV traces the centres of boundary pixels, not pixel edges; so each mask pixel (x, y) becomes the
+    closed square [2x, 2x + 2]^2 of a grid twice as fine (the crop on the odd cells, then a 3 x 3
+    dilation), whose traced boundary cells / 2 are points on pixel edges. The 8-connected trace cuts
+    each concave corner diagonally; the corner (the neighbour with both coordinates even) is put back.
     """
     if not mask.area:
         return []
@@ -39,13 +40,30 @@ def outline_polygons(mask: CropMask, epsilon: float = 0.5) -> list[np.ndarray]:
     grid = np.zeros((2 * h + 1, 2 * w + 1), np.uint8)
     grid[1::2, 1::2] = mask.crop
     grid = cv2.dilate(grid, _3x3)
-    contours, _ = cv2.findContours(grid, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours, _ = cv2.findContours(grid, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     out = []
     for c in contours:
-        if epsilon > 0 and len(c) > 4:
-            c = cv2.approxPolyDP(c, 2.0 * epsilon, True)
-        out.append(c.reshape(-1, 2).astype(np.float64) * 0.5 + (mask.x0, mask.y0))
+        poly = _pixel_edge_polygon(c.reshape(-1, 2).astype(np.int64))
+        if epsilon > 0 and len(poly) > 4:
+            poly = cv2.approxPolyDP(poly.reshape(-1, 1, 2).astype(np.int32), 2.0 * epsilon, True).reshape(-1, 2)
+        out.append(poly.astype(np.float64) * 0.5 + (mask.x0, mask.y0))
     return out
+
+
+def _pixel_edge_polygon(c: np.ndarray) -> np.ndarray:
+    """A traced boundary (grid units) with its concave corners restored and collinear points dropped."""
+    nxt = np.roll(c, -1, axis=0)
+    diag = np.flatnonzero((c[:, 0] != nxt[:, 0]) & (c[:, 1] != nxt[:, 1]))
+    if diag.size:  # a diagonal step joins (even, odd) and (odd, even): insert the (even, even) corner
+        a, b = c[diag], nxt[diag]
+        even_x = a[:, 0] % 2 == 0
+        corner = np.where(even_x[:, None], np.c_[a[:, 0], b[:, 1]], np.c_[b[:, 0], a[:, 1]])
+        c = np.insert(c, diag + 1, corner, axis=0)
+    if len(c) < 3:
+        return c
+    d_in = np.sign(c - np.roll(c, 1, axis=0))
+    d_out = np.sign(np.roll(c, -1, axis=0) - c)
+    return c[(d_in != d_out).any(axis=1)]
 
 
 def render(image_rgb: np.ndarray, result: FrameResult, alpha: float = 0.45) -> np.ndarray:
