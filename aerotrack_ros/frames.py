@@ -214,12 +214,13 @@ class FrameOptions:
 
     threads: int = 1  # 1 = the three stages in a row; more: pipelined (decode workers = threads - 1)
     overlay_jpeg_quality: int = 80  # ~/overlay/compressed
+    annotations_simplify_px: float = 0.5  # ~/annotations outlines
 
     @classmethod
     def from_settings(cls, node: dict[str, Any]) -> FrameOptions:
         return cls(int(node["max_image_pixels"]), bool(node["publish_overlay"]), float(node["overlay_max_rate"]),
                    float(node["stamp_jump_s"]), resolve_threads(int(node["threads"])),
-                   int(node.get("overlay_jpeg_quality", 80)))
+                   int(node.get("overlay_jpeg_quality", 80)), float(node.get("annotations_simplify_px", 0.5)))
 
 
 def resolve_threads(threads: int) -> int:
@@ -394,7 +395,7 @@ class FrameProcessor:
         if sink.wants("tracks"):
             emit("tracks", f.tracks(r), TRACKS_TYPE)
         if sink.wants("annotations"):
-            emit("annotations", f.annotations(r), IMAGE_ANNOTATIONS_TYPE)
+            emit("annotations", f.annotations(r, self.options.annotations_simplify_px), IMAGE_ANNOTATIONS_TYPE)
         if out.camera_info is not None and sink.wants("camera_info"):
             emit("camera_info", f.camera_info(out.camera_info, r.stamp, r.frame_id), CAMERA_INFO_TYPE)
         if sink.wants("label_image"):

@@ -100,6 +100,8 @@ NODE_PARAMS: dict[str, Param] = {
     "publish_overlay": Param(True, "publish ~/overlay (rgb8)"),
     "overlay_max_rate": Param(5.0, "overlay rate limit, Hz (0 = every frame)", 0.0, 1000.0),
     "overlay_jpeg_quality": Param(80, "JPEG quality of ~/overlay/compressed (1-100)", 1, 100),
+    "annotations_simplify_px": Param(0.5, "~/annotations outlines: at most this many px off the exact mask outline "
+                                          "(Douglas-Peucker; 0 = exact, larger = fewer points)", 0.0, 100.0),
     "camera_info_topic": Param("camera/camera_info", "sensor_msgs/CameraInfo input, re-published as ~/camera_info "
                                                      "with each processed image's header ('' = none); relative"),
     "queue_size": Param(8, "frames waiting for processing; beyond it the oldest is dropped (counted)", 1, 10_000),

@@ -15,6 +15,7 @@
     publish_overlay: true                     # publish ~/overlay (rgb8)
     overlay_max_rate: 5.0                     # overlay rate limit, Hz (~/overlay and ~/overlay/compressed)
     overlay_jpeg_quality: 80                  # JPEG quality of ~/overlay/compressed (1-100)
+    annotations_simplify_px: 0.5              # ~/annotations outlines: max px off the exact outline (0 = exact)
     camera_info_topic: camera/camera_info     # CameraInfo input, re-published as ~/camera_info re-stamped ('' = none)
     queue_size: 8                             # frames waiting for processing; beyond it the oldest is dropped (counted)
     auto_start: true                          # configure and activate on start-up

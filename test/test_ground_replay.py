@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from matplotlib.path import Path as Polygon
+from scipy.ndimage import binary_fill_holes
 from test_replay import write_bag
 
 from aerotrack_ros import rle
@@ -147,10 +148,11 @@ def test_detections_carry_the_instance_ids_frame_by_frame(occlusion: dict[str, l
     assert n > 500
 
 
-def test_annotation_outlines_match_the_masks(occlusion: dict[str, list]) -> None:
-    """Each instance's LINE_LOOPs (told apart by their id colour), filled, against its RLE mask: IoU >= 0.9."""
+def outline_ious(insts: list, annotations: list, holes_filled: bool = False) -> list[float]:
+    """Each instance's LINE_LOOPs (told apart by their id colour), filled (pixel centres inside), against its
+    RLE mask (``holes_filled``: with its holes filled, as outer outlines describe it)."""
     ious = []
-    for im, am in zip(occlusion[T + "instances"], occlusion[T + "annotations"]):
+    for im, am in zip(insts, annotations):
         assert (am.timestamp.sec, am.timestamp.nanosec) == (im.header.stamp.sec, im.header.stamp.nanosec)
         assert [t.text for t in am.texts] == [f"#{i.global_id} {i.label}" for i in im.instances]
         by_colour: dict[tuple, list] = {}
@@ -169,10 +171,25 @@ def test_annotation_outlines_match_the_masks(occlusion: dict[str, list]) -> None
             filled = np.zeros(len(centres), bool)
             for poly in polys:
                 filled |= Polygon(poly).contains_points(centres)
-            m = mask[y0:y1, x0:x1].ravel()
+            m = (binary_fill_holes(mask) if holes_filled else mask)[y0:y1, x0:x1].ravel()
             ious.append((filled & m).sum() / (filled | m).sum())
+    return ious
+
+
+def test_annotation_outlines_match_the_masks(occlusion: dict[str, list], tmp_path: Path) -> None:
+    """IoU >= 0.9 for every instance of the bag with the default simplification; 0 px: the exact outline."""
+    ious = outline_ious(occlusion[T + "instances"], occlusion[T + "annotations"])
     assert len(ious) > 500
     assert min(ious) >= 0.9 and float(np.mean(ious)) >= 0.99, (min(ious), float(np.mean(ious)))
+    per_eps = {}
+    for eps in (0, 2):
+        code, out = replay(tmp_path, ROOT / "bags" / "occlusion", f"annotations_simplify_px:={eps}", frames=10,
+                           name=f"e{eps}")
+        got = read(out, T + "instances", T + "annotations")
+        per_eps[eps] = (outline_ious(got[T + "instances"], got[T + "annotations"], holes_filled=True),
+                        sum(len(p.points) for a in got[T + "annotations"] for p in a.points))
+    assert code == 0 and min(per_eps[0][0]) == 1.0  # exact: the polygons enclose exactly the (hole-filled) mask
+    assert per_eps[2][1] < per_eps[0][1] * 0.8 and min(per_eps[2][0]) < 1.0
 
 
 def test_compressed_overlay_is_the_overlay_as_jpeg(occlusion: dict[str, list], tmp_path: Path, capsys) -> None:
