@@ -33,6 +33,8 @@
   <exec_depend>launch_ros</exec_depend>
   <!-- vision_msgs/Detection2DArray input when installed (docs/node.md) -->
   <exec_depend>vision_msgs</exec_depend>
+  <!-- foxglove_msgs/ImageAnnotations output ~/annotations when installed (docs/node.md) -->
+  <exec_depend>foxglove_msgs</exec_depend>
 
   <!-- Python libraries: rosdep keys (apt packages; *-pip and mcap-ros2-support install with pip).
        pycocotools has no rosdep key: pip install it (docs/install.md). -->
