@@ -40,30 +40,37 @@ def outline_polygons(mask: CropMask, epsilon: float = 0.5) -> list[np.ndarray]:
     grid = np.zeros((2 * h + 1, 2 * w + 1), np.uint8)
     grid[1::2, 1::2] = mask.crop
     grid = cv2.dilate(grid, _3x3)
-    contours, _ = cv2.findContours(grid, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contours, _ = cv2.findContours(grid, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     out = []
     for c in contours:
-        poly = _pixel_edge_polygon(c.reshape(-1, 2).astype(np.int64))
+        poly = _pixel_edge_polygon(c.reshape(-1, 2).tolist())
         if epsilon > 0 and len(poly) > 4:
-            poly = cv2.approxPolyDP(poly.reshape(-1, 1, 2).astype(np.int32), 2.0 * epsilon, True).reshape(-1, 2)
-        out.append(poly.astype(np.float64) * 0.5 + (mask.x0, mask.y0))
+            poly = cv2.approxPolyDP(np.asarray(poly, np.int32).reshape(-1, 1, 2), 2.0 * epsilon, True).reshape(-1, 2)
+        out.append(np.asarray(poly, np.float64) * 0.5 + (mask.x0, mask.y0))
     return out
 
 
-def _pixel_edge_polygon(c: np.ndarray) -> np.ndarray:
-    """A traced boundary (grid units) with its concave corners restored and collinear points dropped."""
-    nxt = np.roll(c, -1, axis=0)
-    diag = np.flatnonzero((c[:, 0] != nxt[:, 0]) & (c[:, 1] != nxt[:, 1]))
-    if diag.size:  # a diagonal step joins (even, odd) and (odd, even): insert the (even, even) corner
-        a, b = c[diag], nxt[diag]
-        even_x = a[:, 0] % 2 == 0
-        corner = np.where(even_x[:, None], np.c_[a[:, 0], b[:, 1]], np.c_[b[:, 0], a[:, 1]])
-        c = np.insert(c, diag + 1, corner, axis=0)
-    if len(c) < 3:
-        return c
-    d_in = np.sign(c - np.roll(c, 1, axis=0))
-    d_out = np.sign(np.roll(c, -1, axis=0) - c)
-    return c[(d_in != d_out).any(axis=1)]
+def _pixel_edge_polygon(pts: list[list[int]]) -> list[tuple[int, int]]:
+    """Traced boundary vertices (grid units) with the concave corners restored and collinear points dropped.
+
+    Plain Python on the few vertices of one outline: cheaper here than numpy's per-call overhead.
+    """
+    n = len(pts)
+    full: list[tuple[int, int]] = []
+    for k in range(n):
+        (ax, ay), (bx, by) = pts[k], pts[(k + 1) % n]
+        full.append((ax, ay))
+        if ax != bx and ay != by:  # a diagonal cut joins (even, odd) and (odd, even): its (even, even) corner
+            full.append((ax, by) if ax % 2 == 0 else (bx, ay))
+    m = len(full)
+    if m < 3:
+        return full
+    out = []
+    for k in range(m):
+        (px, py), (x, y), (nx, ny) = full[k - 1], full[k], full[(k + 1) % m]
+        if (x - px) * (ny - y) != (y - py) * (nx - x) or (x - px) * (nx - x) + (y - py) * (ny - y) < 0:
+            out.append((x, y))  # a turn (or a reversal, on a one-pixel-wide part) is a vertex
+    return out
 
 
 def render(image_rgb: np.ndarray, result: FrameResult, alpha: float = 0.45) -> np.ndarray:
