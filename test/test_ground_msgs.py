@@ -141,3 +141,33 @@ def test_detections_follow_the_vision_msgs_convention() -> None:
     assert (d.results[0].hypothesis.class_id, d.results[0].hypothesis.score) == ("car", 0.75)
     assert (d.bbox.center.position.x, d.bbox.center.position.y, d.bbox.size_x, d.bbox.size_y) == (12.5, 23.0, 5.0, 6.0)
     assert d.results[0].pose.pose.orientation.w == 1.0 and d.header.frame_id == "cam"
+
+
+def test_outline_polygons_enclose_exactly_the_mask() -> None:
+    """Random blobs, thin diagonals, corner touches and holes: with no simplification the outlines' interior
+    (pixel centres inside) is the mask with its holes filled, and the polygons' area is its pixel count."""
+    from matplotlib.path import Path as Polygon
+    from scipy.ndimage import binary_fill_holes
+
+    from aerotrack_ros.overlay import outline_polygons
+
+    rng = np.random.default_rng(7)
+    for k in range(120):
+        m = rng.random((12, 14)) < rng.uniform(0.2, 0.9)
+        if k % 3 == 1:
+            m = np.eye(10, dtype=bool) | np.eye(10, k=3, dtype=bool)  # one-pixel lines, diagonal touches
+        polys = outline_polygons(CropMask.from_crop(m, 5, 7, (30, 40)), epsilon=0.0)
+        ys, xs = np.mgrid[0:30, 0:40]
+        centres = np.c_[xs.ravel() + 0.5, ys.ravel() + 0.5]
+        inside = np.zeros(len(centres), bool)
+        for p in polys:
+            assert p.shape[1] == 2 and len(p) >= 4
+            inside |= Polygon(p).contains_points(centres)
+        want = np.zeros((30, 40), bool)
+        want[7 : 7 + m.shape[0], 5 : 5 + m.shape[1]] = binary_fill_holes(m)
+        assert np.array_equal(inside.reshape(30, 40), want), k
+        x, y = np.concatenate([p[:, 0] for p in polys]), np.concatenate([p[:, 1] for p in polys])
+        assert np.all(x == np.round(x)) and np.all(y == np.round(y))  # pixel corners only
+    blob = CropMask.from_full(np.pad(np.ones((9, 9), bool), 4))
+    assert [len(p) for p in outline_polygons(blob, 0.0)] == [4]  # a square is 4 corners
+    assert outline_polygons(CropMask.empty((5, 5))) == []
