@@ -7,8 +7,10 @@ Subscribes to ``image_topic`` (Image, or CompressedImage on ``.../compressed`` o
 ``image_transport:=compressed``), ``query_topic`` (std_msgs/String) and, for
 ``recognizer.backend: detections``, ``recognizer.detections_topic`` (vision_msgs/Detection2DArray
 when the vision_msgs interface package is installed, else aerotrack_msgs/DetectionArray). Publishes
-``~/instances``, ``~/label_image`` (mono16), ``~/overlay`` (rgb8, rate-limited), ``/diagnostics``;
-serves ``~/set_query``. Input names are relative: under ``-r __ns:=/uav1`` every topic is the drone's own.
+``~/instances`` (every frame), and while subscribed ``~/detections`` (vision_msgs/Detection2DArray),
+``~/tracks`` (lifecycle events), ``~/annotations`` (foxglove_msgs/ImageAnnotations), ``~/label_image``
+(mono16), ``~/overlay`` and ``~/overlay/compressed`` (rate-limited), ``~/camera_info``; ``/diagnostics``;
+serves ``~/set_query`` (docs/node.md has the topic table). Input names are relative: under ``-r __ns:=/uav1`` every topic is the drone's own.
 ``use_sim_time:=true`` stamps diagnostics from ``/clock``. The detections Recognizer never holds frames up
 (``ros/runner.py``): a late detector's result is applied through the engine's late-result path.
 Lifecycle: configure builds the pipeline (loads models), activate starts processing, deactivate
@@ -287,6 +289,8 @@ class AeroTrackNode(LifecycleNode):
         msg_cls, msgtype = self._image_type()
         self.processor = FrameProcessor(self.pipeline, RclpySink(self._pubs), FrameOptions.from_settings(
             self.pipeline.settings.node), self.factory, self.counters)
+        if getattr(self, "_camera_info_raw", None):  # a one-shot / latched CameraInfo outlives re-activation
+            self.processor.stage(camera_info=self._camera_info_raw)
         self.worker = FrameWorker(self.processor, msgtype, self.value("queue_size"))
         runner = self.pipeline.engine.runner
         if isinstance(runner, PromptRunner):  # a keyframe waits for its detections only while no frame is queued
