@@ -1,8 +1,13 @@
-"""``aerotrack-generate-bag``: a synthetic UAV clip as a rosbag2-compatible MCAP bag + YouTube-VIS GT."""
+"""``aerotrack-generate-bag``: a synthetic UAV clip as a rosbag2-compatible MCAP bag + YouTube-VIS GT.
+
+``--preset NAME`` renders a seeded synthetic scene; ``--uavdt M####_gt_whole.txt`` renders the real
+box trajectories of a UAVDT sequence as a textured scene instead (see aerotrack_ros.sim.uavdt).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
@@ -12,11 +17,13 @@ from ..bag import BagError
 from .config import scenario_presets
 from .detections import DetectorConfig
 from .export import BagOptions, write_scenario_bag
+from .uavdt import CAMERAS, UavdtConfig, write_uavdt_bag
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aerotrack-generate-bag", description=__doc__)
-    p.add_argument("--preset", default="light_pan", choices=sorted(scenario_presets))
+    p.add_argument("--preset", default=None, choices=sorted(scenario_presets), help="synthetic scene (default light_pan)")
+    p.add_argument("--uavdt", metavar="GT_TXT", help="render this UAVDT MOT file (M####_gt_whole.txt) instead")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="bag path: FILE.mcap (mcap) or a directory (rosbag2)")
     p.add_argument("--format", dest="fmt", choices=("mcap", "rosbag2"), default="mcap")
@@ -32,7 +39,29 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-query", action="store_true", help="do not write the /aerotrack/query message")
     p.add_argument("--no-detections", action="store_true")
     p.add_argument("--force", action="store_true", help="replace an existing bag at --out")
+    u = p.add_argument_group("UAVDT (with --uavdt)")
+    u.add_argument("--start-frame", type=int, default=0, help="first sequence frame of the clip (0-based)")
+    u.add_argument("--camera", choices=CAMERAS, default="boxes",
+                   help="background motion: fitted to the box centres (boxes) or none (static)")
+    u.add_argument("--pan", default="0,0", metavar="DX,DY", help="extra synthetic camera pan, px per frame")
+    u.add_argument("--yaw", type=float, default=0.0, help="extra synthetic camera yaw over the clip, degrees")
+    u.add_argument("--zoom", default="1,1", metavar="Z0,Z1", help="extra synthetic zoom at start, end")
+    u.add_argument("--smooth", type=int, default=5, help="box smoothing window, frames (1 = raw integer boxes)")
     return p
+
+
+def _pair(text: str, name: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"{name} must be two numbers A,B, got {text!r}") from None
+    return a, b
+
+
+def _uavdt_config(args: argparse.Namespace, size: tuple[int, int] | None) -> UavdtConfig:
+    return UavdtConfig(args.uavdt, frames=args.frames or 0, start_frame=args.start_frame, seed=args.seed, size=size,
+                       camera=args.camera, pan_px=_pair(args.pan, "--pan"), rotation_deg=args.yaw,
+                       zoom=_pair(args.zoom, "--zoom"), smooth=args.smooth).validate()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,27 +71,41 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aerotrack-generate-bag: error: {args.out} exists; pass --force to replace it", file=sys.stderr)
         return 2
     try:
-        changes: dict = {"seed": args.seed}
-        if args.frames is not None:
-            changes["frames"] = args.frames
+        if args.uavdt and args.preset:
+            raise ValueError("--preset and --uavdt exclude each other")
+        if args.frames is not None and args.frames < 1:
+            raise ValueError(f"--frames must be >= 1, got {args.frames}")
+        size = None
         if args.size:
             try:
-                w, h = (int(v) for v in args.size.lower().split("x"))
+                size = tuple(int(v) for v in args.size.lower().split("x"))
+                if len(size) != 2:
+                    raise ValueError
             except ValueError:
                 raise ValueError(f"--size must be WxH, got {args.size!r}") from None
-            changes.update(width=w, height=h)
-        cfg = scenario_presets[args.preset].with_(**changes)
         det = DetectorConfig(args.miss_rate, args.jitter, args.fp_rate, args.vehicle_label_rate, args.score_noise,
                              seed=args.seed)
         opts = BagOptions(fmt=args.fmt, compressed=args.compressed, jpeg_quality=args.jpeg_quality,
                           query=None if args.no_query else BagOptions().query, detections=not args.no_detections,
                           overwrite=args.force)
         t0 = time.time()
-        bag, gt = write_scenario_bag(cfg, args.out, opts, det)
+        if args.uavdt:
+            bag, gt = write_uavdt_bag(_uavdt_config(args, size), args.out, opts, det)  # type: ignore[arg-type]
+        else:
+            changes: dict = {"seed": args.seed}
+            if args.frames is not None:
+                changes["frames"] = args.frames
+            if size:
+                changes.update(width=size[0], height=size[1])
+            cfg = scenario_presets[args.preset or "light_pan"].with_(**changes)
+            bag, gt = write_scenario_bag(cfg, args.out, opts, det)
     except (ValueError, BagError, OSError) as err:
         print(f"aerotrack-generate-bag: error: {err}", file=sys.stderr)
         return 2
-    print(f"wrote {bag} and {gt}: {cfg.frames} frames {cfg.width}x{cfg.height} in {time.time() - t0:.1f} s")
+    doc = json.loads(gt.read_text())
+    v = doc["videos"][0]
+    print(f"wrote {bag} and {gt}: {v['length']} frames {v['width']}x{v['height']}, {len(doc['annotations'])} tracks "
+          f"in {time.time() - t0:.1f} s")
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,7 +11,7 @@ from ..bag import BagWriter, make_compressed_msg, make_detections_msg, make_imag
 from ..bag.names import COMPRESSED_TYPE, DETECTIONS_TYPE, IMAGE_TYPE
 from .config import QUERY, ScenarioConfig
 from .detections import DetectorConfig, DetectorEmulator
-from .generator import generate
+from .generator import SimFrame, generate
 from .gt import YtvisGT
 
 log = logging.getLogger(__name__)
@@ -40,12 +41,21 @@ def gt_path_for(out: str | Path) -> Path:
 def write_scenario_bag(scenario: ScenarioConfig, out: str | Path, opts: BagOptions | None = None,
                        det: DetectorConfig | None = None) -> tuple[Path, Path]:
     """Generate ``scenario`` into the bag ``out`` and its GT beside it; returns (bag path, GT path)."""
+    return write_frames_bag(generate(scenario), scenario, out, opts, det)
+
+
+def write_frames_bag(frames: Iterable[SimFrame], scenario: ScenarioConfig, out: str | Path,
+                     opts: BagOptions | None = None, det: DetectorConfig | None = None,
+                     info: dict | None = None) -> tuple[Path, Path]:
+    """Write rendered ``frames`` (of a clip described by ``scenario``: size, fps, name, seed) as the bag
+    ``out`` with emulated detections, and its YouTube-VIS GT beside it (``info`` is merged into the GT's
+    ``info``); returns (bag path, GT path)."""
     opts = opts or BagOptions()
     det_cfg = det or DetectorConfig(seed=scenario.seed)
     if opts.compressed not in (None, "jpeg", "png"):
         raise ValueError(f"compressed must be None, 'jpeg' or 'png', got {opts.compressed!r}")
     emulate = DetectorEmulator(det_cfg)
-    gt = YtvisGT(scenario, Path(out).name.removesuffix(".mcap"))
+    gt = YtvisGT(scenario, Path(out).name.removesuffix(".mcap"), info)
     image_topic = COMPRESSED_TOPIC if opts.compressed else IMAGE_TOPIC
     with BagWriter(out, opts.fmt, overwrite=opts.overwrite) as w:
         ts = w.typestore
@@ -56,7 +66,7 @@ def write_scenario_bag(scenario: ScenarioConfig, out: str | Path, opts: BagOptio
             w.add_topic(DETECTIONS_TOPIC, DETECTIONS_TYPE)
         if opts.query is not None:
             w.write(QUERY_TOPIC, scenario.start_ns, make_string_msg(ts, opts.query))
-        for f in generate(scenario):
+        for f in frames:
             if opts.compressed:
                 msg = make_compressed_msg(ts, f.image_rgb, f.stamp_ns, opts.frame_id, opts.compressed, opts.jpeg_quality)
             else:

@@ -12,7 +12,7 @@ import logging
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import cv2
 import numpy as np
@@ -74,12 +74,7 @@ class _Scene:
         world_ss, agent_ss, noise_ss = root.spawn(3)
         self.rng = np.random.default_rng(agent_ss)
         self.world: World = build_world(cfg, np.random.default_rng(world_ss))
-        nrng = np.random.default_rng(noise_ss)
-        shape = (cfg.height, cfg.width, 3)
-        sig = cfg.noise_sigma
-        self.noise = [(np.clip(nrng.normal(0, sig, shape), 0, 255).astype(np.uint8),
-                       np.clip(-nrng.normal(0, sig, shape), 0, 255).astype(np.uint8)) for _ in range(6)] if sig > 0 else []
-        self.noise_rng = nrng
+        self.noise = SensorNoise(np.random.default_rng(noise_ss), (cfg.height, cfg.width), cfg.noise_sigma)
         self.next_id = 1
         self.agents: list[_Agent] = []
         mix = [(c, w) for c, w in cfg.road_mix if w > 0]
@@ -208,8 +203,21 @@ class _Scene:
         return tc @ p @ tci @ s
 
 
-def _noise_add(img: np.ndarray, pair: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    return cv2.subtract(cv2.add(img, pair[0]), pair[1])
+class SensorNoise:
+    """Additive Gaussian sensor noise: a few precomputed fields, one drawn per frame (cheap, seeded)."""
+
+    def __init__(self, rng: np.random.Generator, size: tuple[int, int], sigma: float, fields: int = 6) -> None:
+        shape = (size[0], size[1], 3)
+        self.rng = rng
+        self.fields = [(np.clip(rng.normal(0, sigma, shape), 0, 255).astype(np.uint8),
+                        np.clip(-rng.normal(0, sigma, shape), 0, 255).astype(np.uint8))
+                       for _ in range(fields)] if sigma > 0 else []
+
+    def __call__(self, img: np.ndarray) -> np.ndarray:
+        if not self.fields:
+            return img
+        pos, neg = self.fields[int(self.rng.integers(len(self.fields)))]
+        return cv2.subtract(cv2.add(img, pos), neg)
 
 
 def render(scene: _Scene, k: int) -> SimFrame:
@@ -245,32 +253,49 @@ def render(scene: _Scene, k: int) -> SimFrame:
         order = [i for i in np.argsort([a.height for a in agents], kind="stable") if vis[i]]
         ground_first = [i for i in order if agents[i].lane < 0 or not scene.world.lanes[agents[i].lane].elevated]
         elevated = [i for i in order if i not in set(ground_first)]
-        shadow = np.zeros((h, w), np.uint8)
-        polys = [np.round(cv2.convexHull(np.concatenate([img_pts[i, :N_BASE], ip[i, N_PTS:N_PTS + N_BASE]])
-                                         .astype(np.float32)) * _ONE).astype(np.int32) for i in ground_first]
-        if polys:
-            cv2.fillPoly(shadow, polys, 255, cv2.LINE_8, _SHIFT)
-            shadow = cv2.GaussianBlur(shadow, (0, 0), max(0.6, 0.25 * ppm))
-            factor = cv2.cvtColor(255 - (shadow >> 1), cv2.COLOR_GRAY2RGB)
-            img = cv2.multiply(img, factor, scale=1 / 255)
+        img = apply_shadows(img, [np.concatenate([img_pts[i, :N_BASE], ip[i, N_PTS:N_PTS + N_BASE]])
+                                  for i in ground_first], max(0.6, 0.25 * ppm))
         rois: dict[int, tuple[int, int, int, int]] = {}
         for i in ground_first:
-            rois[i] = _draw(img, labels, agents[i], img_pts[i], up[i])
+            rois[i] = draw_sprite(img, labels, agents[i], img_pts[i], up[i])
         np.copyto(img, ov[:, :, :3], where=occ[..., None])
         labels[occ] = 0
         for i in elevated:
-            rois[i] = _draw(img, labels, agents[i], img_pts[i], up[i])
-        objects = _visible(labels, agents, rois)
+            rois[i] = draw_sprite(img, labels, agents[i], img_pts[i], up[i])
+        objects = visible_objects(labels, [(agents[i].track_id, agents[i].category, roi) for i, roi in rois.items()])
     else:
         np.copyto(img, ov[:, :, :3], where=occ[..., None])
         objects = []
-    if scene.noise:
-        img = _noise_add(img, scene.noise[int(scene.noise_rng.integers(len(scene.noise)))])
+    img = scene.noise(img)
     stamp = cfg.start_ns + round(k * 1e9 / cfg.fps)
     return SimFrame(k, stamp, img, labels, objects, hm)
 
 
-def _draw(img: np.ndarray, labels: np.ndarray, a: _Agent, pts: np.ndarray, up: np.ndarray) -> tuple[int, int, int, int]:
+def apply_shadows(img: np.ndarray, outlines: list[np.ndarray], sigma: float) -> np.ndarray:
+    """Darken ``img`` under the convex hulls of ``outlines`` (each K x 2 image px) by up to 50 %, soft edges."""
+    if not outlines:
+        return img
+    h, w = img.shape[:2]
+    shadow = np.zeros((h, w), np.uint8)
+    polys = [np.round(cv2.convexHull(o.astype(np.float32)) * _ONE).astype(np.int32) for o in outlines]
+    cv2.fillPoly(shadow, polys, 255, cv2.LINE_8, _SHIFT)
+    shadow = cv2.GaussianBlur(shadow, (0, 0), sigma)
+    factor = cv2.cvtColor(255 - (shadow >> 1), cv2.COLOR_GRAY2RGB)
+    return cv2.multiply(img, factor, scale=1 / 255)
+
+
+class Sprite(Protocol):
+    """What :func:`draw_sprite` needs of an object: its label value and colours (see objects.make_template)."""
+
+    track_id: int
+    body: np.ndarray
+    cols: np.ndarray
+
+
+def draw_sprite(img: np.ndarray, labels: np.ndarray, a: Sprite, pts: np.ndarray,
+                up: np.ndarray) -> tuple[int, int, int, int]:
+    """Draw one object: image-space template points ``pts`` (N_PTS x 2) extruded by ``up`` (1 x 2, the
+    top face's offset); writes ``a.track_id`` into ``labels`` with the same polygon. Returns its ROI."""
     base = pts[:N_BASE]
     top = base + up
     sil = cv2.convexHull(np.concatenate([base, top]).astype(np.float32)).reshape(-1, 2)
@@ -288,20 +313,22 @@ def _draw(img: np.ndarray, labels: np.ndarray, a: _Agent, pts: np.ndarray, up: n
     return int(x0), int(y0), int(x1), int(y1)
 
 
-def _visible(labels: np.ndarray, agents: list[_Agent], rois: dict[int, tuple[int, int, int, int]]) -> list[SimObject]:
+def visible_objects(labels: np.ndarray, drawn: list[tuple[int, str, tuple[int, int, int, int]]]) -> list[SimObject]:
+    """SimObjects of the drawn ``(track_id, category, roi)`` that kept pixels in ``labels``, by track id."""
     h, w = labels.shape
-    counts = np.bincount(labels.ravel(), minlength=max(a.track_id for a in agents) + 1)
+    if not drawn:
+        return []
+    counts = np.bincount(labels.ravel(), minlength=max(t for t, _, _ in drawn) + 1)
     out = []
-    for i, (x0, y0, x1, y1) in rois.items():
-        a = agents[i]
-        px = int(counts[a.track_id])
+    for tid, cat, (x0, y0, x1, y1) in drawn:
+        px = int(counts[tid])
         if px == 0:
             continue
         x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
-        m = labels[y0:y1, x0:x1] == a.track_id
+        m = labels[y0:y1, x0:x1] == tid
         cols, rows = np.flatnonzero(m.any(0)), np.flatnonzero(m.any(1))
-        out.append(SimObject(a.track_id, a.category, (x0 + int(cols[0]), y0 + int(rows[0]), x0 + int(cols[-1]) + 1,
-                                                      y0 + int(rows[-1]) + 1), px))
+        out.append(SimObject(tid, cat, (x0 + int(cols[0]), y0 + int(rows[0]), x0 + int(cols[-1]) + 1,
+                                        y0 + int(rows[-1]) + 1), px))
     out.sort(key=lambda o: o.track_id)
     return out
 
@@ -316,4 +343,4 @@ def generate(scenario: ScenarioConfig) -> Iterator[SimFrame]:
         yield render(scene, k)
 
 
-__all__ = ["CATEGORIES", "SimFrame", "SimObject", "generate"]
+__all__ = ["CATEGORIES", "SensorNoise", "SimFrame", "SimObject", "apply_shadows", "draw_sprite", "generate", "visible_objects"]

@@ -15,8 +15,9 @@ from .generator import SimFrame
 class YtvisGT:
     """Accumulates frames; ``to_dict()`` gives videos / categories / annotations (ids in QUERY order)."""
 
-    def __init__(self, cfg: ScenarioConfig, video_name: str | None = None) -> None:
+    def __init__(self, cfg: ScenarioConfig, video_name: str | None = None, info: dict | None = None) -> None:
         self.cfg = cfg
+        self.extra_info = dict(info or {})
         self.name = video_name or cfg.name
         self.n = 0
         self.stamps: list[int] = []
@@ -47,7 +48,8 @@ class YtvisGT:
         return {
             "info": {"description": f"aerotrack_ros synthetic UAV clip {self.name!r}", "query": QUERY,
                      "scenario": cfg.name, "seed": cfg.seed, "fps": cfg.fps, "stamps_ns": self.stamps,
-                     "note": "category ids = 1-based position in query; boxes xywh of visible pixels"},
+                     "note": "category ids = 1-based position in query; boxes xywh of visible pixels",
+                     **self.extra_info},
             "videos": [{"id": 1, "length": n, "width": cfg.width, "height": cfg.height,
                         "file_names": [f"{self.name}/{k:05d}.jpg" for k in range(n)]}],
             "categories": [{"id": i, "name": c} for c, i in cat_id.items()],
