@@ -31,7 +31,8 @@ from ..core.protocols import Segmenter
 from ..core.types import CropMask, Detection, as_crop_mask
 
 log = logging.getLogger(__name__)
-MATCH_IOU = 0.5  # a prompt belongs to the GT object whose visible box it overlaps by at least this
+MATCH_IOU = 0.5  # a prompt belongs to the GT object whose visible box it overlaps by at least this ...
+MATCH_IOU_SAME_LABEL = 0.2  # ... or by this much when its label is the object's category
 
 
 @dataclass
@@ -105,22 +106,27 @@ def box_centre(b: tuple[float, float, float, float]) -> np.ndarray:
     return np.array([(b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0])
 
 
-def match_prompts(prompts: Sequence[Detection], gt: dict[int, CropMask], min_iou: float = MATCH_IOU) -> dict[int, int]:
-    """{local id (prompt index + 1): GT track id}: greedy one-to-one on box IoU (prompt box vs the GT
-    object's visible box), best pairs first, IoU >= ``min_iou``."""
+def match_prompts(prompts: Sequence[Detection], gt: dict[int, CropMask], category: dict[int, str] | None = None,
+                  min_iou: float = MATCH_IOU, min_iou_same_label: float = MATCH_IOU_SAME_LABEL) -> dict[int, int]:
+    """{local id (prompt index + 1): GT track id}, greedy one-to-one on box IoU (prompt box vs the GT
+    object's visible box): a pair needs IoU >= ``min_iou``, or >= ``min_iou_same_label`` where the
+    prompt's label is the GT category (a 1 px jitter on a 3 x 5 px person leaves IoU ~0.3). Pairs
+    with the right label go first, then by IoU."""
     if not prompts or not gt:
         return {}
     tids = sorted(gt)
     pb = np.array([p.box for p in prompts], np.float64)
     gb = np.array([gt[t].box for t in tids], np.float64)
     iou = box_iou_matrix(pb, gb)
+    same = np.array([[category is not None and category.get(t, "").lower() == p.label.lower() for t in tids]
+                     for p in prompts])
+    ok = (iou >= min_iou) | (same & (iou >= min_iou_same_label))
+    order = np.lexsort((-iou.ravel(), ~same.ravel()))  # label match first, then IoU, both descending
     out: dict[int, int] = {}
     used: set[int] = set()
-    for flat in np.argsort(-iou, axis=None, kind="stable"):
+    for flat in order:
         i, j = divmod(int(flat), len(tids))
-        if iou[i, j] < min_iou:
-            break
-        if i + 1 in out or j in used:
+        if not ok[i, j] or i + 1 in out or j in used:
             continue
         out[i + 1] = tids[j]
         used.add(j)
@@ -139,11 +145,10 @@ def box_mask(box: tuple[float, float, float, float], size: tuple[int, int]) -> C
 class OracleSegmenter:
     """The ideal Segmenter: exact GT masks for the prompts that match a GT object (see the module doc)."""
 
-    def __init__(self, gt: GtVideo, min_iou: float = MATCH_IOU, fp: str = "none") -> None:
+    def __init__(self, gt: GtVideo, fp: str = "none") -> None:
         if fp not in ("none", "box"):
             raise ValueError(f"fp must be 'none' or 'box', got {fp!r}")
         self.gt = gt
-        self.min_iou = min_iou
         self.fp = fp
         self.frame = 0
         self._match: dict[int, int] = {}
@@ -158,7 +163,7 @@ class OracleSegmenter:
 
     def start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, CropMask]:
         self.reset()
-        self._match = match_prompts(prompts, self.gt.masks[self.frame], self.min_iou)
+        self._match = match_prompts(prompts, self.gt.masks[self.frame], self.gt.category)
         for j, p in enumerate(prompts):
             if self.fp == "box" and j + 1 not in self._match:
                 m = box_mask(p.box, self.gt.size)

@@ -7,15 +7,18 @@
   prompt, mask and end reason is kept. The YouTube-VIS results are those ``aerotrack-replay`` writes.
 - **ideal**: the same Recognizer prompts and LIA with :class:`OracleSegmenter` (exact GT masks for
   the prompts that match a GT object, nothing for false-positive prompts).
-- **ladder**: three mixes replayed through the same LIA with :class:`ScriptedSegmenter`, each adding
+- **ladder**: four mixes replayed through the same LIA with :class:`ScriptedSegmenter`, each adding
   one error source of ours to the ideal: ``gt_masks`` (GT masks for matched prompts, ours' masks for
-  false-positive prompts), ``keyframe`` (ours' keyframe mask moved along the GT motion, no
+  false-positive prompts), ``rigid_gt`` (the GT keyframe mask moved along the GT motion: a perfect
+  keyframe mask that keeps its shape), ``keyframe`` (ours' keyframe mask moved the same way: no
   drift, no loss), ``no_loss`` (ours' masks while alive; after ours drops an object, the
   ``keyframe`` rung's mask: the loss undone at keyframe quality). ``ours`` is the last rung, so
-  ideal → gt_masks → keyframe → no_loss → ours splits the gap into false-positive handling, keyframe
-  mask quality, drift while alive and early loss.
+  ideal → gt_masks → rigid_gt → keyframe → no_loss → ours splits the gap into false-positive
+  handling, shape change a rigid mask cannot follow, keyframe mask quality, drift while alive and
+  early loss. The motion used is the shift of the GT visible box's centre, in whole pixels.
 
-Per matched prompt (prompt box IoU >= 0.5 with a GT object's visible box at the keyframe) it measures
+Per matched prompt (prompt box IoU >= 0.5 with a GT object's visible box at the keyframe, >= 0.2 if
+the label is right; see :func:`oracle.match_prompts`) it measures
 the mask IoU against the exact GT over the segment age (frames since the keyframe), whether ours
 still has the object, and why it ended; everything split by object size (GT visible area at the
 keyframe < ``small_px`` or not). HOTA / DetA / AssA / LocA come from ``aerotrack_ros.eval`` on the
@@ -30,7 +33,7 @@ import json
 import logging
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,10 +42,11 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 from ..bag import detections_from_msg, image_to_rgb, open_bag, stamp_to_ns
+from ..core.protocols import Segmenter
 from ..core.types import CropMask, Detection
 from ..eval import evaluate, parse_gt, parse_results
 from ..eval.similarity import video_similarity
-from ..params import resolve
+from ..params import Settings, resolve
 from ..pipeline import build_pipeline, make_backend
 from ..results import YtvisResults
 from .oracle import (
@@ -62,6 +66,7 @@ log = logging.getLogger(__name__)
 SMALL_PX = 300
 METRICS = ("HOTA", "DetA", "AssA", "LocA", "DetRe", "DetPr", "IDF1", "MaskJ")
 LOOKAHEAD = 8  # as aerotrack-replay: detections are recorded just after their image
+LADDER = ("ideal", "gt_masks", "rigid_gt", "keyframe", "no_loss", "ours")  # one error source added per rung
 
 
 @dataclass
@@ -114,10 +119,19 @@ def replay_params(inp: BagInput, params: Mapping[str, Any] | None = None) -> dic
 
 
 # ---------------------------------------------------------------------- runs
-def run_ours(bag: str | Path, inp: BagInput, params: Mapping[str, Any]) -> tuple[RecordingSegmenter, list[dict], float]:
-    """The replay's loop with the configured Segmenter recorded; (recorder, YouTube-VIS results, seconds)."""
+SegmenterFactory = Callable[[Settings], Segmenter]
+
+
+def configured_segmenter(settings: Settings) -> Segmenter:
+    return make_backend("segmenter", settings.segmenter_backend, settings.segmenter_params)
+
+
+def run_ours(bag: str | Path, inp: BagInput, params: Mapping[str, Any],
+             segmenter: SegmenterFactory = configured_segmenter) -> tuple[RecordingSegmenter, list[dict], float]:
+    """The replay's loop with the Segmenter (default: the configured one) recorded; (recorder, YouTube-VIS
+    results, seconds)."""
     settings = resolve(dict(params))
-    rec = RecordingSegmenter(make_backend("segmenter", settings.segmenter_backend, settings.segmenter_params))
+    rec = RecordingSegmenter(segmenter(settings))
     pipe = build_pipeline(settings, threaded=False, segmenter=rec)
     engine, recognizer = pipe.engine, pipe.recognizer
     results = YtvisResults(engine.phrases)
@@ -192,7 +206,7 @@ def traces(rec: RecordingSegmenter, gt: GtVideo) -> tuple[list[PairTrace], dict[
     counts = {"prompts": 0, "matched": 0, "unmatched": 0}
     for seg in rec.segments:
         frames = sorted(seg.outputs)
-        match = match_prompts(seg.prompts, gt.masks[seg.start])
+        match = match_prompts(seg.prompts, gt.masks[seg.start], gt.category)
         counts["prompts"] += len(seg.prompts)
         counts["matched"] += len(match)
         counts["unmatched"] += len(seg.prompts) - len(match)
@@ -271,14 +285,14 @@ def _gt_motion(gt: GtVideo, tid: int, f_from: int, f_to: int) -> np.ndarray | No
 
 def ladder_scripts(rec: RecordingSegmenter, gt: GtVideo) -> dict[str, dict[int, dict[int, CropMask]]]:
     """Per-frame masks of the mixed rungs (see the module doc); ``ours`` replays the recording itself."""
-    rungs: dict[str, dict[int, dict[int, CropMask]]] = {k: {} for k in ("gt_masks", "keyframe", "no_loss", "ours")}
+    rungs: dict[str, dict[int, dict[int, CropMask]]] = {k: {} for k in LADDER[1:]}
     for seg in rec.segments:
         _ladder_segment(seg, gt, rungs)
     return rungs
 
 
 def _ladder_segment(seg: SegmentRecord, gt: GtVideo, rungs: dict[str, dict[int, dict[int, CropMask]]]) -> None:
-    match = match_prompts(seg.prompts, gt.masks[seg.start])
+    match = match_prompts(seg.prompts, gt.masks[seg.start], gt.category)
     key = seg.outputs.get(seg.start, {})
     alive_once: set[int] = set()  # locals ours has had a mask for in this segment
     for f in sorted(seg.outputs):
@@ -287,15 +301,16 @@ def _ladder_segment(seg: SegmentRecord, gt: GtVideo, rungs: dict[str, dict[int, 
         for lo, m in ours.items():
             out["ours"][lo] = m
             if lo not in match:  # prompts that match no GT object: ours' masks in every rung
-                for name in ("gt_masks", "keyframe", "no_loss"):
+                for name in LADDER[1:-1]:
                     out[name][lo] = m
         for lo, tid in match.items():
             g = gt.masks[f].get(tid)
             if g is not None:
                 out["gt_masks"][lo] = g
-            if g is not None and lo in key and key[lo].area:
-                d = _gt_motion(gt, tid, seg.start, f)
-                if d is not None:
+            d = _gt_motion(gt, tid, seg.start, f) if g is not None else None
+            if d is not None:
+                out["rigid_gt"][lo] = shifted(gt.masks[seg.start][tid], *d)
+                if lo in key and key[lo].area:
                     out["keyframe"][lo] = shifted(key[lo], *d)
             m = ours.get(lo)
             if m is not None and m.area:
@@ -317,7 +332,7 @@ def metrics_of(gt_doc: dict, results: list[dict], small_px: int = SMALL_PX) -> d
         return {k: (None if d.get(k) is None else round(float(d[k]), 3)) for k in METRICS}
 
     return {"all": pick(full), **{c: pick(split[c]) | {"gt_tracks": split[c]["gt_tracks"]}
-                                  for c in ("small", "large") if c in split}}
+                                  for c in ("small", "large") if c in split and split[c]["gt_tracks"] > 0}}
 
 
 def _size_relabel(gt_doc: dict, results: list[dict], small_px: int) -> tuple[dict, list[dict]]:
@@ -350,22 +365,24 @@ def ratio(a: float | None, b: float | None) -> float | None:
 
 
 def measure(bag: str | Path, gt_path: str | Path, params: Mapping[str, Any] | None = None,
-            horizon: int | None = None) -> dict:
-    """Everything for one bag (see the module doc); ``results`` holds ours' YouTube-VIS results."""
+            horizon: int | None = None, segmenter: SegmenterFactory = configured_segmenter) -> dict:
+    """Everything for one bag (see the module doc); ``results`` holds ours' YouTube-VIS results and
+    ``traces`` the per-prompt traces (for pooling over bags with :func:`summarise`)."""
     t0 = time.perf_counter()
     inp = read_bag_input(bag, params)
     p = replay_params(inp, params)
     gt = load_gt(gt_path)
     gt_doc = json.loads(Path(gt_path).read_text(encoding="utf-8"))
-    rec, ours_json, ours_s = run_ours(bag, inp, p)
+    rec, ours_json, ours_s = run_ours(bag, inp, p, segmenter)
     horizon = horizon or int(resolve(p).engine.keyframe_interval)
     trs, counts = traces(rec, gt)
     ideal_json = run_scripted(inp, p, OracleSegmenter(gt), gt.size)
     scripts = ladder_scripts(rec, gt)
     rung_json = {name: run_scripted(inp, p, ScriptedSegmenter(s), gt.size) for name, s in scripts.items()}
-    metrics = {"ours": metrics_of(gt_doc, ours_json), "ideal": metrics_of(gt_doc, ideal_json)}
-    for name in ("gt_masks", "keyframe", "no_loss"):
+    metrics = {"ideal": metrics_of(gt_doc, ideal_json)}
+    for name in LADDER[1:-1]:
         metrics[name] = metrics_of(gt_doc, rung_json[name])
+    metrics["ours"] = metrics_of(gt_doc, ours_json)
     ratios = {cls: {k: ratio(metrics["ours"].get(cls, {}).get(k), metrics["ideal"].get(cls, {}).get(k))
                     for k in ("HOTA", "DetA", "AssA", "LocA")} for cls in ("all", "small", "large")}
     return {
@@ -375,6 +392,6 @@ def measure(bag: str | Path, gt_path: str | Path, params: Mapping[str, Any] | No
                      "large": summarise([t for t in trs if not t.small], horizon)},
         "metrics": metrics, "ratio_ours_ideal": ratios,
         "scripted_replays_ours": rung_json["ours"] == ours_json,  # the scripted harness reproduces ours exactly
-        "ours_seconds": round(ours_s, 2), "seconds": round(time.perf_counter() - t0, 2),
-        "results": ours_json,
+        "horizon": horizon, "ours_seconds": round(ours_s, 2), "seconds": round(time.perf_counter() - t0, 2),
+        "results": ours_json, "traces": trs,
     }

@@ -2,13 +2,14 @@
 
 Each GT box of a UAVDT ``M####_gt_whole.txt`` becomes a textured vehicle sprite (the generator's car /
 truck / bus templates, drawn by :func:`generator.draw_sprite`) that fills the box in every frame: the
-template is turned to the vehicle's heading (from its motion over the ground), extruded upwards for
-the oblique view and fitted to the box exactly. The ground is the generator's textured world
-(:func:`world.build_world`), with asphalt painted along the real trajectories. The real flags are
-rendered: ``occlusion`` (small / medium / large) puts a static canopy over the side of the vehicle's
-path that hides about that share of it (the canopy stays in the world and hides whatever drives under
-it); ``out_of_view`` on a box that touches the image border extends the vehicle beyond that border,
-so the visible part is the GT box.
+box's aspect sets the vehicle's angle to the image axes, its motion over the ground which diagonal and
+which way it faces; the template is extruded upwards for the oblique view and fitted to the box
+exactly. The ground is the generator's textured world (:func:`world.build_world`), with asphalt
+painted along the real trajectories. The real flags are rendered: ``occlusion`` (small / medium /
+large) puts a canopy, fixed on the ground, over the side of the vehicle's path that hides about that
+share of it, present while the flag is set (it hides whatever else passes under it meanwhile);
+``out_of_view`` on a box that touches the image border extends the vehicle beyond that border, so
+the visible part is the GT box.
 
 Camera: UAVDT's boxes already carry the real camera motion. With ``camera="boxes"`` the background
 follows a frame-to-frame similarity fitted (RANSAC) to the box centres of consecutive frames, so
@@ -113,8 +114,8 @@ class UavdtClip:
     tracks: list[_Track]
     camera: list[np.ndarray]  # per frame 3x3: world canvas → image
     ground: np.ndarray
-    overlay: np.ndarray
-    _occ_box: np.ndarray | None = None  # canvas corners of the occluders' bounding box (lazy)
+    canopy: np.ndarray  # canvas-sized leaf texture of the occluders
+    episodes: list[_Episode]  # occluders, each present during one occlusion episode
 
     def frames(self) -> Iterator[SimFrame]:
         noise = SensorNoise(np.random.default_rng(np.random.SeedSequence([self.config.seed, 0x0A15E])),
@@ -127,10 +128,7 @@ class UavdtClip:
         w, h = self.scenario.width, self.scenario.height
         hm = self.camera[k]
         img = cv2.warpPerspective(self.ground, hm, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        ov = occ = None
-        if self._occluders_in_view(hm):
-            ov = cv2.warpPerspective(self.overlay, hm, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-            occ = ov[:, :, 3] >= 128
+        occ = self._occluder_mask(k, hm)
         labels = np.zeros((h, w), np.uint16)
         synth = self._synthetic(k)
         todo = []
@@ -152,23 +150,24 @@ class UavdtClip:
         drawn = []
         for _, tid, t, pts, up in todo:
             drawn.append((tid, t.category, draw_sprite(img, labels, t, pts, up)))
-        if ov is not None:
-            np.copyto(img, ov[:, :, :3], where=occ[..., None])
+        if occ is not None:
+            tex = cv2.warpPerspective(self.canopy, hm, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT)
+            np.copyto(img, tex, where=occ[..., None])
             labels[occ] = 0
         img = noise(img)
         stamp = self.config.start_ns + round(k * 1e9 / self.config.fps)
         return SimFrame(k, stamp, img, labels, visible_objects(labels, drawn), hm)
 
-    def _occluders_in_view(self, hm: np.ndarray) -> bool:
-        if self._occ_box is None:
-            ys, xs = np.nonzero(self.overlay[:, :, 3])
-            self._occ_box = (np.array([[xs.min(), ys.min()], [xs.max() + 1, ys.min()], [xs.max() + 1, ys.max() + 1],
-                                       [xs.min(), ys.max() + 1]], np.float64) if xs.size else np.zeros((0, 2)))
-        if not len(self._occ_box):
-            return False
-        q = _apply(hm, self._occ_box)
-        return bool(q[:, 0].max() > -1 and q[:, 1].max() > -1 and q[:, 0].min() < self.scenario.width + 1
-                    and q[:, 1].min() < self.scenario.height + 1)
+    def _occluder_mask(self, k: int, hm: np.ndarray) -> np.ndarray | None:
+        """Pixels hidden by the occluders of the episodes active at frame ``k`` (None: nothing hidden)."""
+        active = [e for e in self.episodes if e.first <= k <= e.last]
+        if not active:
+            return None
+        mask = np.zeros((self.scenario.height, self.scenario.width), np.uint8)
+        for e in active:
+            for q in e.quads:  # one at a time: fillPoly on overlapping polygons would cancel their overlaps
+                cv2.fillConvexPoly(mask, np.round(_apply(hm, q) * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+        return mask.astype(bool) if mask.any() else None
 
     def _synthetic(self, k: int) -> np.ndarray:
         return _synthetic_motion(self.config, k, self.scenario.frames, self.scenario.width, self.scenario.height)
@@ -215,7 +214,9 @@ def _fit_sprite(template: np.ndarray, heading: float, box: np.ndarray, up_frac: 
     """Template points (metres, x forward) turned to ``heading`` and fitted so that the drawn silhouette
     (base + base lifted by ``up``) fills ``box`` exactly; returns (N_PTS x 2 image px, 1 x 2 ``up``)."""
     x1, y1, x2, y2 = box
-    bw, bh = max(x2 - x1, 0.5), max(y2 - y1, 0.5)
+    # the rasteriser fills pixel i (centred at i) when the polygon reaches it and also paints the outline,
+    # so the polygon spans [x1 - 0.5, x2 - 1]: the filled pixels are then those of [x1, x2)
+    bw, bh = max(x2 - x1 - 0.5, 0.5), max(y2 - y1 - 0.5, 0.5)
     u = up_frac * bh
     bh_base = max(bh - u, 0.5)
     base = template[:N_BASE]
@@ -236,7 +237,7 @@ def _fit_sprite(template: np.ndarray, heading: float, box: np.ndarray, up_frac: 
     turned = local @ np.array([[cs, sn], [-sn, cs]])
     lo, hi = turned[:N_BASE].min(0), turned[:N_BASE].max(0)
     scale = np.array([bw, bh_base]) / np.maximum(hi - lo, 1e-6)  # exact fit of the base to the box
-    pts = (turned - lo) * scale + [x1, y1 + u]
+    pts = (turned - lo) * scale + [x1 - 0.5, y1 + u - 0.5]
     return pts, np.array([[0.0, -u]])
 
 
@@ -255,23 +256,28 @@ def _similarity(a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
 
 
 def _smooth(boxes: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average of each contiguous run of present boxes (edges: shorter windows)."""
+    """Centred moving average over each contiguous run of present boxes (see _moving_average): box
+    centres over ``window`` frames, sizes over ``3 * window`` (annotated sizes jitter, vehicles do not)."""
     if window <= 1:
         return boxes
     out = boxes.copy()
-    present = ~np.isnan(boxes[:, 0])
-    idx = np.flatnonzero(present)
+    idx = np.flatnonzero(~np.isnan(boxes[:, 0]))
     if idx.size == 0:
         return out
-    runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-    half = window // 2
-    for r in runs:
-        seg = boxes[r]
-        cum = np.vstack([np.zeros((1, 4)), np.cumsum(seg, axis=0)])
-        n = len(seg)
-        lo, hi = np.maximum(0, np.arange(n) - half), np.minimum(n, np.arange(n) + half + 1)
-        out[r] = (cum[hi] - cum[lo]) / (hi - lo)[:, None]
+    for r in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+        ctr = _moving_average((boxes[r, :2] + boxes[r, 2:]) / 2, window)
+        size = _moving_average(boxes[r, 2:] - boxes[r, :2], 3 * window)
+        out[r] = np.hstack([ctr - size / 2, ctr + size / 2])
     return out
+
+
+def _moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average; near the ends the window shrinks symmetrically (linear motion is kept)."""
+    n = len(x)
+    k = np.arange(n)
+    half = np.minimum(window // 2, np.minimum(k, n - 1 - k))
+    cum = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    return (cum[k + half + 1] - cum[k - half]) / (2 * half + 1)[:, None]
 
 
 def _read_flags(path: Path, first: int, n: int) -> dict[tuple[int, int], tuple[int, int]]:
@@ -342,19 +348,20 @@ def load_clip(cfg: UavdtConfig) -> UavdtClip:
     from_canvas = np.linalg.inv(to_canvas)
     camera = [_synthetic_motion(cfg, k, n, w, h) @ real[k] @ from_canvas for k in range(n)]
     ground = world.ground
-    for t in tracks:
-        _heading(t, real)
     _paint_roads(ground, tracks, real, to_canvas, np.random.default_rng(look_ss))
-    overlay = np.dstack([ground.copy(), np.zeros(ground.shape[:2], np.uint8)])
-    _occluders(overlay, tracks, real, to_canvas, np.random.default_rng(occ_ss))
+    occ_rng = np.random.default_rng(occ_ss)
+    episodes = _occluders(tracks, real, to_canvas, occ_rng)
+    leaf = (1 + 0.18 * occ_rng.standard_normal(ground.shape[:2])).astype(np.float32)  # as world._tree's leaves
+    canopy = np.clip(np.array([58, 86, 40], np.float32) * leaf[..., None], 0, 255).astype(np.uint8)
     for t in tracks:  # one stream per target: its look does not depend on the other targets or the window
         rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, 0x5B17E, t.track_id]))
         t.pts, t.cols, t.body, _, _ = make_template(t.category, rng)
+        _heading(t, real, cfg.up_frac)
     info = {"source": "uavdt", "sequence": scen.name, "start_frame": cfg.start_frame, "camera": cfg.camera,
             "smooth": cfg.smooth, "uavdt_size": [src_w, src_h]}
     log.info("%s: %d frames from %d, %d tracks, world %dx%d, %.1f px/m", scen.name, n, cfg.start_frame,
              len(tracks), ww, hw, ppm)
-    return UavdtClip(cfg, scen, info, tracks, camera, ground, overlay)
+    return UavdtClip(cfg, scen, info, tracks, camera, ground, canopy, episodes)
 
 
 def _extend_out_of_view(tracks: list[_Track], w: int, h: int) -> None:
@@ -394,36 +401,59 @@ def _pixels_per_metre(tracks: list[_Track]) -> float:
     return float(np.clip(np.median(sides) / 5.0, 0.5, 50.0))
 
 
-def _heading(t: _Track, real: list[np.ndarray]) -> None:
-    """Heading per frame in clip-frame-0 coordinates: direction of the motion over the ground where the
-    vehicle moves (over ±3 frames), held while it stands; before it first moves, the box's long axis."""
+def _aspect_angle(bw: float, bh: float, r: float) -> float:
+    """|heading| in [0, π/2] at which an r:1 rectangle's bounding box has the aspect bw : bh."""
+    t = bw / max(bh, 1e-6)
+    if t >= r:
+        return 0.0
+    if t <= 1.0 / r:
+        return math.pi / 2
+    lo, hi = 0.0, math.pi / 2  # (r cos + sin) / (r sin + cos) falls monotonically from r to 1/r
+    for _ in range(30):
+        mid = (lo + hi) / 2
+        c, s = math.cos(mid), math.sin(mid)
+        lo, hi = (mid, hi) if (r * c + s) / (r * s + c) > t else (lo, mid)
+    return (lo + hi) / 2
+
+
+def _heading(t: _Track, real: list[np.ndarray], up_frac: float) -> None:
+    """Image-frame heading per frame. The box's aspect fixes the angle to the image axes (for the
+    vehicle's length : width); the motion over the ground (over ±5 frames, where it is clearly above
+    the camera fit's noise) picks which diagonal and which way the vehicle faces; standing vehicles
+    keep their last choice. Headings are consistent with the boxes, so shapes do not jitter."""
     n = len(t.boxes)
+    base = t.pts[:N_BASE]
+    r = float(np.ptp(base[:, 0]) / max(np.ptp(base[:, 1]), 1e-6))
     ctr = (t.boxes[:, :2] + t.boxes[:, 2:]) / 2
     ground = np.full((n, 2), np.nan)
-    for k in np.flatnonzero(~np.isnan(ctr[:, 0])):
+    present = np.flatnonzero(~np.isnan(ctr[:, 0]))
+    for k in present:
         ground[k] = _apply(np.linalg.inv(real[k]), ctr[k])[0]
-    head = np.full(n, np.nan)
-    for k in range(n):
-        a, b = max(0, k - 3), min(n - 1, k + 3)
-        if np.isnan(ground[a, 0]) or np.isnan(ground[b, 0]) or b == a:
-            continue
-        v = (ground[b] - ground[a]) / (b - a)
-        size = float(np.min(t.boxes[k, 2:] - t.boxes[k, :2])) if not np.isnan(t.boxes[k, 0]) else 10.0
-        if math.hypot(*v) > max(0.15, 0.01 * size):
-            head[k] = math.atan2(v[1], v[0])
-    known = np.flatnonzero(~np.isnan(head))
-    if known.size == 0:
-        first = int(np.flatnonzero(~np.isnan(t.boxes[:, 0]))[0])
-        bw, bh = t.boxes[first, 2:] - t.boxes[first, :2]
-        head[:] = 0.0 if bw >= bh else math.pi / 2
-    else:
-        head[: known[0]] = head[known[0]]
-        for k in range(known[0] + 1, n):
-            if np.isnan(head[k]):
-                head[k] = head[k - 1]
-    # keep turning continuous (no 2π jumps), smooth a little, then turn with the camera: image heading
-    head = np.convolve(np.pad(np.unwrap(head), 2, mode="edge"), np.ones(5) / 5, mode="valid")
-    t.heading = head + np.array([_angle(m) for m in real])
+    angle = np.zeros(n)
+    motion = np.full(n, np.nan)
+    for k in present:
+        bw, bh = t.boxes[k, 2:] - t.boxes[k, :2]
+        angle[k] = _aspect_angle(bw, bh * (1 - up_frac), r)
+        lo, hi = max(0, k - 5), min(n - 1, k + 5)
+        if hi > lo and not np.isnan(ground[lo, 0]) and not np.isnan(ground[hi, 0]):
+            v = _apply(real[k], ground[hi])[0] - _apply(real[k], ground[lo])[0]  # ground motion, image axes
+            if math.hypot(*v) / (hi - lo) > max(0.4, 0.01 * min(bw, bh)):
+                motion[k] = math.atan2(v[1], v[0])
+    head = np.zeros(n)
+    informed = [k for k in present if not np.isnan(motion[k])]
+    first = informed[0] if informed else int(present[0])
+    prev = float(motion[first]) if informed else float(angle[first])
+    # from the first frame with a clear motion forwards, then backwards from it (standing at the start)
+    for order in (present[present >= first], present[present < first][::-1]):
+        ref = prev
+        for k in order:
+            a = angle[k]
+            cands = np.array([a, math.pi - a, math.pi + a, -a])
+            target = motion[k] if not np.isnan(motion[k]) else ref
+            ref = float(cands[int(np.argmin(np.abs((cands - target + math.pi) % (2 * math.pi) - math.pi)))])
+            head[k] = ref
+        prev = float(head[first])
+    t.heading = head
 
 
 def _canvas_path(t: _Track, real: list[np.ndarray], to_canvas: np.ndarray) -> tuple[np.ndarray, float]:
@@ -455,13 +485,22 @@ def _paint_roads(ground: np.ndarray, tracks: list[_Track], real: list[np.ndarray
     ground[:] = cv2.GaussianBlur(ground, (0, 0), 0.7)
 
 
-def _occluders(overlay: np.ndarray, tracks: list[_Track], real: list[np.ndarray], to_canvas: np.ndarray,
-               rng: np.random.Generator) -> None:
-    """A canopy per occlusion episode (run of occluded frames): the union of the strips that hide the
-    flagged share of the box on one side of the path (across the motion), leaf-textured, in place."""
-    alpha = overlay[:, :, 3]
-    hw, ww = alpha.shape
-    tex_all = np.zeros((hw, ww), np.uint8)
+@dataclass
+class _Episode:
+    """An occluder: canvas-space quads (4 x 2 each) that hide one target during frames first..last."""
+
+    first: int
+    last: int
+    quads: list[np.ndarray]
+
+
+def _occluders(tracks: list[_Track], real: list[np.ndarray], to_canvas: np.ndarray,
+               rng: np.random.Generator) -> list[_Episode]:
+    """One canopy per occlusion episode (run of occluded frames of a target): the union of the strips
+    that hide the flagged share of its box on one side of its path (across the motion). It is fixed
+    on the ground and present during the episode only (a standing vehicle is hidden exactly while
+    flagged; anything else passing under it meanwhile is hidden too)."""
+    out: list[_Episode] = []
     for t in tracks:
         share = np.where(np.isnan(t.boxes[:, 0]), 0.0, t.occluded)
         idx = np.flatnonzero(share > 0)
@@ -477,20 +516,13 @@ def _occluders(overlay: np.ndarray, tracks: list[_Track], real: list[np.ndarray]
                 x1, y1, x2, y2 = t.boxes[k]
                 f = share[k]
                 if horizontal:  # moving along x: the canopy hides a band of rows
-                    q = (x1, y1, x2, y1 + f * (y2 - y1)) if side else (x1, y2 - f * (y2 - y1), x2, y2)
+                    a, b, c, d = (x1, y1, x2, y1 + f * (y2 - y1)) if side else (x1, y2 - f * (y2 - y1), x2, y2)
                 else:
-                    q = (x1, y1, x1 + f * (x2 - x1), y2) if side else (x2 - f * (x2 - x1), y1, x2, y2)
-                a, b, c, d = q
-                corners = np.array([[a, b], [c, b], [c, d], [a, d]])
+                    a, b, c, d = (x1, y1, x1 + f * (x2 - x1), y2) if side else (x2 - f * (x2 - x1), y1, x2, y2)
+                corners = np.array([[a, b], [c, b], [c, d], [a, d]]) - 0.5  # pixel i is centred at i
                 quads.append(_apply(to_canvas @ np.linalg.inv(real[k]), corners))
-            cv2.fillPoly(tex_all, [np.round(q * 16).astype(np.int32) for q in quads], 255, cv2.LINE_8, 4)
-    if not tex_all.any():
-        return
-    ys, xs = np.nonzero(tex_all)
-    base = np.array([58, 86, 40], np.float32)
-    leaf = (1 + 0.18 * rng.standard_normal(ys.size)).astype(np.float32)  # as world._tree's leaf texture
-    overlay[ys, xs, :3] = np.clip(base * leaf[:, None], 0, 255).astype(np.uint8)
-    alpha[ys, xs] = 255
+            out.append(_Episode(int(run[0]), int(run[-1]), quads))
+    return out
 
 
 def uavdt_frames(cfg: UavdtConfig) -> tuple[UavdtClip, Iterator[SimFrame]]:
