@@ -41,12 +41,14 @@ from typing import Any
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from ..bag import detections_from_msg, image_to_rgb, open_bag, stamp_to_ns
+from ..bag import detections_from_msg, open_bag, stamp_to_ns
 from ..core.protocols import Segmenter
+from ..core.recognizer import parse_query
 from ..core.types import CropMask, Detection
 from ..eval import evaluate, parse_gt, parse_results
 from ..eval.similarity import video_similarity
-from ..params import Settings, resolve
+from ..frames import FrameProcessor, InputFrame
+from ..params import Settings, resolve, resolve_topic
 from ..pipeline import build_pipeline, make_backend
 from ..results import YtvisResults
 from .oracle import (
@@ -79,17 +81,20 @@ class BagInput:
     detections: dict[int, list[Detection]]
     image_topic: str
     det_topic: str
+    query_topic: str
+    query_given: bool = False  # the query came from params: recorded query messages are not applied
 
 
 def read_bag_input(bag: str | Path, params: Mapping[str, Any] | None = None) -> BagInput:
+    """Topics resolved as aerotrack-replay resolves them; the query given in ``params`` or recorded."""
     settings = resolve(dict(params or {}))
     reader = open_bag(bag)
     topics = reader.list_topics()
-    image_topic = settings.node["image_topic"]
+    image_topic = resolve_topic(settings.node["image_topic"])
     if image_topic not in topics and image_topic + "/compressed" in topics:
         image_topic += "/compressed"
-    det_topic = str(settings.recognizer_params.get("detections_topic", "/detections"))
-    query_topic = settings.node["query_topic"]
+    det_topic = resolve_topic(str(settings.recognizer_params.get("detections_topic", "/detections")))
+    query_topic = resolve_topic(settings.node["query_topic"])
     for t in (image_topic, det_topic):
         if t not in topics:
             raise ValueError(f"{bag}: no topic {t!r} (topics: {', '.join(topics)})")
@@ -106,7 +111,8 @@ def read_bag_input(bag: str | Path, params: Mapping[str, Any] | None = None) -> 
             frame_ids.append(str(m.msg.header.frame_id))
     if not query.strip(" ,"):
         raise ValueError(f"{bag}: no query recorded; pass params={{'query': ...}}")
-    return BagInput(query, stamps, frame_ids, dets, image_topic, det_topic)
+    return BagInput(query, stamps, frame_ids, dets, image_topic, det_topic, query_topic,
+                    bool(settings.engine.query.strip(" ,")))
 
 
 def replay_params(inp: BagInput, params: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -126,36 +132,60 @@ def configured_segmenter(settings: Settings) -> Segmenter:
     return make_backend("segmenter", settings.segmenter_backend, settings.segmenter_params)
 
 
+class _ResultsSink:
+    """A FrameProcessor sink that keeps only the YouTube-VIS results (no bag, no label image, no overlay)."""
+
+    def __init__(self, results: YtvisResults) -> None:
+        self.results = results
+
+    def wants(self, key: str) -> bool:
+        return False
+
+    def emit(self, key: str, data: bytes, frame: InputFrame, stamp_ns: int) -> None:
+        pass
+
+    def frame_done(self, frame: InputFrame, out: Any) -> None:
+        self.results.add(frame.index, out.result if out else None, out.rles if out else None)
+
+
 def run_ours(bag: str | Path, inp: BagInput, params: Mapping[str, Any],
              segmenter: SegmenterFactory = configured_segmenter) -> tuple[RecordingSegmenter, list[dict], float]:
-    """The replay's loop with the Segmenter (default: the configured one) recorded; (recorder, YouTube-VIS
-    results, seconds)."""
+    """aerotrack-replay's frame path (FrameProcessor, detections read LOOKAHEAD images ahead, recorded
+    query messages staged) with the Segmenter (default: the configured one) recorded; returns (recorder,
+    YouTube-VIS results, seconds)."""
     settings = resolve(dict(params))
     rec = RecordingSegmenter(segmenter(settings))
     pipe = build_pipeline(settings, threaded=False, segmenter=rec)
-    engine, recognizer = pipe.engine, pipe.recognizer
-    results = YtvisResults(engine.phrases)
-    pending: deque = deque()
-    slot = 0
+    results = YtvisResults(pipe.engine.phrases)
+    proc = FrameProcessor(pipe, _ResultsSink(results))
+    pending: deque[InputFrame] = deque()
+    index = 0
     t0 = time.perf_counter()
 
-    def process(k: int, msg: Any) -> None:
-        rec.frame = k
-        results.add(k, engine.push(image_to_rgb(msg), stamp_to_ns(msg.header.stamp), str(msg.header.frame_id)))
+    def process(frame: InputFrame) -> None:
+        rec.frame = frame.index
+        proc.process(frame)
 
     try:
-        for m in open_bag(bag).messages([inp.image_topic, inp.det_topic]):
+        decode = {inp.det_topic, inp.query_topic}
+        topics = [t for t in (inp.image_topic, inp.det_topic, inp.query_topic) if t in open_bag(bag).list_topics()]
+        for m in open_bag(bag).messages(topics, decode=decode):
             if m.topic == inp.det_topic:
                 stamp, d = detections_from_msg(m.msg)
-                recognizer.add(stamp, d)  # type: ignore[attr-defined]
-                continue
-            pending.append((slot, m.msg))
-            slot += 1
-            while len(pending) > LOOKAHEAD:
-                process(*pending.popleft())
+                pipe.recognizer.add(stamp, d)  # type: ignore[attr-defined]
+            elif m.topic == inp.query_topic:
+                if inp.query_given:
+                    continue
+                proc.stage(query=str(m.msg.data))
+                results.add_phrases(parse_query(str(m.msg.data)))
+            else:
+                pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=index))
+                index += 1
+                while len(pending) > LOOKAHEAD:
+                    process(pending.popleft())
         while pending:
-            process(*pending.popleft())
-        engine.finish()
+            process(pending.popleft())
+        proc.finish()
     finally:
         rec.close()
     return rec, results.to_json(), time.perf_counter() - t0
