@@ -84,6 +84,7 @@ def one_scene(job: tuple) -> dict:
         gt = bag.with_name(bag.name.removesuffix(".mcap") + ".gt.json")
     r = measure(bag, gt, parse_overrides(params))
     r["name"] = name
+    r["bag"] = str(bag.relative_to(ROOT)) if bag.is_relative_to(ROOT) else bag.name  # cached renders: by name
     if cli:
         cli_results, secs = cli_replay(Path(bag), params, Path(workdir))
         r["cli_equals_api"] = cli_results == r["results"]
