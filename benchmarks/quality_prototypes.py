@@ -1,8 +1,8 @@
 """Scratch prototypes of segmenter changes, measured with the quality harness (ours only, no ideal).
 
-Not project code: each prototype subclasses FlowSegmenter and overrides a private method of the
-current version (``_color_model``, ``track``), so a later rewrite of the segmenter may break this
-script; the real change belongs in aerotrack_ros/backends/flow_segmenter.py. Parameter-only
+Not project code: each prototype subclasses FlowSegmenter and relies on private parts of the
+current version (``_color_model``, ``_init_object``, the ``_Object`` fields), so a later rewrite of the
+segmenter may break this script; the real change belongs in aerotrack_ros/backends/flow_segmenter.py. Parameter-only
 variants go through ``-p`` as users set them.
 
     .venv/bin/python benchmarks/quality_prototypes.py [--data ../shared/data/uavdt] [--variants a,b]
@@ -14,6 +14,7 @@ Scenes: those of bench_quality.py (the UAVDT renders it caches in --workdir, and
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -69,7 +70,8 @@ class GrabCutRefine(FlowSegmenter):
 
 class Reseg(FlowSegmenter):
     """Every 5 frames: box → mask again on the propagated object's box (+10 %), kept when its IoU with
-    the propagated mask is >= 0.5 (follows scale, turns and occlusion; appearance anchor renewed)."""
+    the propagated mask is >= 0.5 (follows scale, turns and occlusion; appearance anchor renewed, motion
+    state and keyframe colour kept)."""
 
     every, pad, min_iou = 5, 0.1, 0.5
 
@@ -83,23 +85,25 @@ class Reseg(FlowSegmenter):
         if self._n % self.every or not self._objects:
             return out
         h, w = self._shape
+        self._padded = cv2.copyMakeBorder(self._prev, 1, 1, 1, 1, cv2.BORDER_REPLICATE)  # _anchor reads it
+        objs = []
         for o in self._objects:
             mh, mw = o.mask.shape
             px, py = self.pad * mw, self.pad * mh
             box = (max(0.0, o.x0 - px), max(0.0, o.y0 - py), min(float(w), o.x0 + mw + px), min(float(h), o.y0 + mh + py))
             new = self._init_object(image, o.local_id, box)
-            if new is None or _mask_iou(o, new) < self.min_iou:
-                continue
-            o.mask, o.x0, o.y0, o.area, o.ext = new.mask, new.x0, new.y0, new.area, new.ext
-            o.template, o.pos, o.patch, o.weights, o.rigid = new.template, new.pos.copy(), new.patch, new.weights, new.rigid
-        return self._full_masks()
+            ok = new is not None and _mask_iou(o, new) >= self.min_iou
+            objs.append(dataclasses.replace(new, vel=o.vel, rel=o.rel, color=o.color, tol=o.tol, strikes=o.strikes)
+                        if ok else o)
+        self._objects, self._padded = objs, None
+        return self._crop_masks()
 
 
 class VisibilityGate(FlowSegmenter):
     """Rigid objects: after placing the template, drop the pixels whose gray level differs from the
-    object's (keyframe-anchored) appearance patch by more than ``gate`` levels (an occluder, the image
-    border region), unless that leaves under 30 % of the template; the template itself is kept, so the
-    shape comes back when the occluder is passed."""
+    object's (keyframe-anchored) appearance patch by more than ``gate`` levels (an occluder), unless that
+    leaves under 30 % of the template; the template itself is kept, so the shape comes back when the
+    occluder is passed."""
 
     gate = 40.0
 
@@ -122,10 +126,12 @@ class VisibilityGate(FlowSegmenter):
             if keep.sum() < 0.3 * o.template.sum() or keep.sum() == t.sum():
                 continue
             rows, cols = np.flatnonzero(keep.any(1)), np.flatnonzero(keep.any(0))
-            o.mask = keep[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
-            o.x0, o.y0, o.area = x0 + int(cols[0]), y0 + int(rows[0]), int(keep.sum())
+            m = keep[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1].copy()
+            m.flags.writeable = False
+            o.mask, o.x0, o.y0, o.area = m, x0 + int(cols[0]), y0 + int(rows[0]), int(m.sum())
+            o.ys, o.xs = np.nonzero(m)
             changed = True
-        return self._full_masks() if changed else out
+        return self._crop_masks() if changed else out
 
 
 class GateGC(VisibilityGate, GrabCutRefine):
