@@ -13,7 +13,7 @@ bundled bags (light_pan, occlusion, dense). Per scene (aerotrack_ros.sim.quality
 - mask IoU over segment age, survival, in-segment loss and its reasons, split by object size
   (< 300 px GT visible area at the keyframe / larger); HOTA, DetA, AssA, LocA overall and by size.
 
-Run: .venv/bin/python benchmarks/bench_quality.py [--data ../shared/data/uavdt] [--frames 300] [--jobs 2]
+Run: .venv/bin/python benchmarks/bench_quality.py [--data UAVDT_GT_DIR] [--frames 300] [--jobs 2]
      [-p segmenter.NAME:=VALUE ...] [--out benchmarks/results/quality]
 → prints JSON, writes OUT.json and OUT.png. Without the UAVDT folder only the bundled bags run.
 """
@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -36,7 +37,7 @@ from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.quality import LADDER, SMALL_PX, measure, ratio, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = ROOT / ".." / "shared" / "data" / "uavdt"
+DEFAULT_DATA = os.environ.get("AEROTRACK_UAVDT_DIR", "")  # folder of UAVDT M####_gt_whole.txt files
 DEFAULT_SCENES = ("M0101:0", "M0206:300", "M0401:0")
 BUNDLED = ("light_pan.mcap", "occlusion", "dense.mcap")
 RENDERER = ("uavdt.py", "generator.py", "world.py", "objects.py", "paths.py", "config.py", "export.py", "gt.py",
@@ -187,7 +188,8 @@ def plot(report: dict, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="folder with UAVDT M####_gt_whole.txt")
+    ap.add_argument("--data", default=DEFAULT_DATA,
+                    help="folder with UAVDT M####_gt_whole.txt files (default: $AEROTRACK_UAVDT_DIR)")
     ap.add_argument("--scenes", default=",".join(DEFAULT_SCENES), help="UAVDT SEQ:START_FRAME list ('' = none)")
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--seed", type=int, default=1)
@@ -205,9 +207,10 @@ def main(argv: list[str] | None = None) -> int:
     parse_overrides(args.params)  # a bad -p fails here, before any work
     jobs, skipped = [], []
     scenes = [s for s in args.scenes.split(",") if s.strip()]
-    if scenes and not args.data.is_dir():
-        skipped.append(f"UAVDT scenes: no folder {args.data}")
+    if scenes and not (args.data and Path(args.data).is_dir()):
+        skipped.append(f"UAVDT scenes: no folder {args.data!r} (pass --data or set AEROTRACK_UAVDT_DIR)")
         scenes = []
+    args.data = Path(args.data)
     for sc in scenes:
         jobs.append((f"uavdt {sc}", (args.data, sc, args.frames, args.seed), args.params, not args.no_cli,
                      str(args.workdir)))

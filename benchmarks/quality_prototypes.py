@@ -5,7 +5,7 @@ current version (``_color_model``, ``_init_object``, the ``_Object`` fields), so
 segmenter may break this script; the real change belongs in aerotrack_ros/backends/flow_segmenter.py. Parameter-only
 variants go through ``-p`` as users set them.
 
-    .venv/bin/python benchmarks/quality_prototypes.py [--data ../shared/data/uavdt] [--variants a,b]
+    .venv/bin/python benchmarks/quality_prototypes.py [--data UAVDT_GT_DIR] [--variants a,b]
 
 Scenes: those of bench_quality.py (the UAVDT renders it caches in --workdir, and the bundled bags).
 → prints a table, writes benchmarks/results/quality_prototypes.json
@@ -190,7 +190,7 @@ def mean(rows: list[dict], get: Any) -> float | None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--data", default=DEFAULT_DATA, help="folder with UAVDT M####_gt_whole.txt files")
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--variants", default=",".join(VARIANTS))
@@ -200,8 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     args.workdir.mkdir(parents=True, exist_ok=True)
     scenes = []
-    if args.data.is_dir():
-        scenes += [(f"uavdt {s}", str(uavdt_bag(args.data, s, args.frames, args.seed, args.workdir)[0]))
+    if args.data and Path(args.data).is_dir():
+        scenes += [(f"uavdt {s}", str(uavdt_bag(Path(args.data), s, args.frames, args.seed, args.workdir)[0]))
                    for s in DEFAULT_SCENES]
     scenes += [(f"bag {b.removesuffix('.mcap')}", str(ROOT / "bags" / b)) for b in BUNDLED]
     variants = [v for v in args.variants.split(",") if v]
