@@ -37,7 +37,7 @@ from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.quality import LADDER, SMALL_PX, measure, ratio, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = os.environ.get("AEROTRACK_UAVDT_DIR", "")  # folder of UAVDT M####_gt_whole.txt files
+DEFAULT_DATA = os.environ.get("UAVDT_GT_DIR", "data/uavdt")  # UAVDT M####_gt_whole.txt files (not shipped)
 DEFAULT_SCENES = ("M0101:0", "M0206:300", "M0401:0")
 BUNDLED = ("light_pan.mcap", "occlusion", "dense.mcap")
 RENDERER = ("uavdt.py", "generator.py", "world.py", "objects.py", "paths.py", "config.py", "export.py", "gt.py",
@@ -189,7 +189,7 @@ def plot(report: dict, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=DEFAULT_DATA,
-                    help="folder with UAVDT M####_gt_whole.txt files (default: $AEROTRACK_UAVDT_DIR)")
+                    help="folder with UAVDT M####_gt_whole.txt files (default: $UAVDT_GT_DIR or data/uavdt)")
     ap.add_argument("--scenes", default=",".join(DEFAULT_SCENES), help="UAVDT SEQ:START_FRAME list ('' = none)")
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--seed", type=int, default=1)
@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs, skipped = [], []
     scenes = [s for s in args.scenes.split(",") if s.strip()]
     if scenes and not (args.data and Path(args.data).is_dir()):
-        skipped.append(f"UAVDT scenes: no folder {args.data!r} (pass --data or set AEROTRACK_UAVDT_DIR)")
+        skipped.append(f"UAVDT scenes: no folder {args.data!r} (pass --data or set UAVDT_GT_DIR)")
         scenes = []
     args.data = Path(args.data)
     for sc in scenes:
