@@ -164,3 +164,12 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Capture
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("aerotrack-generate-bag: error:") and needle in err[0]
     assert not (tmp_path / "o.mcap").exists()
+
+
+def test_synthetic_pan_moves_the_whole_scene(tmp_path: Path, scene: tuple[Path, dict, Path]) -> None:
+    _, gt, mot = scene
+    _, panned = generate(tmp_path, mot, "panned", "--smooth", "1", "--camera", "static", "--pan", "1.5,0")
+    for f in (0, 10, 20, 39):  # the standing truck: the camera pans right, so it drifts left 1.5 px a frame
+        x0, y0, w0, _ = ann(gt, 2)["bboxes"][f]
+        x1, y1, w1, _ = ann(panned, 2)["bboxes"][f]
+        assert abs((x1 - x0) + 1.5 * f) <= 1.0 and abs(y1 - y0) <= 1.0 and abs(w1 - w0) <= 1.0
