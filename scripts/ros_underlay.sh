@@ -32,20 +32,8 @@ DIR="$(cd "$1" && pwd)"
 PY="$DIR/bin/python"
 
 # 1. Debian packages, only those missing: the toolchain colcon's CMake builds need, Python headers.
-APT_NEEDED=()
-command -v cmake >/dev/null || APT_NEEDED+=(cmake)
-command -v make >/dev/null || APT_NEEDED+=(make)
-command -v c++ >/dev/null || APT_NEEDED+=(g++)
-command -v "$PYTHON" >/dev/null || APT_NEEDED+=(python3.11 python3.11-venv python3.11-dev)
-apt_install() {
-    command -v apt-get >/dev/null || die "missing $* and no apt-get: install them by hand"
-    local sudo=""
-    [[ $(id -u) -eq 0 ]] || sudo="sudo"
-    log "installing Debian packages: $*"
-    $sudo apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "$@" >/dev/null
-}
-[[ ${#APT_NEEDED[@]} -eq 0 ]] || apt_install "${APT_NEEDED[@]}"
+source "$HERE/toolchain.sh"
+ensure_toolchain "$PYTHON"
 
 # 2. The venv is DIR itself, so that DIR is the prefix (DIR/share/<package>, DIR/lib, DIR/bin).
 if [[ ! -x "$PY" ]] || ! "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null; then

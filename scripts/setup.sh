@@ -32,20 +32,8 @@ T0=$SECONDS
 cd "$ROOT"
 
 # 1. Debian packages, only those missing (cmake + C++ toolchain for the msgs build).
-APT_NEEDED=()
-command -v cmake >/dev/null || APT_NEEDED+=(cmake)
-command -v make >/dev/null || APT_NEEDED+=(make)
-command -v c++ >/dev/null || APT_NEEDED+=(g++)
-command -v "$PYTHON" >/dev/null || APT_NEEDED+=(python3.11 python3.11-venv python3.11-dev)
-apt_install() {
-    command -v apt-get >/dev/null || die "missing $* and no apt-get: install them by hand"
-    local sudo=""
-    [[ $(id -u) -eq 0 ]] || sudo="sudo"
-    log "installing Debian packages: $*"
-    $sudo apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "$@" >/dev/null
-}
-[[ ${#APT_NEEDED[@]} -eq 0 ]] || apt_install "${APT_NEEDED[@]}"
+source "$ROOT/scripts/toolchain.sh"
+ensure_toolchain "$PYTHON"
 
 # 2. Virtual environment.
 if [[ ! -x "$PY" ]] || ! "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null; then

@@ -6,10 +6,18 @@ Everything here imports torch/transformers lazily so that importing the package 
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
 logger = logging.getLogger(__name__)
+
+
+def check_unit(param: str, value: Any) -> None:
+    """``ValueError`` naming ``param`` (e.g. ``recognizer.box_threshold``) unless ``value`` is a number in [0, 1]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{param} must be a number in [0, 1], got {value!r}")
 
 
 def resolve_device(device: str, param: str = "device") -> Any:
@@ -114,3 +122,26 @@ def check_phrases(phrases: Any) -> list[str]:
     if any(not isinstance(p, str) or not p.strip() for p in out):
         raise ValueError(f"phrases must be non-empty strings, got {out!r}")
     return out
+
+
+class SessionViews:
+    """Read-only views of a transformers streaming video session (``self.session``), shared by the SAM2 /
+    SAM3-tracker and the SAM3 video segmenters."""
+
+    session: Any
+
+    @property
+    def frame_index(self) -> int:
+        """Index the session gives the next frame (keeps increasing within a session)."""
+        frames = self.session.processed_frames
+        return len(frames) if frames is not None else 0
+
+    @property
+    def state_frames(self) -> int:
+        """Frames whose pixels or per-object outputs the session still holds."""
+        s = self.session
+        held = {k for k, v in (s.processed_frames or {}).items() if v is not None}
+        for out in s.output_dict_per_obj.values():
+            held.update(out["cond_frame_outputs"])
+            held.update(out["non_cond_frame_outputs"])
+        return len(held)

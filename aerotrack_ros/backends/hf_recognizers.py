@@ -19,6 +19,7 @@ import numpy as np
 from aerotrack_ros.backends.hf_common import (
     check_image,
     check_phrases,
+    check_unit,
     load_config,
     load_pretrained,
     resolve_device,
@@ -28,12 +29,6 @@ from aerotrack_ros.backends.hf_common import (
 from aerotrack_ros.core.types import Detection
 
 logger = logging.getLogger(__name__)
-
-
-def _check_unit(name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not 0.0 <= value <= 1.0:
-        raise ValueError(f"recognizer.{name} must be a number in [0, 1], got {value!r}")
 
 
 @dataclass
@@ -47,7 +42,7 @@ class HFRecognizerConfig:
     local_files_only: bool = False  # never contact the hub (set on offline machines to fail fast)
 
     def __post_init__(self) -> None:
-        _check_unit("box_threshold", self.box_threshold)
+        check_unit("recognizer.box_threshold", self.box_threshold)
 
 
 @dataclass
@@ -59,7 +54,7 @@ class GroundingDinoConfig(HFRecognizerConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_unit("text_threshold", self.text_threshold)
+        check_unit("recognizer.text_threshold", self.text_threshold)
         v = self.infer_scale
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0.1 <= v <= 4.0:
             raise ValueError(f"recognizer.infer_scale must be a number in [0.1, 4], got {v!r}")

@@ -30,7 +30,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from aerotrack_ros.backends.hf_common import (
+    SessionViews,
     check_image,
+    check_unit,
     load_config,
     load_pretrained,
     resolve_device,
@@ -59,9 +61,7 @@ class Sam2SegmenterConfig:
     local_files_only: bool = False  # never contact the hub
 
     def __post_init__(self) -> None:
-        v = self.mask_nms_iou
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
-            raise ValueError(f"segmenter.mask_nms_iou must be a number in [0, 1], got {v!r}")
+        check_unit("segmenter.mask_nms_iou", self.mask_nms_iou)
         if not isinstance(self.mask_threshold, (int, float)) or not math.isfinite(self.mask_threshold):
             raise ValueError(f"segmenter.mask_threshold must be a finite number, got {self.mask_threshold!r}")
         if self.prompt not in PROMPT_KINDS:
@@ -128,7 +128,7 @@ def mask_nms(masks: np.ndarray, scores: np.ndarray, iou_threshold: float,
     return keep
 
 
-class Sam2Segmenter:
+class Sam2Segmenter(SessionViews):
     """SAM2.1 video segmenter (Sam2VideoModel + Sam2VideoProcessor), streaming and pruned."""
 
     Config: ClassVar[type[Sam2SegmenterConfig]] = Sam2SegmenterConfig
@@ -195,22 +195,6 @@ class Sam2Segmenter:
     @property
     def num_objects(self) -> int:
         return int(self.session.get_obj_num())
-
-    @property
-    def frame_index(self) -> int:
-        """Index the session gives the next frame (keeps increasing within a session)."""
-        frames = self.session.processed_frames
-        return len(frames) if frames is not None else 0
-
-    @property
-    def state_frames(self) -> int:
-        """Frames whose pixels or per-object outputs the session still holds."""
-        s = self.session
-        held = {k for k, v in (s.processed_frames or {}).items() if v is not None}
-        for out in s.output_dict_per_obj.values():
-            held.update(out["cond_frame_outputs"])
-            held.update(out["non_cond_frame_outputs"])
-        return len(held)
 
     def _prune(self, frame_idx: int) -> None:
         s = self.session
@@ -387,14 +371,3 @@ class Sam3TrackerSegmenter(Sam2Segmenter):
         from transformers import Sam3TrackerVideoModel, Sam3TrackerVideoProcessor
 
         return Sam3TrackerVideoModel, Sam3TrackerVideoProcessor
-
-
-class EdgeTamSegmenter(Sam2Segmenter):
-    """EdgeTAM video (optional, same streaming calls); not exercised by the tests."""
-
-    model_types = ("edgetam_video",)
-
-    def _classes(self) -> tuple[Any, Any]:
-        from transformers import EdgeTamVideoModel, Sam2VideoProcessor
-
-        return EdgeTamVideoModel, Sam2VideoProcessor

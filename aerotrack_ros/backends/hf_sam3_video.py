@@ -23,7 +23,6 @@ installs a small stand-in (``_CvUtilsFallback``) so that SAM3 behaves as designe
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -31,7 +30,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from aerotrack_ros.backends.hf_common import (
+    SessionViews,
     check_image,
+    check_unit,
     load_config,
     load_pretrained,
     resolve_device,
@@ -43,9 +44,6 @@ from aerotrack_ros.core.types import Detection, check_box
 logger = logging.getLogger(__name__)
 
 
-def _unit(name: str, v: Any) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
-        raise ValueError(f"segmenter.{name} must be a number in [0, 1], got {v!r}")
 
 
 @dataclass
@@ -64,8 +62,8 @@ class Sam3VideoSegmenterConfig:
     local_files_only: bool = False  # never contact the hub
 
     def __post_init__(self) -> None:
-        _unit("new_det_threshold", self.new_det_threshold)
-        _unit("detection_threshold", self.detection_threshold)
+        check_unit("segmenter.new_det_threshold", self.new_det_threshold)
+        check_unit("segmenter.detection_threshold", self.detection_threshold)
         if isinstance(self.max_objects, bool) or not isinstance(self.max_objects, int) or self.max_objects < 1:
             raise ValueError(f"segmenter.max_objects must be an integer >= 1, got {self.max_objects!r}")
         if not self.reset_per_segment and self.box_prompts:
@@ -125,7 +123,7 @@ def _install_cv_utils_fallback() -> None:
                     "stand-in")
 
 
-class Sam3VideoSegmenter:
+class Sam3VideoSegmenter(SessionViews):
     """The full SAM3 video model (Sam3VideoModel + Sam3VideoProcessor), streaming."""
 
     Config: ClassVar[type[Sam3VideoSegmenterConfig]] = Sam3VideoSegmenterConfig
@@ -187,21 +185,6 @@ class Sam3VideoSegmenter:
     @property
     def num_objects(self) -> int:
         return len(self.session.obj_ids)
-
-    @property
-    def frame_index(self) -> int:
-        frames = self.session.processed_frames
-        return len(frames) if frames is not None else 0
-
-    @property
-    def state_frames(self) -> int:
-        """Frames whose pixels or per-object outputs the session still holds."""
-        s = self.session
-        held = {k for k, v in (s.processed_frames or {}).items() if v is not None}
-        for out in s.output_dict_per_obj.values():
-            held.update(out["cond_frame_outputs"])
-            held.update(out["non_cond_frame_outputs"])
-        return len(held)
 
     def _prune(self, frame_idx: int) -> None:
         if not self.config.prune_history:

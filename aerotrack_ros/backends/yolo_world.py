@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import importlib.util
 import logging
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from aerotrack_ros.backends.hf_common import check_image, check_phrases, resolve_device
+from aerotrack_ros.backends.hf_common import check_image, check_phrases, check_unit, resolve_device
 from aerotrack_ros.core.types import Detection
 
 logger = logging.getLogger(__name__)
@@ -36,9 +35,7 @@ class YoloWorldConfig:
     image_size: int = 640  # input side (paper presets: 1920 = 640 × infer scale 3.0)
 
     def __post_init__(self) -> None:
-        v = self.box_threshold
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1:
-            raise ValueError(f"recognizer.box_threshold must be a number in [0, 1], got {v!r}")
+        check_unit("recognizer.box_threshold", self.box_threshold)
         if isinstance(self.image_size, bool) or not isinstance(self.image_size, int) or self.image_size < 32:
             raise ValueError(f"recognizer.image_size must be an integer >= 32, got {self.image_size!r}")
 
