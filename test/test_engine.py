@@ -348,3 +348,24 @@ def test_reset_stream_clears_the_bank_and_never_reuses_ids() -> None:
     assert b[0].frame_index == 0 and b[0].keyframe and eng.stats.streams == 2
     assert b[0].instances[0].global_id > a[-1].instances[0].global_id
     assert b[0].segment_index > a[-1].segment_index
+
+
+def test_segmenter_failing_mid_segment_ends_the_segment_and_the_stream_goes_on() -> None:
+    class FailsOnFrame(BoxSegmenter):
+        def __init__(self, fail_at: int) -> None:
+            super().__init__()
+            self.n, self.fail_at = 0, fail_at
+
+        def track(self, image):
+            self.n += 1
+            if self.n == self.fail_at:
+                raise RuntimeError("out of memory")
+            return super().track(image)
+
+    seg = FailsOnFrame(fail_at=2)
+    eng = AeroTrackEngine(ScriptedRecognizer(DETS), seg, EngineConfig(query="car", keyframe_interval=5))
+    out = [eng.push(frame(i)) for i in range(10)]
+    assert [len(r.instances) for r in out] == [1, 1, 0, 0, 0, 1, 1, 1, 1, 1]
+    assert eng.stats.segmenter_errors == 1 and "out of memory" in eng.stats.last_error
+    assert out[5].instances[0].global_id == out[0].instances[0].global_id  # the next segment re-finds it
+    assert seg.calls[seg.calls.index("track") + 2] == "reset"  # the failed segment's state was freed
