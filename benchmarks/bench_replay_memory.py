@@ -71,6 +71,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=30_000)
     ap.add_argument("--bag", default=str(ROOT / "bags" / "raw_short.mcap"))
+    ap.add_argument("-p", dest="params", action="append", default=[], help="replay parameter name:=value")
     a = ap.parse_args()
     page = os.sysconf("SC_PAGE_SIZE")
     with tempfile.TemporaryDirectory() as tmp:
@@ -79,7 +80,8 @@ def main() -> None:
         looped_bag(Path(a.bag), bag, a.frames)
         build_s = time.monotonic() - t0
         proc = subprocess.Popen([sys.executable, "-m", "aerotrack_ros.cli.replay", str(bag), "-o",
-                                 str(Path(tmp) / "o.mcap"), "--ytvis", str(Path(tmp) / "r.json"), "--no-progress"],
+                                 str(Path(tmp) / "o.mcap"), "--ytvis", str(Path(tmp) / "r.json"), "--no-progress",
+                                 *[x for p in a.params for x in ("-p", p)]],
                                 cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         samples: list[tuple[float, float]] = []
         t0 = time.monotonic()
@@ -95,11 +97,17 @@ def main() -> None:
         json_mb = (Path(tmp) / "r.json").stat().st_size / 2**20 if (Path(tmp) / "r.json").exists() else 0
     wall = samples[-1][0] if samples else 0.0
     warm = [r for t, r in samples if t >= 0.2 * wall]
-    growth = (max(warm) - warm[0]) / warm[0] if warm else 0.0
-    res = {"frames": a.frames, "bag": Path(a.bag).name, "replay_rc": proc.returncode,
+    # RSS saws up and down with each MCAP chunk and zstd frame: compare the median of the first fifth after
+    # warm-up (20-36 % of the run) with the median of the last fifth (84-100 %)
+    early = sorted(r for t, r in samples if 0.2 * wall <= t < 0.36 * wall)
+    late = sorted(r for t, r in samples if t >= 0.84 * wall)
+    growth = (late[len(late) // 2] - early[len(early) // 2]) / early[len(early) // 2] if early and late else 0.0
+    res = {"frames": a.frames, "bag": Path(a.bag).name, "params": a.params, "replay_rc": proc.returncode,
            "replay_summary": stdout.strip().splitlines()[:1], "build_bag_s": round(build_s, 1),
            "replay_wall_s": wall, "rss_mb_start": round(samples[0][1], 1) if samples else None,
            "rss_mb_after_warmup": round(warm[0], 1) if warm else None,
+           "rss_mb_median_early": early[len(early) // 2] if early else None,
+           "rss_mb_median_late": late[len(late) // 2] if late else None,
            "rss_mb_max_after_warmup": round(max(warm), 1) if warm else None,
            "rss_growth_after_warmup": round(growth, 4), "flat": growth <= 0.05,
            "output_mcap_mb": round(out_mb, 1), "results_json_mb": round(json_mb, 1),
@@ -119,7 +127,7 @@ def main() -> None:
     ax.set_xlabel("replay wall time (s)")
     ax.set_ylabel("replay RSS (MB)")
     ax.set_ylim(bottom=0)
-    ax.set_title(f"replay of a {a.frames}-frame bag: RSS growth after warm-up {100 * growth:.1f} %", fontsize=9)
+    ax.set_title(f"replay of a {a.frames}-frame bag: RSS median, last vs first fifth after warm-up {100 * growth:+.1f} %", fontsize=9)
     fig.tight_layout()
     fig.savefig(OUT / "replay_memory.png", dpi=120)
 

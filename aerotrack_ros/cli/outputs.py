@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -134,7 +135,7 @@ class BagSink:
         self._video: VideoSink | None = None
         self.video_fps = video_fps
         self.written = {k: 0 for k in self.topics}
-        self.stamps: set[int] = set()  # stamps of the processed images
+        self.stamps = array("q")  # stamps of the processed images (8 bytes each: flat memory on long bags)
 
     def wants(self, key: str) -> bool:
         return key in self.topics
@@ -146,7 +147,7 @@ class BagSink:
     def frame_done(self, frame: InputFrame, out: FrameOutput | None) -> None:
         self.results.add(frame.index, out.result if out else None, out.rles if out else None)
         if out is not None:
-            self.stamps.add(out.result.stamp)
+            self.stamps.append(out.result.stamp)
         if out is not None and self._video_path is not None:
             if self._video is None:
                 self._video = VideoSink(str(self._video_path), self.video_fps, out.result.image_size)

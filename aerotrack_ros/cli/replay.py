@@ -25,6 +25,7 @@ import logging
 import signal
 import sys
 import time
+from array import array
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -181,7 +182,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     diag_period_ns = int(1e9 * node["diagnostics_period"])
     last_diag: int | None = None
     diag_problems = 0
-    det_stamps: set[int] = set()
+    det_stamps = array("q")  # compact: a long bag's stamps cost 8 bytes each
     total = reader.message_count(image_topic)
     if args.max_frames:
         total = min(total or args.max_frames, args.max_frames)
@@ -232,7 +233,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                     if m.topic == det_topic:
                         stamp, dets = detections_from_msg(m.msg)
                         recognizer.add(stamp, dets)  # type: ignore[attr-defined]
-                        det_stamps.add(stamp)
+                        det_stamps.append(stamp)
                         summary.detections_msgs += 1
                     elif m.topic == cam_topic:  # re-published with the next image's header, as the node does
                         next_settings["camera_info"] = m.data
@@ -270,7 +271,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                        **{f"dropped.{k}": v for k, v in counters.dropped.items()}}
     tol_ns = round(float(pipe.settings.recognizer_params.get("stamp_tolerance_s", 0.0)) * 1e9)
     matched = matched_stamps(det_stamps, sink.stamps, tol_ns)  # recognizer.stamp_tolerance_s, as detect() matches
-    summary.detections_unmatched = len(det_stamps - matched)
+    summary.detections_unmatched = len(set(det_stamps) - matched)
     summary.seconds = time.perf_counter() - t_start
     return _exit_code(summary, proc, image_topic, det_topic, bool(matched))
 
