@@ -31,7 +31,7 @@ import numpy as np
 
 from aerotrack_ros import rle
 from aerotrack_ros.bag import detections_from_msg, image_to_rgb, open_bag
-from aerotrack_ros.params import resolve
+from aerotrack_ros.params import parse_overrides, resolve
 from aerotrack_ros.pipeline import build_pipeline
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,8 +84,8 @@ class Timer:
         return ms
 
 
-def pipeline_pass(bag: Recorded) -> list[dict]:
-    pipe = build_pipeline(resolve({"query": bag.query, "recognizer.wait_s": 0.0}), threaded=False)
+def pipeline_pass(bag: Recorded, overrides: dict[str, Any] | None = None) -> list[dict]:
+    pipe = build_pipeline(resolve({"query": bag.query, "recognizer.wait_s": 0.0, **(overrides or {})}), threaded=False)
     engine, seg = pipe.engine, pipe.segmenter
     for stamp, dets in bag.detections:
         pipe.recognizer.add(stamp, dets)  # type: ignore[attr-defined]
@@ -179,15 +179,18 @@ def main() -> int:
     ap.add_argument("--label", default="", help="stored in the JSON (e.g. the commit)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "pipeline"),
                     help="output path without extension (.json and .png are written)")
+    ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
+                    help="pipeline parameter, e.g. -p segmenter.refine:=none (repeatable)")
     args = ap.parse_args()
+    overrides = parse_overrides(args.params)
     cv2.setNumThreads(args.threads)
     bags = {name: load(BAGS[name]) for name in args.bags}
     per_bag: dict[str, list[list[dict]]] = {name: [] for name in bags}
     for _ in range(args.repeats):
         for name, bag in bags.items():
-            per_bag[name].append(pipeline_pass(bag))
+            per_bag[name].append(pipeline_pass(bag, overrides))
     best = {name: best_of(p) for name, p in per_bag.items()}
-    report: dict[str, Any] = {"label": args.label, "threads": args.threads, "repeats": args.repeats}
+    report: dict[str, Any] = {"label": args.label, "threads": args.threads, "repeats": args.repeats, "params": args.params}
     for name in bags:
         report[name] = summarise(best[name])
         report[name]["ratio_mean_over_floor_per_pass"] = [summarise(p)["ratio_mean_over_floor"] for p in per_bag[name]]

@@ -293,7 +293,54 @@ def test_box_prompt_segmenter_for_the_dataset_builder() -> None:
     assert not masks[-1].any()  # a box outside the image gives an empty clipped rectangle
 
 
-@pytest.mark.parametrize("bad", [{"color_strikes": 0}, {"color_locked": 0.5}, {"color_hard": 0.9},
+def _bag_keyframe(name: str = "dense.mcap") -> tuple[np.ndarray, list[Detection]]:
+    """The first image of a bundled bag and the detections recorded for it."""
+    from pathlib import Path
+
+    from aerotrack_ros.bag import detections_from_msg, image_to_rgb, open_bag
+
+    reader = open_bag(str(Path(__file__).resolve().parents[1] / "bags" / name))
+    image, dets = None, {}
+    for m in reader.messages():
+        if m.topic == "/detections":
+            stamp, found = detections_from_msg(m.msg)
+            dets[stamp] = found
+        elif "image" in m.topic and image is None:
+            image = m.msg
+        if image is not None and dets:
+            break
+    stamp = image.header.stamp.sec * 10**9 + image.header.stamp.nanosec
+    return image_to_rgb(image), list(dets.get(stamp) or next(iter(dets.values())))
+
+
+def test_grabcut_refinement_is_deterministic_and_switchable_by_parameter() -> None:
+    """GrabCut draws its k-means++ seeds from OpenCV's per-thread RNG: masks must not depend on what ran
+    before or on the thread (replay's bytes are the same for any ``threads``)."""
+    frame, dets = _bag_keyframe()
+    assert len(dets) >= 50
+
+    def keyframe(params: dict) -> dict[int, CropMask]:
+        return make_segmenter("flow", params).start(frame, dets)
+
+    first = keyframe({})
+    rng = np.random.default_rng(0)
+    for _ in range(3):  # moves this thread's OpenCV RNG
+        cv2.kmeans(rng.random((50, 3), np.float32), 3, None, (cv2.TERM_CRITERIA_MAX_ITER, 5, 1.0), 2,
+                   cv2.KMEANS_PP_CENTERS)
+    again = [keyframe({})]
+    t = threading.Thread(target=lambda: again.append(keyframe({})))
+    t.start()
+    t.join()
+    for other in again:
+        assert first.keys() == other.keys()
+        assert all(np.array_equal(first[k].full(), other[k].full()) for k in first)
+    plain = keyframe({"refine": "none"})
+    assert first.keys() == plain.keys()
+    assert sum(not np.array_equal(first[k].full(), plain[k].full()) for k in first) >= 5  # it does refine
+
+
+@pytest.mark.parametrize("bad", [{"refine": "snake"}, {"tol_from": "box"}, {"refine_pad": -0.1},
+                                 {"color_strikes": 0}, {"color_locked": 0.5}, {"color_hard": 0.9},
                                  {"template_rate": 1.5}, {"rel_decay": -0.1}, {"match_prior": -1.0},
                                  {"color_ratio": 0.0}, {"match_core": 2.0}])
 def test_bad_tracking_params_raise(bad: dict) -> None:

@@ -43,6 +43,15 @@ _PRESETS = {
     "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
 }
 _MASK_METHODS = ("grabcut", "color", "box")
+_REFINE = ("grabcut", "none")
+_TOL_FROM = ("color", "final")
+
+
+def _seed_grabcut() -> None:
+    """GrabCut starts its colour mixtures with k-means++ on OpenCV's per-thread RNG, whose state carries
+    over from call to call: reseed before each call, so a mask depends only on its own ROI (the same bytes
+    whichever thread runs it and whatever ran before)."""
+    cv2.setRNGSeed(0x5EED)
 
 
 @dataclass
@@ -54,6 +63,9 @@ class FlowSegmenterConfig:
     mask_method: str = "color"  # keyframe box → mask: color | grabcut | box (color: best on the bundled bags)
     color_ratio: float = 3.0  # colour mask: in-box / ring colour frequency needed for foreground
     grabcut_iters: int = 2  # GrabCut iterations (on the padded ROI only)
+    refine: str = "grabcut"  # colour mask → GrabCut seeded by it (grabcut) or kept as it is (none)
+    refine_pad: float = 0.25  # GrabCut refinement ROI: the box padded by this fraction of its size (>= 3 px)
+    tol_from: str = "color"  # colour-drift tolerance from the colour mask (color) or the final mask (final)
     roi_pad: float = 0.5  # keyframe ROI padding around the box, fraction of the box size
     tiny_px: int = 10  # boxes with a side below this get the inscribed ellipse, no colour model
     min_fill: float = 0.3  # model mask must cover at least this fraction of the box, else ellipse
@@ -84,13 +96,17 @@ class FlowSegmenterConfig:
             raise ValueError(f"flow_preset {self.flow_preset!r} not in {sorted(_PRESETS)}")
         if self.mask_method not in _MASK_METHODS:
             raise ValueError(f"mask_method {self.mask_method!r} not in {list(_MASK_METHODS)}")
+        if self.refine not in _REFINE:
+            raise ValueError(f"refine {self.refine!r} not in {list(_REFINE)}")
+        if self.tol_from not in _TOL_FROM:
+            raise ValueError(f"tol_from {self.tol_from!r} not in {list(_TOL_FROM)}")
         if not 0.0 < self.flow_scale <= 1.0:
             raise ValueError(f"flow_scale must be in (0, 1], got {self.flow_scale!r}")
         if self.color_ratio <= 0:
             raise ValueError(f"color_ratio must be > 0, got {self.color_ratio!r}")
         if self.max_growth <= 1.0:
             raise ValueError(f"max_growth must be > 1, got {self.max_growth!r}")
-        for name in ("grabcut_iters", "tiny_px", "min_area_px", "rigid_area_px", "search_px", "max_accel_px",
+        for name in ("grabcut_iters", "refine_pad", "roi_pad", "tiny_px", "min_area_px", "rigid_area_px", "search_px", "max_accel_px",
                      "match_prior",
                      "template_min_area"):
             if getattr(self, name) < 0:
@@ -327,6 +343,11 @@ class FlowSegmenter:
             mask = np.zeros(roi.shape[:2], bool)
             mask[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = (
                 np.ones((bh, bw), bool) if cfg.mask_method == "box" else _ellipse(bh, bw))
+        base = mask  # the colour model's mask: the drift tolerance may come from it (tol_from)
+        if cfg.refine == "grabcut" and cfg.mask_method == "color" and min(bw, bh) >= cfg.tiny_px:
+            refined = self._refine(roi, inbox, mask, (bx0 - rx0, by0 - ry0, bw, bh))
+            if refined is not None and np.count_nonzero(refined) >= cfg.min_fill * bw * bh:
+                mask = refined
         tight = _tight(mask, rx0, ry0)
         if tight is None:
             return None
@@ -335,7 +356,8 @@ class FlowSegmenter:
         area = int(np.count_nonzero(m))
         color = image[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m].mean(axis=0)
         ring = ~inbox
-        contrast = float(np.linalg.norm(color - roi[ring].mean(axis=0))) if ring.any() else 0.0
+        ref = color if cfg.tol_from == "final" or base is mask else roi[base].mean(axis=0)
+        contrast = float(np.linalg.norm(ref - roi[ring].mean(axis=0))) if ring.any() else 0.0
         tol = float(np.clip(cfg.color_tol * contrast, cfg.color_tol_min, cfg.color_tol_max))
         rigid = area < cfg.rigid_area_px
         return _Object(local_id, x0, y0, m, area, np.array([bx0, by0, bx1, by1], float), color, tol,
@@ -365,11 +387,44 @@ class FlowSegmenter:
         fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
         return _largest_filled(fg.astype(bool)) & inbox
 
+    def _refine(self, roi: np.ndarray, inbox: np.ndarray, fg: np.ndarray,
+                box: tuple[int, int, int, int]) -> np.ndarray | None:
+        """GrabCut seeded by the colour mask ``fg``: its 3 x 3 erosion is sure object, the mask probable
+        object, the rest of the box probable background, the ring background (None: GrabCut failed).
+
+        The colour model takes in the cast shadow and the background in the box corners of turned
+        vehicles (masks too large rather than too small); GrabCut's colour mixtures plus its edge term
+        trim them. Plain GrabCut from the box (mask_method grabcut) starts from far less and is worse.
+        GrabCut's cost grows with its ROI's pixels, so it runs on the box padded by ``refine_pad`` only.
+        """
+        if np.count_nonzero(fg) < 16:
+            return None
+        x, y, bw, bh = box
+        px, py = max(3, int(self.config.refine_pad * bw)), max(3, int(self.config.refine_pad * bh))
+        sl = np.s_[max(0, y - py):y + bh + py, max(0, x - px):x + bw + px]
+        sub_in, sub_fg = inbox[sl], fg[sl]
+        gc = np.full(sub_in.shape, cv2.GC_BGD, np.uint8)
+        gc[sub_in] = cv2.GC_PR_BGD
+        gc[sub_fg] = cv2.GC_PR_FGD
+        gc[cv2.erode(sub_fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)] = cv2.GC_FGD
+        bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        try:
+            _seed_grabcut()
+            cv2.grabCut(np.ascontiguousarray(roi[sl]), gc, None, bgd, fgd, self.config.grabcut_iters,
+                        cv2.GC_INIT_WITH_MASK)
+        except cv2.error as exc:  # degenerate ROI (e.g. one colour everywhere): keep the colour mask
+            log.debug("GrabCut refinement failed (%s), keeping the colour mask", exc)
+            return None
+        out = np.zeros(inbox.shape, bool)
+        out[sl] = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+        return _largest_filled(out) & inbox
+
     def _grabcut(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
         ys, xs = np.nonzero(inbox)
         rect = (int(xs[0]), int(ys[0]), int(xs[-1] - xs[0] + 1), int(ys[-1] - ys[0] + 1))
         gc = np.zeros(roi.shape[:2], np.uint8)
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        _seed_grabcut()
         cv2.grabCut(np.ascontiguousarray(roi), gc, rect, bgd, fgd, self.config.grabcut_iters,
                     cv2.GC_INIT_WITH_RECT)
         fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
