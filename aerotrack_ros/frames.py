@@ -220,7 +220,7 @@ class FrameOptions:
     def from_settings(cls, node: dict[str, Any]) -> FrameOptions:
         return cls(int(node["max_image_pixels"]), bool(node["publish_overlay"]), float(node["overlay_max_rate"]),
                    float(node["stamp_jump_s"]), resolve_threads(int(node["threads"])),
-                   int(node.get("overlay_jpeg_quality", 80)), float(node.get("annotations_simplify_px", 0.5)))
+                   int(node["overlay_jpeg_quality"]), float(node["annotations_simplify_px"]))
 
 
 def resolve_threads(threads: int) -> int:

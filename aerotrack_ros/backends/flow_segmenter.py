@@ -44,7 +44,6 @@ _PRESETS = {
 }
 _MASK_METHODS = ("grabcut", "color", "box")
 _REFINE = ("grabcut", "none")
-_TOL_FROM = ("color", "final")
 
 
 def _seed_grabcut() -> None:
@@ -65,7 +64,6 @@ class FlowSegmenterConfig:
     grabcut_iters: int = 2  # GrabCut iterations (on the padded ROI only)
     refine: str = "grabcut"  # colour mask → GrabCut seeded by it (grabcut) or kept as it is (none)
     refine_pad: float = 0.25  # GrabCut refinement ROI: the box padded by this fraction of its size (>= 3 px)
-    tol_from: str = "color"  # colour-drift tolerance from the colour mask (color) or the final mask (final)
     roi_pad: float = 0.5  # keyframe ROI padding around the box, fraction of the box size
     tiny_px: int = 10  # boxes with a side below this get the inscribed ellipse, no colour model
     min_fill: float = 0.3  # model mask must cover at least this fraction of the box, else ellipse
@@ -98,17 +96,14 @@ class FlowSegmenterConfig:
             raise ValueError(f"mask_method {self.mask_method!r} not in {list(_MASK_METHODS)}")
         if self.refine not in _REFINE:
             raise ValueError(f"refine {self.refine!r} not in {list(_REFINE)}")
-        if self.tol_from not in _TOL_FROM:
-            raise ValueError(f"tol_from {self.tol_from!r} not in {list(_TOL_FROM)}")
         if not 0.0 < self.flow_scale <= 1.0:
             raise ValueError(f"flow_scale must be in (0, 1], got {self.flow_scale!r}")
         if self.color_ratio <= 0:
             raise ValueError(f"color_ratio must be > 0, got {self.color_ratio!r}")
         if self.max_growth <= 1.0:
             raise ValueError(f"max_growth must be > 1, got {self.max_growth!r}")
-        for name in ("grabcut_iters", "refine_pad", "roi_pad", "tiny_px", "min_area_px", "rigid_area_px", "search_px", "max_accel_px",
-                     "match_prior",
-                     "template_min_area"):
+        for name in ("grabcut_iters", "refine_pad", "roi_pad", "tiny_px", "min_area_px", "rigid_area_px",
+                     "search_px", "max_accel_px", "match_prior", "template_min_area"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("min_fill", "min_inside", "mask_nms_iou", "rel_decay", "match_core", "rel_gain", "template_rate",
@@ -343,7 +338,7 @@ class FlowSegmenter:
             mask = np.zeros(roi.shape[:2], bool)
             mask[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = (
                 np.ones((bh, bw), bool) if cfg.mask_method == "box" else _ellipse(bh, bw))
-        base = mask  # the colour model's mask: the drift tolerance may come from it (tol_from)
+        base = mask  # the colour model's mask: the drift tolerance comes from it, refined or not
         if cfg.refine == "grabcut" and cfg.mask_method == "color" and min(bw, bh) >= cfg.tiny_px:
             refined = self._refine(roi, inbox, mask, (bx0 - rx0, by0 - ry0, bw, bh))
             if refined is not None and np.count_nonzero(refined) >= cfg.min_fill * bw * bh:
@@ -356,7 +351,8 @@ class FlowSegmenter:
         area = int(np.count_nonzero(m))
         color = image[y0:y0 + m.shape[0], x0:x0 + m.shape[1]][m].mean(axis=0)
         ring = ~inbox
-        ref = color if cfg.tol_from == "final" or base is mask else roi[base].mean(axis=0)
+        # a tighter (refined) mask must not tighten the drift check: its tolerance is the colour mask's
+        ref = color if base is mask else roi[base].mean(axis=0)
         contrast = float(np.linalg.norm(ref - roi[ring].mean(axis=0))) if ring.any() else 0.0
         tol = float(np.clip(cfg.color_tol * contrast, cfg.color_tol_min, cfg.color_tol_max))
         rigid = area < cfg.rigid_area_px

@@ -44,8 +44,6 @@ from aerotrack_ros.core.types import Detection, check_box
 logger = logging.getLogger(__name__)
 
 
-
-
 @dataclass
 class Sam3VideoSegmenterConfig:
     """``segmenter.*`` parameters of the SAM3 video back-end (``segmenter.backend: sam3_video``)."""

@@ -47,8 +47,7 @@ log = logging.getLogger("aerotrack_ros.replay")
 LOOKAHEAD = 8  # images held back so that their detections, recorded just after them, are in
 EXIT_USAGE, EXIT_DAMAGED, EXIT_SKIPPED, EXIT_UNMATCHED, EXIT_RECOGNIZER = 2, 3, 4, 5, 6
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
-TOPIC_INSTANCES, TOPIC_LABELS, TOPIC_OVERLAY, TOPIC_DIAG = (
-    f"/{NODE_NAME}/instances", f"/{NODE_NAME}/label_image", f"/{NODE_NAME}/overlay", "/diagnostics")
+TOPIC_OVERLAY = f"/{NODE_NAME}/overlay"  # the rgb8 overlay in the output bag (aerotrack-demo's strip)
 
 
 @dataclass
