@@ -124,7 +124,10 @@ def test_decompression_bomb_and_stamp_jump_through_the_node(clip: tuple[list, li
             cam.det_pub.publish(detections_bytes(dets, stamp))
             cam.img_pub.publish(jpeg_bytes(frames[i], stamp))
             out(4 + i)
-        wait_until(lambda: diags and diag_values(diags[-1]).get("stream_restarts") == "1", 20, "a new stream")
+        # a diagnostics message is a snapshot: one sent while a frame is in flight counts it in, not yet
+        # out; the books balance once every output is out (7 images in: 6 out + the bomb skipped)
+        wait_until(lambda: diags and diag_values(diags[-1]).get("stream_restarts") == "1"
+                   and diag_values(diags[-1]).get("frames_out") == "6", 20, "a new stream, every frame out")
         vals = diag_values(diags[-1])
         stop_ev.set()
         stop_ev.join()
@@ -135,6 +138,7 @@ def test_decompression_bomb_and_stamp_jump_through_the_node(clip: tuple[list, li
     old = {i.global_id for m in got[:3] for i in m.instances}
     new = {i.global_id for m in got[3:] for i in m.instances}
     assert old and new and min(new) > max(old)
+    assert vals["frames_in"] == "7" and vals["skipped_inputs"] == "1"
     assert int(vals["frames_in"]) == int(vals["frames_out"]) + int(vals["skipped_inputs"])
 
 
