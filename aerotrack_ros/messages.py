@@ -43,8 +43,9 @@ OUTLINE_THICKNESS, FONT_SIZE, FILL_ALPHA = 2.0, 12.0, 0.2
 
 
 def encode_instances(result: FrameResult) -> dict[int, dict]:
-    """Global id → COCO RLE of each instance's mask (from its crop), once per frame."""
-    return {inst.global_id: rle.encode(inst.mask) for inst in result.instances}
+    """Global id → COCO RLE of each instance's mask (from its crop), once per frame, all in one batch."""
+    return dict(zip((inst.global_id for inst in result.instances),
+                    rle.encode_many([inst.mask for inst in result.instances]), strict=True))
 
 
 def _ament_share_dir(package: str) -> Path | None:

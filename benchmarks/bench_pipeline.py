@@ -29,8 +29,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from aerotrack_ros import rle
 from aerotrack_ros.bag import detections_from_msg, image_to_rgb, open_bag
+from aerotrack_ros.messages import encode_instances
 from aerotrack_ros.params import parse_overrides, resolve
 from aerotrack_ros.pipeline import build_pipeline
 
@@ -113,7 +113,7 @@ def pipeline_pass(bag: Recorded, overrides: dict[str, Any] | None = None) -> lis
         else:
             result = engine.push(rgb, stamp, "camera")
         t2 = time.perf_counter()
-        encoded = {inst.global_id: rle.encode(inst.mask) for inst in result.instances}
+        encoded = encode_instances(result)  # what the frame path does
         t3 = time.perf_counter()
         start_ms, track_ms, lia_ms = t_start.take(), t_track.take(), t_lia.take()
         timings = getattr(seg, "timings", {}) if track_ms else {}

@@ -57,3 +57,30 @@ def test_crop_mask_encoder_equals_full_scan(seed: int) -> None:
     assert valid_bbox(cm, 1.0) == valid_bbox(full, 1.0)
     assert valid_bbox(cm, 0.01) == valid_bbox(full, 0.01)
     assert CropMask.from_full(full).box == cm.box
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_batched_encoder_equals_full_scan(seed: int) -> None:
+    """One frame's masks encoded in one batch: per mask the bytes of pycocotools' full-frame scan,
+    with empty masks, full-height crops (runs joining across columns) and touching objects among them."""
+    from pycocotools import mask as mask_utils
+
+    from aerotrack_ros.core.types import CropMask
+
+    rng = np.random.default_rng(200 + seed)
+    h, w = int(rng.integers(1, 60)), int(rng.integers(1, 60))
+    masks = [CropMask.empty((h, w))]
+    for _ in range(int(rng.integers(1, 9))):
+        ch = h if rng.random() < 0.3 else int(rng.integers(1, h + 1))
+        cw = int(rng.integers(1, w + 1))
+        crop = rng.random((ch, cw)) < rng.choice([0.3, 0.9, 1.0])
+        masks.append(CropMask.from_crop(crop, int(rng.integers(0, w)), int(rng.integers(0, h - ch + 1)), (h, w)))
+    rng.shuffle(masks)
+    got = rle.encode_many(masks)
+    assert got == [rle.encode(m) for m in masks]
+    for m, r in zip(masks, got, strict=True):
+        full = np.asfortranarray(m.full().astype(np.uint8))
+        assert r["counts"] == mask_utils.encode(full)["counts"].decode("ascii")
+    assert rle.encode_many([]) == []
+    with pytest.raises(ValueError, match="one image size"):
+        rle.encode_many([CropMask.empty((h, w)), CropMask.empty((h + 1, w))])
