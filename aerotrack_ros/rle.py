@@ -20,9 +20,7 @@ def encode(mask: np.ndarray | CropMask, box: tuple[float, float, float, float] |
     objects (hand-written because pycocotools only encodes whole frames).
     """
     if isinstance(mask, CropMask):
-        h, w = mask.image_size
-        return _encode_region(mask.crop, mask.x0, mask.y0, h, w) if mask.area else _encode_region(
-            np.zeros((0, 0), bool), 0, 0, h, w)
+        return encode_many([mask])[0]
     if mask.ndim != 2:
         raise ValueError(f"mask must be 2-D (H, W), got shape {mask.shape}")
     h, w = mask.shape
@@ -97,31 +95,8 @@ def encode_many(masks: Sequence[CropMask]) -> list[dict]:
 
 def _encode_region(region: np.ndarray, x0: int, y0: int, h: int, w: int) -> dict:
     """RLE of an H x W frame that is empty except for ``region`` (bool rh x rw) at column x0, row y0."""
-    rh = region.shape[0]
-    x1 = x0 + region.shape[1]
-    if rh == 0 or x1 <= x0:
-        s_full = e_full = np.empty(0, np.int64)
-    else:
-        # one zero row below the box keeps runs of adjacent columns apart
-        roi = np.zeros((x1 - x0, rh + 1), np.int8)
-        roi[:, :rh] = region.T
-        d = np.diff(np.concatenate(([0], roi.ravel(), [0])))
-        starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)  # ends exclusive, in box order
-        s_full = (x0 + starts // (rh + 1)) * h + y0 + starts % (rh + 1)
-        e_full = (x0 + (ends - 1) // (rh + 1)) * h + y0 + (ends - 1) % (rh + 1) + 1
-    if s_full.size > 1:  # runs touching across a column boundary (box spans the full height)
-        join = s_full[1:] == e_full[:-1]
-        if join.any():
-            s_full = np.concatenate(([s_full[0]], s_full[1:][~join]))
-            e_full = np.concatenate((e_full[:-1][~join], [e_full[-1]]))
-    edges = np.empty(2 * s_full.size + 2, dtype=np.int64)
-    edges[0], edges[-1] = 0, h * w
-    edges[1:-1:2], edges[2:-1:2] = s_full, e_full
-    counts = np.diff(edges).tolist()
-    if len(counts) > 1 and counts[-1] == 0:  # pycocotools writes no trailing empty run
-        counts.pop()
-    rle = mask_utils.frPyObjects({"size": [h, w], "counts": counts}, h, w)
-    return {"size": [h, w], "counts": rle["counts"].decode("ascii")}
+    area = int(np.count_nonzero(region)) if region.size else 0
+    return encode_many([CropMask(x0, y0, region if area else np.zeros((0, 0), bool), (h, w), area)])[0]
 
 
 def decode(rle: dict) -> np.ndarray:
