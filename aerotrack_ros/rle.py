@@ -29,7 +29,8 @@ def encode(mask: np.ndarray | CropMask, box: tuple[float, float, float, float] |
         return {"size": [h, w], "counts": rle["counts"].decode("ascii")}
     x0, y0 = max(0, int(box[0])), max(0, int(box[1]))
     x1, y1 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
-    return _encode_region(mask[y0:y1, x0:x1] if y1 > y0 and x1 > x0 else np.zeros((0, 0), bool), x0, y0, h, w)
+    region = mask[y0:y1, x0:x1] if y1 > y0 and x1 > x0 else np.zeros((0, 0), bool)
+    return encode_many([CropMask(x0, y0, region, (h, w), int(np.count_nonzero(region)))])[0]
 
 
 def encode_many(masks: Sequence[CropMask]) -> list[dict]:
@@ -91,12 +92,6 @@ def encode_many(masks: Sequence[CropMask]) -> list[dict]:
             counts.pop()
         objs.append({"size": [h, w], "counts": counts})
     return [{"size": [h, w], "counts": r["counts"].decode("ascii")} for r in mask_utils.frPyObjects(objs, h, w)]
-
-
-def _encode_region(region: np.ndarray, x0: int, y0: int, h: int, w: int) -> dict:
-    """RLE of an H x W frame that is empty except for ``region`` (bool rh x rw) at column x0, row y0."""
-    area = int(np.count_nonzero(region)) if region.size else 0
-    return encode_many([CropMask(x0, y0, region if area else np.zeros((0, 0), bool), (h, w), area)])[0]
 
 
 def decode(rle: dict) -> np.ndarray:
