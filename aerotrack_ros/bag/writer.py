@@ -7,6 +7,7 @@ registered from their .msg texts, so no interface package has to be built or ins
 from __future__ import annotations
 
 import logging
+import shutil
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Rosbag2Writer
 from rosbags.typesys.store import Typestore
 
+from ..outputs import MARK_KEY, is_own_bag
 from .errors import BagError
 from .msgdefs import jazzy_typestore, register_msgdefs
 
@@ -76,6 +78,7 @@ class BagWriter:
             self._schemas: dict[str, int] = {}
         else:
             self._bag = Rosbag2Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+            self._bag.set_custom_data(MARK_KEY, "1")  # "this project wrote it": a later run may replace it
             self._bag.open()
 
     # -- types ---------------------------------------------------------------------------------
@@ -172,13 +175,10 @@ class BagWriter:
 
 
 def _remove(path: Path) -> None:
-    """Delete an earlier output (a file, or a rosbag2 directory of .mcap + metadata.yaml only)."""
-    if path.is_dir():
-        for child in path.iterdir():
-            if child.suffix not in (".mcap", ".yaml", ".db3"):
-                raise BagError(f"refusing to overwrite directory {str(path)!r}: it holds {child.name!r}")
-        for child in path.iterdir():
-            child.unlink()
-        path.rmdir()
+    """Delete an earlier output: a file, or a folder only when it is a bag this project wrote (or empty)."""
+    if path.is_dir() and not path.is_symlink():
+        if any(path.iterdir()) and not is_own_bag(path):
+            raise BagError(f"refusing to overwrite directory {str(path)!r}: it is not a bag written by aerotrack_ros")
+        shutil.rmtree(path)
     else:
         path.unlink()

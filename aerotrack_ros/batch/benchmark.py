@@ -28,9 +28,10 @@ from aerotrack_ros.batch.options import (
     batch_options,
     check_run_arguments,
     params_key,
+    prepare_out_folder,
     replay_args,
 )
-from aerotrack_ros.batch.runner import BatchError, run_jobs
+from aerotrack_ros.batch.runner import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.eval.dataset import Dataset, DatasetVideo, is_bag, load_dataset
 from aerotrack_ros.eval.frames_bag import images_to_bag
 from aerotrack_ros.eval.runs import RunOutput, evaluate_runs
@@ -146,7 +147,11 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("the benchmark sets the query of every run itself (see --protocol); drop -p query")
         if args.fps <= 0:
             raise ValueError(f"--fps must be positive, got {args.fps}")
-        ds = load_dataset(_gt_paths(args.dataset), args.frames)
+        gt_paths = _gt_paths(args.dataset)
+        ds = load_dataset(gt_paths, args.frames)
+        frames = [p for v in ds.videos if v.frames for p in ([v.frames.path] if v.frames.kind == "bag"
+                                                               else v.frames.images)]
+        prepare_out_folder([*gt_paths, *frames, *(p for p in (args.params_file,) if p)], out)
         images = [v for v in ds.videos if v.frames and v.frames.kind == "images"]
         if images and settings.recognizer_backend == "detections":
             raise ValueError(f"video {images[0].name!r} is an image folder, which has no /detections for the "
@@ -174,9 +179,16 @@ def main(argv: list[str] | None = None) -> int:
                 bag.unlink(missing_ok=True)
             if (out / "frames").is_dir() and not any((out / "frames").iterdir()):
                 shutil.rmtree(out / "frames", ignore_errors=True)
-    failed = [r for r in results if not r.ok]
+    failed = [r for r in results if not r.ok and r.exit_code != NOT_RUN]
+    not_run = sum(r.exit_code == NOT_RUN for r in results)
     skipped = sum(r.skipped for r in results)
-    print(f"replays: {len(results) - skipped - len(failed)} run, {skipped} complete from before, {len(failed)} failed")
+    print(f"replays: {len(results) - skipped - len(failed) - not_run} run, {skipped} complete from before, "
+          f"{len(failed)} failed" + (f", {not_run} not run" if not_run else ""))
+    if results.stopped:
+        _report_failures(failed)
+        print(f"aerotrack-benchmark: error: the benchmark stopped: {results.stopped}; not evaluated "
+              "(run the same command again: complete replays are kept)", file=sys.stderr)
+        return results.stop_exit
     if failed:
         _report_failures(failed)
         print(f"aerotrack-benchmark: error: {len(failed)} of {len(results)} replays failed; not evaluated "

@@ -25,9 +25,11 @@ from aerotrack_ros.batch.options import (
     batch_options,
     check_run_arguments,
     params_key,
+    prepare_out_folder,
     replay_args,
 )
-from aerotrack_ros.batch.runner import BatchError, run_jobs
+from aerotrack_ros.batch.runner import NOT_RUN, BatchError, run_jobs
+from aerotrack_ros.batch.task import EXIT_DISK_FULL
 from aerotrack_ros.eval.dataset import is_bag, load_dataset, subset
 from aerotrack_ros.eval.runs import RunOutput, evaluate_runs
 from aerotrack_ros.eval.table import to_markdown
@@ -153,13 +155,14 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _summary(results: list[JobResult]) -> int:
-    failed = [r for r in results if not r.ok]
+    not_run = [r for r in results if r.exit_code == NOT_RUN]
+    failed = [r for r in results if not r.ok and r.exit_code != NOT_RUN]
     skipped = sum(r.skipped for r in results)
-    print(f"{len(results)} bags: {len(results) - skipped - len(failed)} replayed, {skipped} complete from before "
-          f"(skipped), {len(failed)} failed")
+    print(f"{len(results)} bags: {len(results) - skipped - len(failed) - len(not_run)} replayed, {skipped} complete "
+          f"from before (skipped), {len(failed)} failed" + (f", {len(not_run)} not run" if not_run else ""))
     for r in failed:
         print(f"FAILED {r.name}: {r.reason} (replay exit code {r.exit_code}; log {r.name}.log)", file=sys.stderr)
-    return len(failed)
+    return len(failed) + len(not_run)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,9 +173,9 @@ def main(argv: list[str] | None = None) -> int:
         check_run_arguments(args)
         bags = expand(args.bags)
         _check_names(bags)
-        for b in bags:
-            if out.resolve() == b.resolve() or b.resolve() in out.resolve().parents:
-                raise ValueError(f"--out {out} is the bag {b} or inside it")
+        inputs = [*bags, *(_gt_beside(b) for b in bags if _gt_beside(b).exists()),
+                  *(p for p in (args.gt, args.params_file) if p)]
+        prepare_out_folder(inputs, out)
         pkey = params_key(args)
         tail = replay_args(args)
         jobs = [ReplayJob(bag_name(b), str(b.resolve()), str(out.resolve()), tail, f"{input_key(b)}|params:{pkey}")
@@ -186,6 +189,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aerotrack-batch: error: {exc}", file=sys.stderr)
         return 2
     n_failed = _summary(results)
+    if results.stopped:
+        print(f"aerotrack-batch: error: the batch stopped: {results.stopped}"
+              + "".join(f"; {r.name}: {r.reason}" for r in results if r.exit_code == EXIT_DISK_FULL)
+              + " (run the same command again: complete bags are kept)", file=sys.stderr)
+        return results.stop_exit
     if n_failed:
         if args.gt or any(_gt_beside(b).is_file() for b in bags):
             print("not evaluated: fix the failed bags and run the same command again (complete bags are kept)")

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import tempfile
 from pathlib import Path
 
 from aerotrack_ros.batch.jobs import file_digest
 from aerotrack_ros.batch.runner import BatchOptions
+from aerotrack_ros.outputs import OutputError, check_outputs, describe
 from aerotrack_ros.params import Settings, load_params_file, parse_overrides, resolve
 
 
@@ -35,6 +37,20 @@ def check_run_arguments(args: argparse.Namespace) -> Settings:
     params = load_params_file(args.params_file) if args.params_file else {}
     params.update(parse_overrides(args.params))
     return resolve(params)
+
+
+def prepare_out_folder(inputs: list, out: Path) -> None:
+    """``--out`` up front: not an input nor holding or inside one, creatable and writable; OutputError/OSError.
+
+    Every file of the batch is written in it (replays, logs, manifests, evaluation) through
+    ``aerotrack_ros.outputs``: a file is replaced whole or not at all."""
+    check_outputs(inputs, {"--out": out}, folders=("--out",))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):  # the real test of "writable" (root, read-only mounts, quotas)
+            pass
+    except OSError as exc:
+        raise OutputError(f"--out {str(out)!r} is not writable: {describe(exc)}") from None
 
 
 def replay_args(args: argparse.Namespace, extra_params: list[str] = ()) -> tuple[str, ...]:

@@ -12,13 +12,29 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, completed
-from aerotrack_ros.batch.task import run_job
+from aerotrack_ros.batch.task import EXIT_DISK_FULL, run_job
+from aerotrack_ros.outputs import remove_stale
 
 LOG = logging.getLogger(__name__)
 RAY_HINT = "install it with: pip install '.[batch]' (or pip install ray)"
+NOT_RUN = -130  # JobResult.exit_code of a job the batch never ran (stopped by a signal or a full disk)
+STOPS = {130: "interrupted by SIGINT", 143: "terminated by SIGTERM", EXIT_DISK_FULL: "the disk is full"}
+STOP_EXIT = {STOPS[130]: 130, STOPS[143]: 143, STOPS[EXIT_DISK_FULL]: 1}
+
+
+class BatchResults(list):
+    """``run_jobs``' results in job order; ``stopped``: why the batch stopped early ("" when it did not)."""
+
+    stopped: str = ""
+
+    @property
+    def stop_exit(self) -> int:
+        """The command's exit code for an early stop: 130 / 143 (signal), 1 (full disk); 0 when not stopped."""
+        return STOP_EXIT.get(self.stopped, 0)
 
 
 class BatchError(RuntimeError):
@@ -71,7 +87,7 @@ def _task_failure(job: ReplayJob, exc: BaseException) -> JobResult:
 
 
 def run_jobs(jobs: Sequence[ReplayJob], opts: BatchOptions,
-             on_result: Callable[[JobResult], None] | None = None) -> list[JobResult]:
+             on_result: Callable[[JobResult], None] | None = None) -> BatchResults:
     """Run every incomplete job; results in the order of ``jobs`` (skipped ones marked)."""
     names = [j.name for j in jobs]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -103,19 +119,33 @@ def run_jobs(jobs: Sequence[ReplayJob], opts: BatchOptions,
             bar.set_postfix(failed=failed, refresh=False)
             bar.update(1)
 
+    stopped = ""
     try:
         if todo and opts.serial:
             for job in todo:
-                finish(run_job(job))
+                res = run_job(job)  # replay turns a first SIGINT into its exit code 130
+                finish(res)
+                if res.exit_code in STOPS:
+                    stopped = STOPS[res.exit_code]
+                    break
         elif todo:
-            _run_on_ray(todo, opts, finish)
+            stopped = _run_on_ray(todo, opts, finish)
+    except KeyboardInterrupt:  # between two bags, or a second Ctrl-C
+        stopped = STOPS[130]
     finally:
         if bar is not None:
             bar.close()
-    return [results[n] for n in names]
+    if stopped:
+        for d in {j.out_dir for j in todo}:
+            remove_stale(Path(d))  # hidden temporaries of replays that were killed
+    out = BatchResults(results.get(j.name) or JobResult(j.name, j.bag, NOT_RUN, f"not run: the batch {stopped}")
+                       for j in jobs)
+    out.stopped = stopped
+    return out
 
 
-def _run_on_ray(todo: list[ReplayJob], opts: BatchOptions, finish: Callable[[JobResult], None]) -> None:
+def _run_on_ray(todo: list[ReplayJob], opts: BatchOptions, finish: Callable[[JobResult], None]) -> str:
+    """Run on Ray; returns why the batch stopped early ("" when every job ran)."""
     ray = _import_ray()
     started = _start_ray(ray, opts)
     try:
@@ -124,14 +154,22 @@ def _run_on_ray(todo: list[ReplayJob], opts: BatchOptions, finish: Callable[[Job
         remote = ray.remote(num_cpus=1, num_gpus=opts.gpus_per_task or 0, max_retries=1)(run_job)
         refs = {remote.remote(job): job for job in todo}
         pending = list(refs)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            for ref in ready:
-                try:
-                    res = ray.get(ref)
-                except Exception as exc:  # noqa: BLE001 - RayTaskError, WorkerCrashedError, ...
-                    res = _task_failure(refs[ref], exc)
-                finish(res)
+        stopped = ""
+        try:
+            while pending and not stopped:
+                ready, pending = ray.wait(pending, num_returns=1)
+                for ref in ready:
+                    try:
+                        res = ray.get(ref)
+                    except Exception as exc:  # noqa: BLE001 - RayTaskError, WorkerCrashedError, ...
+                        res = _task_failure(refs[ref], exc)
+                    finish(res)
+                    stopped = stopped or STOPS.get(res.exit_code, "")
+        except KeyboardInterrupt:
+            stopped = STOPS[130]
+        for ref in pending:  # the jobs still queued or running are abandoned (reported as not run)
+            ray.cancel(ref, force=True)
+        return stopped
     finally:
         if started:
             ray.shutdown()

@@ -16,6 +16,7 @@ import numpy as np
 
 from aerotrack_ros.bag import image_to_rgb, open_bag
 from aerotrack_ros.cli import replay
+from aerotrack_ros.outputs import OutputError, atomic, check_outputs
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BAG = REPO / "bags" / "light_pan.mcap"
@@ -28,7 +29,9 @@ def strip_png(out_mcap: Path, png: Path, n: int = 4) -> int:
     if not frames:
         return 0
     pick = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, min(n, len(frames)))]
-    cv2.imwrite(str(png), cv2.cvtColor(np.concatenate(pick, axis=1), cv2.COLOR_RGB2BGR))
+    with atomic(png) as tmp:
+        if not cv2.imwrite(str(tmp), cv2.cvtColor(np.concatenate(pick, axis=1), cv2.COLOR_RGB2BGR)):
+            raise OSError(f"cannot write {png}")
     return len(pick)
 
 
@@ -43,13 +46,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aerotrack-demo: error: bag {bag} not found (bundled bags live in bags/)", file=sys.stderr)
         return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:  # the outputs go through aerotrack_ros.outputs (replay and eval check their own files too)
+        check_outputs([bag], {"--out": out}, folders=("--out",))
+        out.mkdir(parents=True, exist_ok=True)
+    except (OutputError, OSError) as exc:
+        print(f"aerotrack-demo: error: {exc}", file=sys.stderr)
+        return 2
     mcap, ytvis, video = out / "aerotrack_out.mcap", out / "results.json", out / "overlay.mp4"
     overrides = [arg for p in args.params for arg in ("-p", p)]
     code = replay.main([str(bag), "--output", str(mcap), "--ytvis", str(ytvis), "--overlay", str(video), *overrides])
     if code not in (0, 4):  # 4 = some frames dropped (reported above); results are still written
         return code
-    n = strip_png(mcap, out / "overlay_strip.png")
+    try:
+        n = strip_png(mcap, out / "overlay_strip.png")
+    except OSError as exc:
+        print(f"aerotrack-demo: error: {exc}", file=sys.stderr)
+        return 2
     gt = bag.parent / (bag.name.removesuffix(".mcap") + ".gt.json")
     if gt.exists():
         from aerotrack_ros.eval import cli as eval_cli

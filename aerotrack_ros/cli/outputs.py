@@ -1,116 +1,24 @@
-"""Replay's outputs: checked before anything is written, written under temporary names, renamed on success.
+"""Replay's sink: every output under a temporary name (``aerotrack_ros.outputs``), renamed on success.
 
-- An output that is, contains or lies inside an input is refused before anything is opened.
-- Every output's directory must be writable (checked up front, so a run never fails at the end).
-- Each output is written to a hidden temporary name beside its final name and renamed into place
-  when it was closed as a valid file; a crash or an error leaves a previous good output untouched
-  (a killed run leaves at most a hidden ``.NAME.aerotrack-tmp-PID`` file, removed by the next run).
+The checks and the temporary-name-then-rename policy are the package's one output module,
+``aerotrack_ros/outputs.py``, which every command uses.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import shutil
 from array import array
-from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from aerotrack_ros.bag import BagWriter
 from aerotrack_ros.frames import OUTPUTS, OVERLAYS, FrameOutput, InputFrame
 from aerotrack_ros.messages import MessageFactory
+from aerotrack_ros.outputs import AtomicPath, OutputError, check_outputs
 from aerotrack_ros.overlay import VideoSink
 from aerotrack_ros.results import YtvisResults
 
+__all__ = ["AtomicPath", "BagSink", "OutputError", "check_outputs"]
 log = logging.getLogger("aerotrack_ros.replay")
-TMP_TAG = ".aerotrack-tmp-"
-
-
-class OutputError(ValueError):
-    """An output path that cannot be used (refused before anything is written)."""
-
-
-def _inside(a: Path, b: Path) -> bool:
-    """``a`` equals ``b`` or lies inside it."""
-    return a == b or b in a.parents
-
-
-def check_outputs(inputs: Sequence[Path], outputs: dict[str, Path], dir_outputs: Sequence[str] = ()) -> None:
-    """Refuse outputs that are, contain or lie inside an input, that repeat, or that cannot be written.
-
-    ``outputs``: option name → path; ``dir_outputs``: the options whose output is a directory.
-    """
-    ins = [Path(os.path.realpath(p)) for p in inputs]
-    seen: dict[Path, str] = {}
-    for opt, path in outputs.items():
-        out = Path(os.path.realpath(path))
-        for inp in ins:
-            if _inside(out, inp) or _inside(inp, out):
-                what = "is" if out == inp else ("lies inside" if _inside(out, inp) else "contains")
-                raise OutputError(f"{opt} {str(path)!r} {what} the input {str(inp)!r}; refusing to overwrite input")
-        if out in seen:
-            raise OutputError(f"{opt} and {seen[out]} are the same file {str(path)!r}")
-        seen[out] = opt
-        if out.exists() and out.is_dir() != (opt in dir_outputs):
-            kind = "a directory" if out.is_dir() else "a file"
-            raise OutputError(f"{opt} {str(path)!r} exists and is {kind}")
-        if out.exists() and out.is_dir() and any(c.suffix not in (".mcap", ".yaml") for c in out.iterdir()):
-            raise OutputError(f"{opt} {str(path)!r} is a directory holding more than a bag; refusing to replace it")
-        parent = out.parent
-        while not parent.exists():
-            parent = parent.parent
-        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-            raise OutputError(f"{opt} {str(path)!r}: directory {str(parent)!r} is not writable")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-@dataclass
-class AtomicPath:
-    """Write ``final`` as ``.NAME.aerotrack-tmp-PID/NAME`` beside it; :meth:`commit` renames it into place
-    (a rosbag2 directory too: the old one is swapped out, then removed), :meth:`discard` removes it."""
-
-    final: Path
-    tmp: Path = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.final = Path(self.final)
-        parent = self.final.parent
-        parent.mkdir(parents=True, exist_ok=True)
-        for stale in parent.glob(f".{self.final.name}{TMP_TAG}*"):  # left by a killed run
-            pid = stale.name.rsplit("-", 1)[-1]
-            if pid.isdigit() and not _alive(int(pid)):
-                _remove(stale)
-        self._root = parent / f".{self.final.name}{TMP_TAG}{os.getpid()}"
-        _remove(self._root)
-        self._root.mkdir()
-        self.tmp = self._root / self.final.name
-
-    def commit(self) -> None:
-        if self.final.is_dir() and not self.final.is_symlink():  # swap the old directory out first
-            old = self._root / (self.final.name + ".old")
-            os.replace(self.final, old)
-        os.replace(self.tmp, self.final)
-        _remove(self._root)
-
-    def discard(self) -> None:
-        _remove(self._root)
-
-
-def _remove(p: Path) -> None:
-    if p.is_dir():
-        shutil.rmtree(p)
-    elif p.exists() or p.is_symlink():
-        p.unlink()
 
 
 class BagSink:

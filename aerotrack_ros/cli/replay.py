@@ -125,6 +125,8 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     if params.get("recognizer.backend", "detections") == "detections":
         params["recognizer.wait_s"] = 0.0  # offline, the lookahead has read the detections near each frame
     settings = resolve(params)
+    if args.max_frames < 0:
+        raise ValueError(f"--max-frames must be >= 0 (0 = all), got {args.max_frames}")
     summary = ReplaySummary()
     explicit_query = bool(settings.engine.query.strip(" ,"))
     check_outputs([Path(args.input)], {"--output": Path(args.output), "--ytvis": Path(args.ytvis),
@@ -167,8 +169,9 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     except BaseException:
         sink.close(commit=False)
         raise
-    sink.close()
-    _print_summary(args, summary, results, pipe.engine, list(sink.topics.values()))
+    commit = code != EXIT_USAGE  # no image at all: earlier outputs stay as they were
+    sink.close(commit=commit)
+    _print_summary(args, summary, results, pipe.engine, list(sink.topics.values()), commit)
     return code, summary
 
 
@@ -300,7 +303,7 @@ def _exit_code(s: ReplaySummary, proc: FrameProcessor, image_topic: str, det_top
 
 
 def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisResults, engine: Any,
-                   topics: list[str]) -> None:
+                   topics: list[str], wrote: bool = True) -> None:
     lengths = results.track_lengths()
     fps = s.frames_out / s.seconds if s.seconds else 0.0
     st = engine.stats
@@ -315,6 +318,9 @@ def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisRes
               f"{sum(n >= 10 * engine.config.keyframe_interval for n in lengths)}")
     if s.detections_unmatched:
         print(f"note: {s.detections_unmatched} detection stamps match no image")
+    if not wrote:
+        print("nothing written: earlier outputs, if any, are as they were")
+        return
     print(f"wrote {args.output} (topics {', '.join(topics)})")
     print(f"wrote {args.ytvis} (YouTube-VIS results, {len(lengths)} tracks)")
     if args.overlay:

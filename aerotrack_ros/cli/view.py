@@ -22,6 +22,7 @@ from itertools import groupby
 from pathlib import Path
 from typing import Any
 
+from aerotrack_ros.outputs import check_outputs, describe, write_text
 from aerotrack_ros.params import NODE_NAME
 
 STATE_NAMES = ("NEW", "ACTIVE", "LOST", "RECOVERED", "ENDED")  # aerotrack_msgs/Track STATE_*
@@ -124,12 +125,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "layout":
             text = dump(layout(args.namespace, args.image_topic, args.node))
             if args.output:
-                Path(args.output).write_text(text)
+                check_outputs([], {"--output": args.output})
+                write_text(args.output, text)  # whole or not at all (aerotrack_ros.outputs)
             else:
                 sys.stdout.write(text)
         else:
             print("\n".join(track_lives(Path(args.bag), args.node)))
-    except (ValueError, OSError) as exc:
+    except OSError as exc:
+        print(f"aerotrack-view: error: {describe(exc)}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
         print(f"aerotrack-view: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     return 0

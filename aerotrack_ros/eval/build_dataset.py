@@ -30,8 +30,10 @@ from aerotrack_ros.eval.mot_formats import (
     parse_category_map,
     read_sequence,
 )
+from aerotrack_ros.outputs import check_outputs, describe, write_text
 
 LOG = logging.getLogger(__name__)
+MAX_PIXELS = 2**31 - 1  # a COCO RLE's run lengths are 32-bit: a larger frame overflows pycocotools
 SegmentFn = Callable[[np.ndarray, list[tuple[float, float, float, float]]], list[np.ndarray]]
 
 
@@ -52,6 +54,16 @@ def _frames(pattern: str, seq: str) -> list[str]:
     if not files:
         raise ValueError(f"no images match {pattern.replace('{seq}', seq)!r} for sequence {seq}")
     return files
+
+
+def _glob_root(pattern: str) -> Path:
+    """The folder an image glob reads from (its leading parts without a wildcard or {seq})."""
+    parts = []
+    for part in Path(pattern).parts:
+        if glob.has_magic(part) or "{seq}" in part:
+            break
+        parts.append(part)
+    return Path(*parts) if parts else Path(".")
 
 
 def _read_rgb(path: str) -> np.ndarray:
@@ -87,6 +99,9 @@ def build_video(seq: Sequence, vid: int, cfg: BuildConfig, ann_start: int,
         h, w = DEFAULT_SIZE.get(cfg.fmt, (None, None))
     if h is None or w is None:
         raise ValueError(f"sequence {seq.name}: image size unknown; pass --width/--height or --images")
+    if h * w > MAX_PIXELS:
+        raise ValueError(f"sequence {seq.name}: image size {w}x{h} is above {MAX_PIXELS} pixels "
+                         "(COCO RLE counts are 32-bit; pass the real --width/--height)")
     length = len(files) if files else seq.max_frame
     if length < seq.max_frame:
         raise ValueError(f"sequence {seq.name}: GT reaches frame {seq.max_frame} but only {length} images")
@@ -180,14 +195,19 @@ def main(argv: list[str] | None = None) -> int:
         for item in args.inputs:
             q = Path(item)
             paths.extend(sorted(q.glob("*.txt")) if q.is_dir() else [q])
+        image_dirs = [_glob_root(args.images)] if args.images else []
+        check_outputs([*args.inputs, *paths, *image_dirs], {"--output": args.output})
         cats = tuple(c.strip() for c in args.categories.split(",") if c.strip()) if args.categories \
             else AEROVIS_CATEGORIES
         cfg = BuildConfig(args.fmt, args.height, args.width,
                           parse_category_map(args.category_map) if args.category_map else None, cats, args.images)
         segment = _load_segmenter(args.segmenter) if args.segmenter else None
         gt = build(paths, cfg, segment)
-        Path(args.output).write_text(json.dumps(gt), encoding="utf-8")
-    except (ValueError, OSError) as exc:
+        write_text(args.output, json.dumps(gt))  # whole or not at all: an earlier file stays on failure
+    except OSError as exc:
+        print(f"aerotrack-build-dataset: error: {describe(exc)}", file=sys.stderr)
+        return 1
+    except ValueError as exc:
         print(f"aerotrack-build-dataset: error: {exc}", file=sys.stderr)
         return 1
     print(f"wrote {args.output}: {len(gt['videos'])} videos, {len(gt['annotations'])} tracks, "

@@ -8,6 +8,7 @@ import sys
 
 from aerotrack_ros.eval import evaluate_files
 from aerotrack_ros.eval.report import format_table, plot_bars
+from aerotrack_ros.outputs import atomic, check_outputs, describe, write_text
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -21,9 +22,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Evaluate, print the table, optionally write METRICS.json / PNG. Exit 1 with one line on bad input."""
+    """Evaluate, print the table, optionally write METRICS.json / PNG. Exit 1 with one line on bad input.
+
+    The outputs go through ``aerotrack_ros.outputs``: never an input, written whole or not at all."""
     args = _parser().parse_args(argv)
     try:
+        check_outputs([args.gt, args.results], {k: v for k, v in (("--json", args.json_out), ("--plot", args.plot)) if v})
         metrics = evaluate_files(args.gt, args.results)
     except ValueError as exc:
         print(f"aerotrack-eval: error: {exc}", file=sys.stderr)
@@ -31,12 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(metrics))
     try:
         if args.json_out:
-            with open(args.json_out, "w", encoding="utf-8") as fh:
-                json.dump(metrics, fh, indent=2)
+            write_text(args.json_out, json.dumps(metrics, indent=2))
         if args.plot:
-            plot_bars(metrics, args.plot)
+            with atomic(args.plot) as tmp:
+                plot_bars(metrics, tmp)  # PNG whatever the name ends with
     except OSError as exc:
-        print(f"aerotrack-eval: error: cannot write {exc.filename}: {exc.strerror}", file=sys.stderr)
+        print(f"aerotrack-eval: error: cannot write {describe(exc)}", file=sys.stderr)
         return 1
     return 0
 

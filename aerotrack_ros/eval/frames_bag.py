@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from aerotrack_ros.bag import COMPRESSED_TYPE, IMAGE_TYPE, BagWriter, make_image_msg
+from aerotrack_ros.outputs import atomic
 
 START_NS = 1_700_000_000_000_000_000
 _COMPRESSED = {".jpg": "jpeg", ".jpeg": "jpeg", ".png": "png"}
@@ -44,7 +45,7 @@ def images_to_bag(images: list[Path], out: Path, topic: str, fps: float = 30.0,
                          f"{size[0]}x{size[1]}")
     compressed = all(p.suffix.lower() in _COMPRESSED for p in images)
     name = topic.rstrip("/") + "/compressed" if compressed else topic
-    with BagWriter(out, overwrite=True, compression="none" if compressed else "zstd") as writer:
+    with atomic(out) as tmp, BagWriter(tmp, compression="none" if compressed else "zstd") as writer:
         ts = writer.typestore
         writer.add_topic(name, COMPRESSED_TYPE if compressed else IMAGE_TYPE)
         for i, p in enumerate(images):

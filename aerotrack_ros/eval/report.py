@@ -48,5 +48,5 @@ def plot_bars(metrics: dict, path: str | Path, keys: tuple[str, ...] = ("HOTA", 
     ax.legend(ncol=len(keys), fontsize=8, loc="upper right")
     ax.set_title("AeroVIS metrics per category (overall = GT-track weighted)")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, format="png")
     plt.close(fig)

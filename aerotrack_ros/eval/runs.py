@@ -17,6 +17,7 @@ from aerotrack_ros.eval.dataset import truncate
 from aerotrack_ros.eval.io import load_json
 from aerotrack_ros.eval.report import format_table
 from aerotrack_ros.eval.table import table1, write
+from aerotrack_ros.outputs import write_text
 
 LOG = logging.getLogger(__name__)
 
@@ -80,10 +81,10 @@ def evaluate_runs(runs: list[RunOutput], gt: dict, out_dir: str | Path, model: s
     if restrict:
         results = restrict_to_gt_videos(results, gt_used)
     metrics = evaluate(gt_used, results)
-    (out / "gt.json").write_text(json.dumps(gt_used), encoding="utf-8")
-    (out / "results.json").write_text(json.dumps(results), encoding="utf-8")
-    (out / "METRICS.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
-    (out / "metrics.txt").write_text(format_table(metrics) + "\n", encoding="utf-8")
+    write_text(out / "gt.json", json.dumps(gt_used))  # each whole or not at all (aerotrack_ros.outputs)
+    write_text(out / "results.json", json.dumps(results))
+    write_text(out / "METRICS.json", json.dumps(metrics, indent=2))
+    write_text(out / "metrics.txt", format_table(metrics) + "\n")
     extra = dict(info or {})
     extra["videos"] = len(gt_used["videos"])
     extra["runs"] = len(runs)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from aerotrack_ros.outputs import atomic, write_text
+
 OVERALL_KEYS = ("mAP", "DetA", "AssA", "MaskJ", "HOTA")
 OVERALL_LABELS = {"MaskJ": "Mask J"}
 
@@ -73,7 +75,7 @@ def plot(t: dict, path: str | Path) -> None:
     ax_b.set_ylabel("%")
     ax_b.set_title(f"{t['model']}: per-category HOTA (blue), overall GT-track weighted (orange)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
 
 
@@ -82,7 +84,8 @@ def write(t: dict, stem: str | Path) -> list[Path]:
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     md, js, png = (stem.with_name(stem.name + s) for s in (".md", ".json", ".png"))
-    md.write_text(to_markdown(t), encoding="utf-8")
-    js.write_text(json.dumps(t, indent=2), encoding="utf-8")
-    plot(t, png)
+    write_text(md, to_markdown(t))
+    write_text(js, json.dumps(t, indent=2))
+    with atomic(png) as tmp:
+        plot(t, tmp)
     return [md, js, png]

@@ -26,6 +26,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from aerotrack_ros.bag import BagError, BagWriter
 from aerotrack_ros.messages import typestore
+from aerotrack_ros.outputs import OutputError, check_outputs, describe
 from aerotrack_ros.ros.msgtypes import rclpy_class
 from aerotrack_ros.ros.qos import profile
 
@@ -42,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--wait", type=float, default=0.0, metavar="S",
                     help="give up on topics not seen after S seconds (0 = wait until stopped)")
     ap.add_argument("--format", choices=("mcap", "rosbag2"), help="default: by the output name")
-    ap.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace an existing output file, or a folder that is a bag aerotrack_ros wrote")
     return ap
 
 
@@ -95,10 +97,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aerotrack-record: error: topic names must start with '/': {', '.join(bad)}", file=sys.stderr)
         return 2
     fmt = args.format or ("mcap" if args.output.endswith(".mcap") else "rosbag2")
-    try:
+    try:  # written in place (a killed recorder leaves a readable partial bag), so an existing output is refused
+        check_outputs([], {"--output": args.output}, dir_outputs=("--output",) if fmt == "rosbag2" else (),
+                      exists_hint="" if args.overwrite else "pass --overwrite to replace it")
         writer = BagWriter(args.output, fmt=fmt, typestore=typestore(), overwrite=args.overwrite)
-    except (BagError, OSError) as exc:
+    except (BagError, OutputError) as exc:
         print(f"aerotrack-record: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"aerotrack-record: error: cannot write {describe(exc)}", file=sys.stderr)
         return 2
     stop = [False]
     rclpy.init(args=["aerotrack-record"], signal_handler_options=SignalHandlerOptions.NO)  # not sys.argv (rcl would parse it)

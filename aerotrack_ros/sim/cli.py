@@ -9,14 +9,16 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import time
 from pathlib import Path
 
 from ..bag import BagError
+from ..outputs import atomic, check_outputs, describe
 from .config import scenario_presets
 from .detections import DetectorConfig
-from .export import BagOptions, write_scenario_bag
+from .export import BagOptions, gt_path_for, write_scenario_bag
 from .uavdt import CAMERAS, UavdtConfig, write_uavdt_bag
 
 
@@ -38,7 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--score-noise", type=float, default=0.08)
     p.add_argument("--no-query", action="store_true", help="do not write the /aerotrack/query message")
     p.add_argument("--no-detections", action="store_true")
-    p.add_argument("--force", action="store_true", help="replace an existing bag at --out")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing bag at --out (a folder only when it is a bag aerotrack_ros wrote)")
     u = p.add_argument_group("UAVDT (with --uavdt)")
     u.add_argument("--start-frame", type=int, default=0, help="first sequence frame of the clip (0-based)")
     u.add_argument("--camera", choices=CAMERAS, default="boxes",
@@ -67,10 +70,13 @@ def _uavdt_config(args: argparse.Namespace, size: tuple[int, int] | None) -> Uav
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    if Path(args.out).exists() and not args.force:
-        print(f"aerotrack-generate-bag: error: {args.out} exists; pass --force to replace it", file=sys.stderr)
-        return 2
     try:
+        out, gt_out = Path(args.out), gt_path_for(args.out)
+        check_outputs([args.uavdt] if args.uavdt else [], {"--out": out, "GT": gt_out},
+                      dir_outputs=("--out",) if args.fmt == "rosbag2" else (),
+                      exists_hint="" if args.force else "pass --force to replace it")
+        if not 1 <= args.jpeg_quality <= 100:
+            raise ValueError(f"--jpeg-quality must be in 1..100, got {args.jpeg_quality}")
         if args.uavdt and args.preset:
             raise ValueError("--preset and --uavdt exclude each other")
         if args.frames is not None and args.frames < 1:
@@ -89,17 +95,24 @@ def main(argv: list[str] | None = None) -> int:
                           query=None if args.no_query else BagOptions().query, detections=not args.no_detections,
                           overwrite=args.force)
         t0 = time.time()
-        if args.uavdt:
-            bag, gt = write_uavdt_bag(_uavdt_config(args, size), args.out, opts, det)  # type: ignore[arg-type]
-        else:
-            changes: dict = {"seed": args.seed}
-            if args.frames is not None:
-                changes["frames"] = args.frames
-            if size:
-                changes.update(width=size[0], height=size[1])
-            cfg = scenario_presets[args.preset or "light_pan"].with_(**changes)
-            bag, gt = write_scenario_bag(cfg, args.out, opts, det)
-    except (ValueError, BagError, OSError) as err:
+        # both files under temporary names, renamed when complete (aerotrack_ros.outputs)
+        with atomic(out) as tmp_bag, atomic(gt_out) as tmp_gt:
+            if args.uavdt:
+                _, gt = write_uavdt_bag(_uavdt_config(args, size), tmp_bag, opts, det)  # type: ignore[arg-type]
+            else:
+                changes: dict = {"seed": args.seed}
+                if args.frames is not None:
+                    changes["frames"] = args.frames
+                if size:
+                    changes.update(width=size[0], height=size[1])
+                cfg = scenario_presets[args.preset or "light_pan"].with_(**changes)
+                _, gt = write_scenario_bag(cfg, tmp_bag, opts, det)
+            os.replace(gt, tmp_gt)
+        bag, gt = out, gt_out
+    except OSError as err:
+        print(f"aerotrack-generate-bag: error: {describe(err)}", file=sys.stderr)
+        return 2
+    except (ValueError, BagError) as err:
         print(f"aerotrack-generate-bag: error: {err}", file=sys.stderr)
         return 2
     doc = json.loads(gt.read_text())
