@@ -69,23 +69,26 @@ def parse_query(query: str) -> list[str]:
     return phrases
 
 
-def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
-    """Greedy box NMS; returns kept indices by descending score (stable for ties).
+def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, max_keep: int | None = None) -> np.ndarray:
+    """Greedy box NMS; returns kept indices by descending score (stable for ties), at most ``max_keep``.
 
+    In score order, each kept box suppresses the remaining boxes it overlaps by more than
+    ``iou_threshold``; the IoU row of a kept box is computed only against the boxes still in play, and
+    the loop stops after ``max_keep`` keeps. So memory is O(n) (no n × n matrix: 20,000 candidates cost
+    a few MB, not 3 GB) and the result is the first ``max_keep`` of the full NMS, exactly.
     Hand-written in numpy because the core must not depend on torch/torchvision or OpenCV.
     """
     order = np.argsort(-scores, kind="stable")
-    if len(order) == 0:
-        return order
-    iou = box_iou_matrix(boxes[order], boxes[order])
-    suppressed = np.zeros(len(order), dtype=bool)
+    limit = len(order) if max_keep is None else max(0, int(max_keep))
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    alive = order
     keep: list[int] = []
-    for i in range(len(order)):
-        if suppressed[i]:
-            continue
-        keep.append(i)
-        suppressed |= iou[i] > iou_threshold
-    return order[np.asarray(keep, dtype=np.int64)]
+    while alive.size and len(keep) < limit:
+        i, alive = alive[0], alive[1:]
+        keep.append(int(i))
+        if alive.size and len(keep) < limit:
+            alive = alive[~(box_iou_matrix(boxes[i], boxes[alive])[0] > iou_threshold)]
+    return np.asarray(keep, dtype=np.int64)
 
 
 def postprocess(
@@ -111,7 +114,7 @@ def postprocess(
     idx = np.flatnonzero(ok & (scores >= config.score_threshold))
     if idx.size == 0:
         return [], rejected
-    order = idx[nms(boxes[idx], scores[idx], config.nms_iou)]  # already by descending score
-    order = order[: config.max_detections][: config.budget]
+    # NMS, then the top max_detections, then the budget (as the released code); only that many are kept
+    order = idx[nms(boxes[idx], scores[idx], config.nms_iou, min(config.max_detections, config.budget))]
     return [Detection(tuple(map(float, boxes[i])), candidates[i].label, float(scores[i]))  # type: ignore[arg-type]
             for i in order], rejected

@@ -130,6 +130,7 @@ def parse_ros_args(argv: list[str]) -> RosArgs:
                         i += 2
                         continue
                     value = bare + value[len(name):]
+                _check_yaml(value)
                 overrides.append(value)
             elif a == "--params-file":
                 files.append(value)
@@ -154,6 +155,18 @@ def parse_ros_args(argv: list[str]) -> RosArgs:
     except ValueError as exc:
         raise ArgsError(str(exc)) from None
     return out
+
+
+def _check_yaml(item: str) -> None:
+    """rcl parses a ``-p`` value as YAML and fails with a traceback otherwise: refuse it here, in one line."""
+    import yaml
+
+    name, _, raw = item.partition(":=")
+    try:
+        yaml.safe_load(raw)
+    except yaml.YAMLError:
+        raise ArgsError(f"parameter {name}: value {raw!r} is not valid YAML, as ROS needs for -p; "
+                        f"quote it: -p '{name}:=\"{raw}\"'") from None
 
 
 def check_params(params: dict[str, Any]) -> None:
