@@ -194,16 +194,28 @@ def describe(exc: OSError) -> str:
     return f"{where}{exc.strerror or exc}"
 
 
-def remove_stale(folder: Path) -> list[Path]:
-    """Remove the hidden temporaries (``.NAME.aerotrack-tmp-PID``) of dead processes in ``folder``."""
-    gone = []
-    try:
-        entries = list(Path(folder).glob(f".*{TMP_TAG}*"))
-    except OSError:
-        return gone
-    for stale in entries:
-        pid = stale.name.rsplit("-", 1)[-1]
-        if pid.isdigit() and not _alive(int(pid)):
-            remove(stale)
-            gone.append(stale)
-    return gone
+def remove_stale(folder: Path, wait_s: float = 0.0) -> list[Path]:
+    """Remove the hidden temporaries (``.NAME.aerotrack-tmp-PID``) of dead processes in ``folder``; with
+    ``wait_s``, wait that long for the owners of the others to end (killed workers) first."""
+    import time
+
+    gone: list[Path] = []
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            entries = list(Path(folder).glob(f".*{TMP_TAG}*"))
+        except OSError:
+            return gone
+        alive = 0
+        for stale in entries:
+            pid = stale.name.rsplit("-", 1)[-1]
+            if not pid.isdigit():
+                continue
+            if _alive(int(pid)) and int(pid) != os.getpid():
+                alive += 1
+            elif int(pid) != os.getpid():
+                remove(stale)
+                gone.append(stale)
+        if not alive or time.monotonic() >= deadline:
+            return gone
+        time.sleep(0.1)

@@ -137,7 +137,7 @@ def run_jobs(jobs: Sequence[ReplayJob], opts: BatchOptions,
             bar.close()
     if stopped:
         for d in {j.out_dir for j in todo}:
-            remove_stale(Path(d))  # hidden temporaries of replays that were killed
+            remove_stale(Path(d), wait_s=0.0 if opts.serial else 10.0)  # temporaries of killed replays
     out = BatchResults(results.get(j.name) or JobResult(j.name, j.bag, NOT_RUN, f"not run: the batch {stopped}")
                        for j in jobs)
     out.stopped = stopped
