@@ -67,6 +67,7 @@ OUTPUTS: dict[str, str] = {
 OVERLAYS = ("overlay", "overlay/compressed")  # one rendering, one rate limit
 DIAG_OK, DIAG_WARN, DIAG_ERROR = 0, 1, 2
 RECOGNIZER_ERROR_AFTER = 3  # failed keyframes in a row that raise the diagnostic to ERROR
+SKIP_ERROR_AFTER = 30  # frames skipped in a row (none processed) that raise the diagnostic to ERROR
 WARN_PERIOD_S = 5.0
 
 
@@ -135,7 +136,9 @@ class FrameCounters:
     frames_in: int = 0
     frames_out: int = 0
     dropped: Counter = field(default_factory=Counter)  # cause → frames dropped unprocessed (queue, shutdown)
-    skipped: Counter = field(default_factory=Counter)  # cause → bad inputs skipped
+    skipped: Counter = field(default_factory=Counter)  # cause → bad inputs skipped (frames and other messages)
+    other_inputs: Counter = field(default_factory=Counter)  # cause → skipped messages that are not frames
+    skipped_in_a_row: int = 0  # frames skipped since the last one processed (sustained: ERROR)
     built: Counter = field(default_factory=Counter)  # output key → messages built
     last_image_mono: float = 0.0
     latencies_ms: deque = field(default_factory=lambda: deque(maxlen=512))  # receive → emitted
@@ -151,6 +154,7 @@ class FrameCounters:
     def frame_out(self, latency_ms: float | None, process_ms: float) -> None:
         with self._lock:
             self.frames_out += 1
+            self.skipped_in_a_row = 0
             if latency_ms is not None:
                 self.latencies_ms.append(latency_ms)
             self.process_ms.append(process_ms)
@@ -160,8 +164,20 @@ class FrameCounters:
             self.dropped[cause] += n
 
     def skip(self, cause: str) -> None:
+        """A frame skipped as bad input (``frames_in = frames_out + dropped_frames + skipped_frames``)."""
         with self._lock:
             self.skipped[cause] += 1
+            self.skipped_in_a_row += 1
+
+    def skip_input(self, cause: str) -> None:
+        """A message that is not a frame (query, detections, camera info) skipped as bad input."""
+        with self._lock:
+            self.skipped[cause] += 1
+            self.other_inputs[cause] += 1
+
+    @property
+    def skipped_frames(self) -> int:
+        return sum(self.skipped.values()) - sum(self.other_inputs.values())
 
     def mark_built(self, key: str) -> None:
         with self._lock:
@@ -177,6 +193,7 @@ class FrameCounters:
             out: dict[str, object] = {
                 "frames_in": self.frames_in, "frames_out": self.frames_out,
                 "dropped_frames": sum(self.dropped.values()), "skipped_inputs": sum(self.skipped.values()),
+                "skipped_frames": self.skipped_frames, "skipped_other_inputs": sum(self.other_inputs.values()),
             }
             out.update({f"dropped.{k}": v for k, v in sorted(self.dropped.items())})
             out.update({f"skipped.{k}": v for k, v in sorted(self.skipped.items())})
@@ -293,7 +310,7 @@ class FrameProcessor:
             try:
                 self._camera_info = self.factory.store.deserialize_cdr(bytes(staged["camera_info"]), CAMERA_INFO_TYPE)
             except Exception as exc:  # noqa: BLE001 - a bad message is skipped (the last good one stays)
-                self.counters.skip("bad_camera_info")
+                self.counters.skip_input("bad_camera_info")
                 self.warn_throttled("camera_info", f"CameraInfo message skipped: does not deserialise: {exc}")
 
     # -- one frame ------------------------------------------------------------------------------------
@@ -426,7 +443,9 @@ class FrameProcessor:
         query. Replay snapshots it per frame (so its diagnostics do not depend on threads)."""
         c = self.counters
         with c._lock:
-            vals: dict[str, object] = {"dropped_frames": sum(c.dropped.values()), "skipped_inputs": sum(c.skipped.values())}
+            vals: dict[str, object] = {"dropped_frames": sum(c.dropped.values()), "skipped_inputs": sum(c.skipped.values()),
+                                       "skipped_frames": c.skipped_frames,
+                                       "skipped_other_inputs": sum(c.other_inputs.values())}
             vals.update({f"dropped.{k}": v for k, v in sorted(c.dropped.items())})
             vals.update({f"skipped.{k}": v for k, v in sorted(c.skipped.items())})
         st = self.engine.stats
@@ -475,9 +494,13 @@ class FrameProcessor:
             return DIAG_ERROR, f"recognizer hung: no result within recognizer.timeout_s; {last_error}"
         if failed >= RECOGNIZER_ERROR_AFTER or (failed and ok == 0):
             return DIAG_ERROR, f"recognizer failed on {failed} keyframe(s) in a row: {last_error}"
+        in_a_row = self.counters.skipped_in_a_row if at is None else 0  # live values only (replay: its totals)
+        if in_a_row >= SKIP_ERROR_AFTER:
+            return DIAG_ERROR, f"the last {in_a_row} frames were all skipped; first: {self.first_skip}"
         if failed or new_problems:
             v = at.stream if at is not None else self.stream_values()
-            return DIAG_WARN, (f"{v['dropped_frames']} dropped, {v['skipped_inputs']} skipped in total"
+            return DIAG_WARN, (f"{v['dropped_frames']} dropped, {v['skipped_frames']} frames and "
+                               f"{v['skipped_other_inputs']} other inputs skipped in total"
                                + (f"; recognizer failed: {last_error}" if failed else ""))
         return DIAG_OK, "ok"
 

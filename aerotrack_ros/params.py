@@ -54,8 +54,8 @@ CORE_PARAMS: dict[str, Param] = {
     "recognizer.score_threshold": Param(_REC.score_threshold,
                                         "confidence filter (at its default: the back-end's threshold)", 0.0, 1.0),
     "recognizer.nms_iou": Param(_REC.nms_iou, "spatial de-duplication: box NMS IoU", 0.0, 1.0),
-    "recognizer.max_detections": Param(_REC.max_detections, "candidates kept by score before the budget", 0, _BIG),
-    "recognizer.budget": Param(_REC.budget, "target budget N: prompts handed to the Segmenter", 0, _BIG),
+    "recognizer.max_detections": Param(_REC.max_detections, "candidates kept by score before the budget", 1, _BIG),
+    "recognizer.budget": Param(_REC.budget, "target budget N: prompts handed to the Segmenter", 1, _BIG),
     "recognizer.max_latency_frames": Param(25, "a Recognizer result later than this many frames is discarded",
                                            0, 100_000),
     "recognizer.timeout_s": Param(30.0, "a Recognizer call running longer is abandoned, the keyframe counted "

@@ -47,6 +47,7 @@ log = logging.getLogger("aerotrack_ros.replay")
 LOOKAHEAD = 8  # images held back so that their detections, recorded just after them, are in
 EXIT_USAGE, EXIT_DAMAGED, EXIT_SKIPPED, EXIT_UNMATCHED, EXIT_RECOGNIZER = 2, 3, 4, 5, 6
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+STRING_TYPE = "std_msgs/msg/String"
 TOPIC_OVERLAY = f"/{NODE_NAME}/overlay"  # the rgb8 overlay in the output bag (aerotrack-demo's strip)
 
 
@@ -55,6 +56,8 @@ class ReplaySummary:
     frames_in: int = 0
     frames_out: int = 0
     skipped: dict[str, int] = field(default_factory=dict)
+    skipped_frames: int = 0  # frames skipped or dropped: frames_in = frames_out + skipped_frames
+    skipped_other: int = 0  # other messages skipped (queries, detections, camera info)
     first_skip: str = ""
     detections_msgs: int = 0
     detections_unmatched: int = 0
@@ -145,6 +148,9 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
                        "set -p recognizer.detections_topic:=... or another recognizer.backend")
     if explicit_query:
         summary.query, summary.query_source = settings.engine.query, "given"
+    elif query_topic in topics and topics[query_topic] != STRING_TYPE:
+        raise ValueError(f"the query topic {query_topic} in the bag is {topics[query_topic]}, not {STRING_TYPE}; "
+                         "pass -p query:='car, person'")
     elif query_topic in topics:
         first = next(iter(reader.messages([query_topic])), None)
         if first is not None:
@@ -216,7 +222,10 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     proc.on_output = on_output
     runner = frame_runner(proc)
 
+    last_in: list[InputFrame] = []  # the last frame read (final diagnostics when every frame was skipped)
+
     def process(frame: InputFrame) -> None:
+        last_in[:] = [frame]
         runner.submit(frame)
         if progress is not None:
             progress.update(1)
@@ -225,7 +234,10 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     pending: deque[InputFrame] = deque()
     next_settings: dict[str, Any] = {}
     wanted = [t for t in (image_topic, det_topic, query_topic, cam_topic) if t]
-    decode = {t for t in (det_topic, query_topic) if t}
+    # detections decoded here (a malformed one is skipped and counted, as the node does), unless the bag's own
+    # definition is needed
+    decode = {t for t in (query_topic,) if t} | ({det_topic} if det_topic and reader.list_topics().get(det_topic)
+                                                  not in factory.store.fielddefs else set())
     try:
         with _Stop() as stop:
             try:
@@ -233,18 +245,29 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                     if stop.signum:
                         break
                     if m.topic == det_topic:
-                        stamp, dets = detections_from_msg(m.msg)
+                        try:
+                            msg = m.msg if m.msg is not None else factory.store.deserialize_cdr(m.data, m.msgtype)
+                            stamp, dets = detections_from_msg(msg)
+                        except Exception as exc:  # noqa: BLE001 - one bad message is skipped, not fatal
+                            counters.skip_input("bad_detections")
+                            proc.first_skip = proc.first_skip or f"detections message skipped: {exc}"
+                            log.warning("detections message skipped: %s", exc)
+                            continue
                         recognizer.add(stamp, dets)  # type: ignore[attr-defined]
                         det_stamps.append(stamp)
                         summary.detections_msgs += 1
                     elif m.topic == cam_topic:  # re-published with the next image's header, as the node does
                         next_settings["camera_info"] = m.data
+                    elif m.topic == query_topic and m.msgtype != STRING_TYPE:
+                        counters.skip_input("bad_query")
+                        log.warning("ignoring a %s message on the query topic %s (not std_msgs/msg/String)",
+                                    m.msgtype, query_topic)
                     elif m.topic == query_topic:
                         try:  # from the next recorded image on, whatever runs ahead in the pipeline
                             sink.results.add_phrases(parse_query(str(m.msg.data)))
                             next_settings["query"] = str(m.msg.data)
                         except ValueError as exc:
-                            counters.skip("bad_query")
+                            counters.skip_input("bad_query")
                             log.warning("ignoring query message: %s", exc)
                     else:
                         if args.max_frames and summary.frames_in >= args.max_frames:
@@ -266,11 +289,15 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     proc.finish()
     if last_out:  # the run's totals, at the stamp of the last processed frame
         diagnostics(None, last_out[0].frame, last_out[0].result.stamp)
+    elif last_in:  # every frame skipped: the totals still go out (ERROR), at the last frame's recording time
+        diagnostics(None, last_in[0], last_in[0].log_time_ns or 0)
     if progress is not None:
         progress.close()
     summary.frames_out = counters.frames_out
     summary.skipped = {**{f"skipped.{k}": v for k, v in counters.skipped.items()},
                        **{f"dropped.{k}": v for k, v in counters.dropped.items()}}
+    summary.skipped_frames = counters.skipped_frames + sum(counters.dropped.values())
+    summary.skipped_other = sum(counters.other_inputs.values())
     tol_ns = round(float(pipe.settings.recognizer_params.get("stamp_tolerance_s", 0.0)) * 1e9)
     matched = matched_stamps(det_stamps, sink.stamps, tol_ns)  # recognizer.stamp_tolerance_s, as detect() matches
     summary.detections_unmatched = len(set(det_stamps) - matched)
@@ -294,7 +321,8 @@ def _exit_code(s: ReplaySummary, proc: FrameProcessor, image_topic: str, det_top
         return EXIT_USAGE
     if s.skipped:
         first = ", ".join(f"{k}={v}" for k, v in sorted(s.skipped.items()))
-        s.error = f"{sum(s.skipped.values())} of {s.frames_in} frames skipped ({first}); first: {proc.first_skip}"
+        other = f" and {s.skipped_other} other inputs" if s.skipped_other else ""
+        s.error = f"{s.skipped_frames} of {s.frames_in} frames{other} skipped ({first}); first: {proc.first_skip}"
         return EXIT_SKIPPED
     if det_topic and s.detections_msgs and not det_matched:
         s.error = f"none of the {s.detections_msgs} detection messages matches an image stamp"
@@ -307,7 +335,7 @@ def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisRes
     lengths = results.track_lengths()
     fps = s.frames_out / s.seconds if s.seconds else 0.0
     st = engine.stats
-    print(f"replayed {s.frames_in} frames ({s.frames_out} processed, {sum(s.skipped.values())} skipped) "
+    print(f"replayed {s.frames_in} frames ({s.frames_out} processed, {s.skipped_frames} skipped) "
           f"in {s.seconds:.1f} s = {fps:.1f} fps; {st.segments} segments; query {s.query!r} ({s.query_source})")
     if st.recognizer_errors:
         print(f"recognizer failed on {st.recognizer_errors} of {st.recognizer_errors + st.recognizer_ok} keyframes "

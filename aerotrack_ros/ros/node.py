@@ -420,7 +420,7 @@ class AeroTrackNode(LifecycleNode):
             msg = self.factory.store.deserialize_cdr(raw, self._det_type)
             stamp, dets = detections_from_msg(msg)
         except Exception as exc:  # noqa: BLE001 - a bad message is skipped, not fatal
-            self.counters.skip("bad_detections")
+            self.counters.skip_input("bad_detections")
             self.warn_throttled("det", f"detections message skipped: {_bad_reason(exc)}")
             return
         if rec is not None and hasattr(rec, "add"):
@@ -432,12 +432,12 @@ class AeroTrackNode(LifecycleNode):
                 self._det_pending[stamp] = None
                 while len(self._det_pending) > 1024:
                     self._det_pending.popitem(last=False)
-                    self.counters.skip("detections_unknown_stamp")
+                    self.counters.skip_input("detections_unknown_stamp")
 
     def _on_query(self, msg: String) -> None:
         ok, reason = self.apply_query(msg.data)
         if not ok:
-            self.counters.skip("bad_query")
+            self.counters.skip_input("bad_query")
             self.warn_throttled("query", f"query message ignored: {reason}")
 
     def _on_set_query(self, request: Any, response: Any) -> Any:
@@ -518,7 +518,7 @@ class AeroTrackNode(LifecycleNode):
             for s in stale:
                 del self._det_pending[s]
         for _ in stale:
-            self.counters.skip("detections_unknown_stamp")
+            self.counters.skip_input("detections_unknown_stamp")
         proc = self.processor
         vals = proc.diagnostic_values() if proc is not None else self.counters.totals()
         vals.update(self.counters.rates())
