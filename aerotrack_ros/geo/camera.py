@@ -1,0 +1,68 @@
+"""The calibrated camera of a ``sensor_msgs/CameraInfo``: pixels → normalised image rays (OpenCV undistortion)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+MODELS = ("plumb_bob", "rational_polynomial", "equidistant", "")
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Intrinsics ``k`` (3x3), distortion ``d`` of ``model`` (CameraInfo's names), for ``size`` = (H, W)."""
+
+    k: np.ndarray
+    d: np.ndarray
+    model: str
+    size: tuple[int, int]
+
+    @classmethod
+    def from_camera_info(cls, msg: object, image_size: tuple[int, int] | None = None) -> CameraModel:
+        """From a CameraInfo (any object with ``k``, ``d``, ``distortion_model``, ``width``, ``height``);
+        ``image_size`` (H, W) differing from the calibration's scales the intrinsics (a resized stream).
+        ValueError (one line) for an uncalibrated (zero focal length) or unsupported one."""
+        k = np.asarray(msg.k, dtype=np.float64).reshape(3, 3)  # type: ignore[attr-defined]
+        if not (k[0, 0] > 0 and k[1, 1] > 0) or not np.isfinite(k).all():
+            raise ValueError("CameraInfo is uncalibrated (K has no focal length)")
+        model = str(msg.distortion_model)  # type: ignore[attr-defined]
+        d = np.asarray(msg.d, dtype=np.float64)  # type: ignore[attr-defined]
+        if model not in MODELS:
+            raise ValueError(f"CameraInfo distortion_model {model!r} is not supported ({', '.join(MODELS[:3])})")
+        if model == "equidistant" and d.size != 4:
+            raise ValueError(f"equidistant distortion needs 4 coefficients, got {d.size}")
+        h, w = int(msg.height), int(msg.width)  # type: ignore[attr-defined]
+        size = (h, w)
+        if image_size is not None and h > 0 and w > 0 and tuple(image_size) != (h, w):
+            sx, sy = image_size[1] / w, image_size[0] / h
+            k = np.diag([sx, sy, 1.0]) @ k
+            size = (int(image_size[0]), int(image_size[1]))
+        return cls(k, d, model or "plumb_bob", size)
+
+    def normalised(self, pixels: np.ndarray) -> np.ndarray:
+        """N x 2 pixel coordinates (pixel centres at integers) → N x 2 undistorted normalised coordinates."""
+        pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+        if pts.shape[0] == 0:
+            return np.zeros((0, 2))
+        if self.model == "equidistant":
+            out = cv2.fisheye.undistortPoints(pts, self.k, self.d)
+        elif self.d.size == 0 or not self.d.any():
+            k = self.k
+            out = (pts - [k[0, 2], k[1, 2]]) / [k[0, 0], k[1, 1]]
+            out[..., 0] -= k[0, 1] / k[1, 1] * out[..., 1]  # skew
+        else:
+            out = cv2.undistortPoints(pts, self.k, self.d, None, None, None,
+                                          (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9))
+        return out.reshape(-1, 2)
+
+    def project(self, normalised: np.ndarray) -> np.ndarray:
+        """N x 2 normalised coordinates → distorted pixels (the inverse of :meth:`normalised`; tests, simulation)."""
+        n = np.asarray(normalised, dtype=np.float64).reshape(-1, 1, 2)
+        obj = np.concatenate([n, np.ones((n.shape[0], 1, 1))], axis=2)
+        if self.model == "equidistant":
+            px, _ = cv2.fisheye.projectPoints(obj, np.zeros(3), np.zeros(3), self.k, self.d)
+        else:
+            px, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), self.k, self.d if self.d.size else None)
+        return px.reshape(-1, 2)

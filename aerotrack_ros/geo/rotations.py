@@ -1,0 +1,77 @@
+"""Rotations: quaternions (x, y, z, w), roll/pitch/yaw (ROS fixed-axis XYZ), the optical frame.
+
+Frames (REP-103 / REP-105): the world is ENU (x east, y north, z up); a vehicle or camera *body* is
+FLU (x forward, y left, z up); the camera *optical* frame is x right, y down, z forward (image axes).
+A camera body's x axis is its optical axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# Columns: the optical frame's axes in the camera body frame (x_opt = -y_body, y_opt = -z_body, z_opt = x_body).
+R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), radians (tf2's setRPY): a body rotated by these angles."""
+    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def quat_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of quaternion ``q`` = (x, y, z, w) (normalised here; ValueError for a zero one)."""
+    x, y, z, w = (float(v) for v in q)
+    n = x * x + y * y + z * z + w * w
+    if not n > 1e-12 or not math.isfinite(n):
+        raise ValueError(f"quaternion {tuple(q)} is not a rotation (norm {math.sqrt(max(n, 0.0)):.3g})")
+    s = 2.0 / n
+    return np.array([[1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+                     [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+                     [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)]])
+
+
+def matrix_quat(r: np.ndarray) -> np.ndarray:
+    """Quaternion (x, y, z, w), w >= 0, of rotation matrix ``r``."""
+    m = np.asarray(r, dtype=np.float64)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1e-300, 1.0 + m[i, i] - m[j, j] - m[k, k]))
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q[i], q[j], q[k] = 0.25 * s, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
+    out = np.array(q)
+    return -out if out[3] < 0 else out
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
+    """Spherical interpolation from ``q0`` (t = 0) to ``q1`` (t = 1), shortest way, normalised."""
+    a = np.asarray(q0, dtype=np.float64) / np.linalg.norm(q0)
+    b = np.asarray(q1, dtype=np.float64) / np.linalg.norm(q1)
+    d = float(a @ b)
+    if d < 0:
+        b, d = -b, -d
+    if d > 0.9995:
+        out = a + t * (b - a)
+        return out / np.linalg.norm(out)
+    th = math.acos(min(1.0, d))
+    return (math.sin((1 - t) * th) * a + math.sin(t * th) * b) / math.sin(th)
+
+
+def small_rotation(axis_angle: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    v = np.asarray(axis_angle, dtype=np.float64)
+    th = float(np.linalg.norm(v))
+    if th < 1e-15:
+        return np.eye(3)
+    k = v / th
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(th) * kx + (1 - math.cos(th)) * (kx @ kx)

@@ -1,0 +1,64 @@
+"""Local ENU ↔ WGS84 geodetic with pymap3d.
+
+pymap3d's ``enu2geodetic`` costs ~0.13 ms per call even for one point (its ``ecef2geodetic`` iterates),
+its ``geodetic2enu`` ~0.04 ms for a whole array. :class:`LocalFrame` therefore inverts the cheap
+direction: a first guess from the local derivatives at the origin, then one Newton step through
+``geodetic2enu`` for all of a frame's points at once — equal to ``enu2geodetic`` within 1 mm up to
+2 km from the origin (test_geo_core), at a third of its cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymap3d
+
+_STEP_DEG = 1e-4
+_EARTH_R = 6_371_000.0
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """An ENU frame with origin ``(lat, lon, alt)`` (degrees, degrees, metres above the WGS84 ellipsoid)."""
+
+    lat: float
+    lon: float
+    alt: float
+    _inv: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        e, n, _ = pymap3d.geodetic2enu(np.array([self.lat + _STEP_DEG, self.lat]),
+                                       np.array([self.lon, self.lon + _STEP_DEG]),
+                                       np.array([self.alt, self.alt]), self.lat, self.lon, self.alt)
+        jac = np.array([[e[0], e[1]], [n[0], n[1]]]) / _STEP_DEG  # d(E, N) / d(lat, lon)
+        object.__setattr__(self, "_inv", np.linalg.inv(jac))
+
+    def to_geodetic(self, east: np.ndarray, north: np.ndarray, up: np.ndarray | float = 0.0
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ENU metres → (lat, lon, alt) arrays."""
+        e = np.atleast_1d(np.asarray(east, dtype=np.float64))
+        n = np.atleast_1d(np.asarray(north, dtype=np.float64))
+        u = np.broadcast_to(np.asarray(up, dtype=np.float64), e.shape)
+        if e.size == 0:
+            return e.copy(), e.copy(), e.copy()
+        inv = self._inv
+        lat = self.lat + inv[0, 0] * e + inv[0, 1] * n
+        lon = self.lon + inv[1, 0] * e + inv[1, 1] * n
+        alt = self.alt + u + (e * e + n * n) / (2 * _EARTH_R)  # the tangent plane rises over the ellipsoid
+        e2, n2, u2 = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt)
+        de, dn = e - e2, n - n2
+        return lat + inv[0, 0] * de + inv[0, 1] * dn, lon + inv[1, 0] * de + inv[1, 1] * dn, alt + (u - u2)
+
+    def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
+        """One geodetic point → ENU metres in this frame (exact)."""
+        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt)
+        return float(e), float(n), float(u)
+
+
+def distance_m(lat1: np.ndarray, lon1: np.ndarray, lat2: np.ndarray, lon2: np.ndarray) -> np.ndarray:
+    """Horizontal distance between geodetic points (local ENU of the first, pymap3d), metres."""
+    lat1, lon1 = np.atleast_1d(np.asarray(lat1, float)), np.atleast_1d(np.asarray(lon1, float))
+    lat2, lon2 = np.atleast_1d(np.asarray(lat2, float)), np.atleast_1d(np.asarray(lon2, float))
+    e, n, _ = pymap3d.geodetic2enu(lat2, lon2, np.zeros_like(lat2), lat1, lon1, np.zeros_like(lat1))
+    return np.hypot(e, n)

@@ -1,0 +1,214 @@
+"""Geo core (aerotrack_ros/geo): projection, undistortion, WGS84, pose matching, velocity, covariance — exact numbers."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pymap3d
+import pytest
+
+from aerotrack_ros.core.types import CropMask, FrameResult, Instance
+from aerotrack_ros.geo.camera import CameraModel
+from aerotrack_ros.geo.config import GeoConfig
+from aerotrack_ros.geo.poses import PoseInputs, PoseUnavailable, SampleBuffer
+from aerotrack_ros.geo.projection import project_to_ground
+from aerotrack_ros.geo.rotations import R_BODY_OPTICAL, matrix_quat, quat_matrix, rpy_matrix, slerp
+from aerotrack_ros.geo.stage import GeoStage, contact_points
+from aerotrack_ros.geo.velocity import VelocityTracker
+from aerotrack_ros.geo.wgs84 import LocalFrame, distance_m
+
+F, CX, CY = 500.0, 320.0, 256.0
+
+
+def info(d=(), model="plumb_bob", w=640, h=512):
+    return SimpleNamespace(k=[F, 0, CX, 0, F, CY, 0, 0, 1], d=list(d), distortion_model=model, width=w, height=h)
+
+
+def cam(**kw):
+    return CameraModel.from_camera_info(info(**kw))
+
+
+def r_opt(roll=0.0, pitch=90.0, yaw=0.0):
+    """Level vehicle heading ``yaw`` (ENU, deg from east), camera mounted ``pitch`` deg down (90 = nadir)."""
+    return rpy_matrix(0, 0, math.radians(yaw)) @ rpy_matrix(math.radians(roll), math.radians(pitch), 0) @ R_BODY_OPTICAL
+
+
+def test_nadir_axes_and_scale():
+    # vehicle heading east: image up = east (forward), image right = south; 100 m / 500 px = 0.2 m per px
+    g = project_to_ground(cam(), [[CX, CY], [CX + 50, CY], [CX, CY - 50]], r_opt(), 100.0)
+    np.testing.assert_allclose(g.en, [[0, 0], [0, -10], [10, 0]], atol=1e-9)
+    assert g.valid.all()
+    np.testing.assert_allclose(g.range_m, [100, math.hypot(100, 10), math.hypot(100, 10)], rtol=1e-12)
+
+
+def test_heading_north_rotates_the_footprint():
+    g = project_to_ground(cam(), [[CX, CY - 50], [CX + 50, CY]], r_opt(yaw=90.0), 100.0)
+    np.testing.assert_allclose(g.en, [[0, 10], [10, 0]], atol=1e-9)  # forward = north, right = east
+
+
+def test_oblique_30_degrees_and_horizon():
+    g = project_to_ground(cam(), [[CX, CY], [CX, CY - 1000]], r_opt(pitch=60.0), 100.0)
+    np.testing.assert_allclose(g.en[0], [100 * math.tan(math.radians(30)), 0], atol=1e-9)
+    assert g.valid.tolist() == [True, False]  # 1000 px up is above the horizon: never guessed
+    assert np.isnan(g.en[1]).all() and np.isnan(g.cov[1]).all()
+
+
+def test_distortion_round_trip_through_opencv():
+    d = [-0.21, 0.047, 0.0012, -0.0008, 0.0]
+    c = cam(d=d)
+    n = np.array([[0.1, 0.05], [-0.3, 0.2], [0.0, 0.0]])
+    np.testing.assert_allclose(c.normalised(c.project(n)), n, atol=1e-9)
+    # a ground point seen through the distorted camera projects back onto itself
+    r = r_opt(pitch=70.0, yaw=30.0)
+    p = np.array([12.0, 40.0, -100.0])  # ground point relative to the camera
+    ray_opt = r.T @ p
+    px = c.project(ray_opt[:2] / ray_opt[2])
+    np.testing.assert_allclose(project_to_ground(c, px, r, 100.0).en[0], p[:2], atol=1e-6)
+    fish = cam(d=[0.05, -0.01, 0.002, 0.0], model="equidistant")
+    np.testing.assert_allclose(fish.normalised(fish.project(n)), n, atol=1e-7)
+
+
+def test_camera_info_checks_and_scaling():
+    with pytest.raises(ValueError, match="uncalibrated"):
+        CameraModel.from_camera_info(SimpleNamespace(k=[0] * 9, d=[], distortion_model="plumb_bob", width=640,
+                                                     height=512))
+    with pytest.raises(ValueError, match="not supported"):
+        CameraModel.from_camera_info(info(model="weird"))
+    half = CameraModel.from_camera_info(info(), (256, 320))  # a stream at half resolution
+    np.testing.assert_allclose(half.k, [[250, 0, 160], [0, 250, 128], [0, 0, 1]])
+
+
+def test_local_frame_matches_pymap3d():
+    f = LocalFrame(47.3769, 8.5417, 408.0)
+    e, n = np.array([0.0, 100.0, -350.0, 480.0, 900.0, -1400.0]), np.array([0.0, 50.0, 200.0, -120.0, 400.0, -1400])
+    lat, lon, alt = f.to_geodetic(e, n)
+    lat2, lon2, alt2 = pymap3d.enu2geodetic(e, n, np.zeros(6), f.lat, f.lon, f.alt)
+    assert distance_m(lat, lon, lat2, lon2).max() < 1e-3  # equal to pymap3d's enu2geodetic within 1 mm to 2 km
+    np.testing.assert_allclose(alt, alt2, atol=1e-3)
+    np.testing.assert_allclose(f.to_enu(float(lat[1]), float(lon[1]), float(alt[1]))[:2], [100, 50], atol=0.005)
+
+
+def test_quaternions_and_slerp():
+    r = rpy_matrix(0.1, -0.4, 2.0)
+    np.testing.assert_allclose(quat_matrix(matrix_quat(r)), r, atol=1e-12)
+    q0, q1 = matrix_quat(rpy_matrix(0, 0, 0)), matrix_quat(rpy_matrix(0, 0, math.radians(90)))
+    np.testing.assert_allclose(quat_matrix(slerp(q0, q1, 0.5)), rpy_matrix(0, 0, math.radians(45)), atol=1e-12)
+    with pytest.raises(ValueError, match="not a rotation"):
+        quat_matrix(np.zeros(4))
+
+
+def test_sample_matching_rule():
+    b = SampleBuffer("fix")
+    with pytest.raises(PoseUnavailable) as e:
+        b.at(0, 50_000_000)
+    assert e.value.cause == "missing_pose"
+    b.add(0, [10.0])
+    b.add(100_000_000, [20.0])
+    assert b.at(25_000_000, 80_000_000)[0] == pytest.approx(12.5)  # both within 80 ms: interpolated
+    assert b.at(25_000_000, 50_000_000)[0] == 10.0  # the later one is 75 ms away: only the earlier counts
+    assert b.at(60_000_000, 50_000_000)[0] == 20.0  # only the later one within tolerance
+    assert b.at(100_000_000, 0)[0] == 20.0  # exact stamp
+    with pytest.raises(PoseUnavailable) as e:
+        b.at(200_000_000, 50_000_000)
+    assert e.value.cause == "stale_pose" and "0.100 s" in str(e.value)
+    b.add(50_000_000, [0.0])  # out of order: sorted in
+    assert b.at(75_000_000, 50_000_000)[0] == pytest.approx(10.0)
+
+
+def test_pose_inputs_compose_attitude_mount_and_ground():
+    p = PoseInputs(GeoConfig().mount, ground_altitude=400.0, tolerance_s=0.1)
+    p.fix.add(0, [47.0, 8.0, 500.0, np.nan, np.nan, np.nan])
+    p.attitude.add(0, matrix_quat(rpy_matrix(0, 0, math.radians(90))))
+    pose = p.pose_at(10_000_000)
+    assert pose.height == pytest.approx(100.0) and pose.fix_cov is None
+    np.testing.assert_allclose(pose.r_enu_camera @ [1, 0, 0], [0, 0, -1], atol=1e-12)  # nadir
+    np.testing.assert_allclose(pose.r_enu_camera @ [0, 0, 1], [0, 1, 0], atol=1e-12)  # image top = north
+    g = PoseInputs(np.eye(3), 0.0, 0.1, use_gimbal=True, use_range=True)
+    g.fix.add(0, [47.0, 8.0, 500.0, 4.0, 0.0, 4.0])
+    g.gimbal.add(0, matrix_quat(rpy_matrix(0, math.radians(60), 0)))
+    g.range.add(0, [80.0])
+    pose = g.pose_at(0)
+    assert (pose.height, pose.ground_alt) == (80.0, 420.0)
+    np.testing.assert_allclose(pose.fix_cov, 4 * np.eye(2))
+    with pytest.raises(PoseUnavailable) as e:
+        g.pose_at(500_000_000)
+    assert e.value.cause == "stale_pose"
+
+
+def test_velocity_least_squares():
+    v = VelocityTracker(window_s=1.0)
+    for k in range(40):
+        t = k / 30
+        vel, ok = v.update(t, [7, 9], np.array([[10 * t, 3.0], [0.0, -2 * t + 5]]))
+    np.testing.assert_allclose(vel, [[10, 0], [0, -2]], atol=1e-9)
+    assert ok.all()
+    vel, ok = v.update(40 / 30, [11], np.array([[0.0, 0.0]]))  # a new track: no velocity yet
+    assert not ok[0] and np.isnan(vel[0]).all()
+    vel, ok = v.update(10.0, [7], np.array([[0.0, 0.0]]))  # seen again after the window: history dropped
+    assert not ok[0]
+
+
+def test_covariance_first_order_values():
+    c = cam()
+    g = project_to_ground(c, [[CX, CY]], r_opt(), 100.0, attitude_sigma_rad=math.radians(1.0))
+    np.testing.assert_allclose(np.sqrt(np.diag(g.cov[0])), [100 * math.radians(1.0)] * 2, rtol=1e-4)
+    g = project_to_ground(c, [[CX, CY]], r_opt(), 100.0, pixel_sigma=2.0)
+    np.testing.assert_allclose(np.sqrt(np.diag(g.cov[0])), [0.4, 0.4], rtol=1e-6)
+    g = project_to_ground(c, [[CX + 250, CY]], r_opt(), 100.0, height_sigma=1.0)
+    assert math.sqrt(g.cov[0, 1, 1]) == pytest.approx(0.5, rel=1e-9)  # 50 m off-nadir: 0.5 m per m of height
+
+
+def test_covariance_contains_true_error_under_attitude_noise():
+    """1° attitude noise per axis, oblique 30°: the 95 % ellipse holds the true error in ~95 % of 3000 draws."""
+    rng = np.random.default_rng(5)
+    c = cam()
+    r = r_opt(pitch=60.0, yaw=20.0)
+    px = rng.uniform([0, 0], [640, 512], (3000, 2))
+    truth = project_to_ground(c, px, r, 100.0).en
+    inside = []
+    sig = math.radians(1.0)
+    from aerotrack_ros.geo.rotations import small_rotation
+
+    for i in range(len(px)):
+        noisy = small_rotation(rng.normal(0, sig, 3)) @ r
+        g = project_to_ground(c, px[i:i + 1], noisy, 100.0, attitude_sigma_rad=sig, pixel_sigma=0.0)
+        if g.valid[0]:
+            d = truth[i] - g.en[0]
+            inside.append(d @ np.linalg.solve(g.cov[0], d) <= 5.991)
+    assert 0.93 <= np.mean(inside) <= 0.97
+
+
+def _instance(gid, crop, x0, y0, size=(512, 640)):
+    m = CropMask.from_crop(crop, x0, y0, size)
+    return Instance(gid, gid, "car", 0.9, m, m.box)
+
+
+def test_contact_points_centroid_and_bottom_centre():
+    crop = np.zeros((10, 6), bool)
+    crop[2:10, 1:5] = True  # 8 rows x 4 cols
+    inst = _instance(3, crop, 100, 200)
+    idx, px = contact_points([inst], "centroid")
+    np.testing.assert_allclose(px, [[102.5, 205.5]])
+    idx, px = contact_points([inst], "bottom_centre")
+    np.testing.assert_allclose(px, [[102.5, 209.5]])  # box x 101..104, last row 209: bottom edge 209.5
+
+
+def test_stage_end_to_end_lat_lon():
+    cfg = GeoConfig(fix_topic="fix", attitude_topic="imu", ground_altitude=400.0, pose_tolerance_s=0.05)
+    st = GeoStage(cfg)
+    st.inputs.fix.add(0, [47.0, 8.0, 500.0, np.nan, np.nan, np.nan])
+    st.inputs.attitude.add(0, matrix_quat(np.eye(3)))  # heading east
+    crop = np.ones((5, 5), bool)
+    inst = _instance(4, crop, int(CX) - 2, int(CY) - 52)  # centroid (CX, CY - 50): 10 m east
+    r = FrameResult(0, 0, "camera", (512, 640), True, 0, [inst])
+    out = st.compute(r, info())
+    assert [t.global_id for t in out.tracks] == [4]
+    lat, lon, _ = pymap3d.enu2geodetic(10.0, 0.0, 0.0, 47.0, 8.0, 400.0)
+    assert distance_m(out.tracks[0].lat, out.tracks[0].lon, lat, lon) < 1e-3
+    assert out.tracks[0].alt == pytest.approx(400.0, abs=1e-3)
+    assert st.compute(FrameResult(1, 200_000_000, "camera", (512, 640), False, 0, [inst]), info()) is None
+    assert st.compute(r, None) is None
+    assert st.values() == {"geo.frames": 1, "geo.skipped.no_camera_info": 1, "geo.skipped.stale_pose": 1,
+                           "geo.tracks": 1}
