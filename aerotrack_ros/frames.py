@@ -33,6 +33,8 @@ from aerotrack_ros.bag import image_to_rgb, stamp_to_ns
 from aerotrack_ros.core.errors import DeserializeError, DuplicateStamp, InputError, StampOutOfOrder, cause_of
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.core.types import FrameResult
+from aerotrack_ros.geo.stage import GeoStage
+from aerotrack_ros.geo_frames import emit_geo
 from aerotrack_ros.messages import (
     CAMERA_INFO_TYPE,
     COMPRESSED_TYPE,
@@ -81,6 +83,7 @@ class InputFrame:
     log_time_ns: int | None = None  # recorded time (replay); None = the header stamp
     index: int = 0  # 0-based position in the input (replay: the YouTube-VIS frame slot)
     settings: dict[str, Any] | None = None  # staged just before this frame (replay: a recorded query message)
+    geo_pose: object | None = None  # replay: the camera pose at this frame, resolved when it was read (geo)
 
 
 @dataclass
@@ -105,6 +108,7 @@ class FrameOutput:
     stream: dict[str, object] = field(default_factory=dict)  # stream_values() right after its engine stage
     health: tuple[bool, int, int, str] = (False, 0, 0, "")  # the engine's failure state then
     camera_info: object | None = None  # the CameraInfo received last before this frame (deserialised)
+    geo: object | None = None  # its geo tracks (geo_frames), computed in the engine stage
     _overlay: np.ndarray | None = None
 
     def overlay(self) -> np.ndarray:
@@ -274,6 +278,7 @@ class FrameProcessor:
         self._engine_result: FrameResult | None = None  # the last frame through the engine
         self.first_skip = ""  # the first skipped frame and why (replay's error line)
         self.on_output: Callable[[FrameOutput], None] | None = None  # after each emitted frame (stage 3)
+        self.geo: GeoStage | None = None  # geo-referenced tracks (geo.fix_topic set): geo_frames.py
 
     # -- settings ---------------------------------------------------------------------------------
     def stage(self, **changes: Any) -> None:
@@ -331,6 +336,8 @@ class FrameProcessor:
             log.warning("image stamp jumped back %.3f s (looped bag or clock reset): new stream; "
                         "the LIA bank is cleared, global ids keep counting up", (last - stamp) / 1e9)
             self.engine.reset_stream()
+            if self.geo is not None:
+                self.geo.reset_stream()
             self._last_overlay = None
             return
         if stamp == last:
@@ -359,14 +366,25 @@ class FrameProcessor:
             result = self.engine.push(d.rgb, d.stamp, d.frame_id)  # type: ignore[arg-type]
             self._last_stamp = d.stamp
             self._engine_result = result
+            geo = self._geo_of(result, d.frame)
             return FrameOutput(d.frame, d.rgb, result, {}, t0=d.t0, stream=self.stream_values(),  # type: ignore[arg-type]
-                               health=self._health_state(), camera_info=self._camera_info)
+                               health=self._health_state(), camera_info=self._camera_info, geo=geo)
         except InputError as exc:
             self._skip(d.frame, cause_of(exc), str(exc))
         except Exception as exc:  # a bug on one frame must not end the stream: counted, logged
             log.exception("frame %d: processing failed", d.frame.index)
             self._skip(d.frame, "internal_error", f"{type(exc).__name__}: {exc}")
         return None
+
+    def _geo_of(self, result: FrameResult, frame: InputFrame) -> object | None:
+        if self.geo is None:
+            return None
+        try:
+            return self.geo.compute(result, self._camera_info, frame.geo_pose)  # type: ignore[arg-type]
+        except Exception:  # a geo bug costs that frame's geo output only (counted), never the frame
+            log.exception("frame %d: geo output failed", frame.index)
+            self.geo.count("skipped.internal_error")
+            return None
 
     def stage_emit(self, frame: InputFrame, out: FrameOutput | None) -> FrameResult | None:
         """Stage 3 (one thread, frame order): encode (RLE from crops, messages, overlay) and emit; for a
@@ -415,6 +433,8 @@ class FrameProcessor:
             emit("annotations", f.annotations(r, self.options.annotations_simplify_px), IMAGE_ANNOTATIONS_TYPE)
         if out.camera_info is not None and sink.wants("camera_info"):
             emit("camera_info", f.camera_info(out.camera_info, r.stamp, r.frame_id), CAMERA_INFO_TYPE)
+        if out.geo is not None:
+            emit_geo(f, out.geo, emit, sink.wants)  # type: ignore[arg-type]
         if sink.wants("label_image"):
             emit("label_image", f.label_image(r), IMAGE_TYPE)
         period = int(1e9 / self.options.overlay_max_rate) if self.options.overlay_max_rate > 0 else 0
@@ -459,6 +479,8 @@ class FrameProcessor:
             "active_tracks": r.active_tracks if r else 0, "lost_tracks": r.lost_tracks if r else 0,
             "query": self._query_text(),
         })
+        if self.geo is not None:
+            vals.update(self.geo.values())
         rec = self.pipeline.recognizer
         if hasattr(rec, "missing_stamps"):
             vals["keyframes_without_detections"] = rec.missing_stamps

@@ -23,6 +23,7 @@ import yaml
 from aerotrack_ros.core.engine import EngineConfig
 from aerotrack_ros.core.lia import LIAConfig
 from aerotrack_ros.core.recognizer import RecognizerConfig
+from aerotrack_ros.geo.config import GEO_PARAMS
 
 log = logging.getLogger(__name__)
 
@@ -119,6 +120,7 @@ NODE_PARAMS: dict[str, Param] = {
                         "pipelined, and OpenCV's thread count; 0 = auto (CPU count, at most 4)", 0, 64),
     "hardware_id": Param("", "diagnostics hardware_id ('' = the node's fully qualified name)"),
 }
+NODE_PARAMS.update({k: Param(*v) for k, v in GEO_PARAMS.items()})  # geo.*: aerotrack_ros/geo/config.py
 
 
 @dataclass

@@ -14,6 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DetectionArray.msg"
   "msg/Track.msg"
   "msg/TrackArray.msg"
+  "msg/GeoTrack.msg"
+  "msg/GeoTrackArray.msg"
   "srv/SetQuery.srv"
   DEPENDENCIES std_msgs
 )

@@ -16,4 +16,4 @@ SRC="$ROOT/msg_defs"
 HASH="$( (cd "$SRC" && find CMakeLists.txt package.xml msg srv -type f | LC_ALL=C sort | xargs sha256sum
           "$PY" -c 'import sys; print(sys.version)') | sha256sum | cut -d' ' -f1)"
 build_interface aerotrack_msgs "$SRC" "$HASH" \
-    "from aerotrack_msgs.msg import InstanceArray, Instance, Detection, DetectionArray, TrackArray; from aerotrack_msgs.srv import SetQuery"
+    "from aerotrack_msgs.msg import InstanceArray, Instance, Detection, DetectionArray, TrackArray, GeoTrackArray; from aerotrack_msgs.srv import SetQuery"

@@ -33,7 +33,7 @@ PACKAGES = {
     "vision_msgs": Package("vision_msgs", "4.1.1", "Detection2DArray", "Apache-2.0",
                            ("std_msgs", "geometry_msgs"), VISION_MSGS),
     # upstream depends on geometry_msgs too (other messages); this subset needs builtin_interfaces only
-    "foxglove_msgs": Package("foxglove_msgs", "3.4.3", "ImageAnnotations", "MIT", ("builtin_interfaces",),
+    "foxglove_msgs": Package("foxglove_msgs", "3.4.3", "ImageAnnotations, GeoJSON", "MIT", ("builtin_interfaces",),
                              FOXGLOVE_MSGS),
 }
 

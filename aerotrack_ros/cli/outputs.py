@@ -30,15 +30,17 @@ class BagSink:
 
     def __init__(self, output: Path, ytvis: Path, results: YtvisResults, factory: MessageFactory,
                  fmt: str = "mcap", overlay_video: Path | None = None, publish_overlay: bool = True,
-                 node_name: str = "aerotrack", video_fps: float = 30.0, camera_info: bool = False) -> None:
+                 node_name: str = "aerotrack", video_fps: float = 30.0, camera_info: bool = False,
+                 extra_outputs: dict[str, str] | None = None) -> None:
         self.results = results
-        self.topics = {k: (f"/{k}" if k == "diagnostics" else f"/{node_name}/{k}") for k in OUTPUTS}
+        types = {**OUTPUTS, **(extra_outputs or {})}  # extra: the geo outputs when geo.fix_topic is set
+        self.topics = {k: (f"/{k}" if k == "diagnostics" else f"/{node_name}/{k}") for k in types}
         for key in (OVERLAYS if not publish_overlay else ()) + (("camera_info",) if not camera_info else ()):
             del self.topics[key]
         self._files = [AtomicPath(output), AtomicPath(ytvis)] + ([AtomicPath(overlay_video)] if overlay_video else [])
         self.writer = BagWriter(self._files[0].tmp, fmt=fmt, typestore=factory.store)
         for key, topic in self.topics.items():
-            self.writer.add_topic(topic, OUTPUTS[key])
+            self.writer.add_topic(topic, types[key])
         self._video_path = self._files[2].tmp if overlay_video else None
         self._video: VideoSink | None = None
         self.video_fps = video_fps

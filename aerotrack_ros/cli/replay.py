@@ -37,6 +37,7 @@ from aerotrack_ros.bag.names import CAMERA_INFO_TYPE, IMAGE_TYPES
 from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.frames import FrameProcessor, InputFrame, frame_runner
+from aerotrack_ros.geo_frames import GEO_OUTPUTS, ReplayGeo
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
 from aerotrack_ros.pipeline import build_pipeline
@@ -162,16 +163,17 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
 
     pipe = build_pipeline(settings, threaded=False)
     factory = MessageFactory()
+    geo = ReplayGeo.create(settings.values, topics, factory.store, resolve_topic)  # None unless geo.fix_topic
     results = YtvisResults(pipe.engine.phrases)
     first_logs = [m.log_time_ns for _, m in zip(range(2), reader.messages([image_topic], decode=False))]
     fps = 1e9 / (first_logs[1] - first_logs[0]) if len(first_logs) == 2 and first_logs[1] > first_logs[0] else 30.0
     sink = BagSink(Path(args.output), Path(args.ytvis), results, factory, fmt=args.format,
                    overlay_video=Path(args.overlay) if args.overlay else None,
                    publish_overlay=bool(settings.node["publish_overlay"]), video_fps=fps,
-                   camera_info=cam_topic is not None)
+                   camera_info=cam_topic is not None, extra_outputs=GEO_OUTPUTS if geo else None)
     try:
         code = _run(args, reader, pipe, sink, factory, summary, image_topic, det_topic,
-                    query_topic if not explicit_query else None, cam_topic)
+                    query_topic if not explicit_query else None, cam_topic, geo)
     except BaseException:
         sink.close(commit=False)
         raise
@@ -183,8 +185,9 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
 
 def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factory: MessageFactory,
          summary: ReplaySummary, image_topic: str, det_topic: str | None, query_topic: str | None,
-         cam_topic: str | None = None) -> int:
+         cam_topic: str | None = None, geo: ReplayGeo | None = None) -> int:
     proc = FrameProcessor(pipe, sink, factory=factory)
+    proc.geo = geo.stage if geo is not None else None
     recognizer, counters = pipe.recognizer, proc.counters
     node = pipe.settings.node
     diag_period_ns = int(1e9 * node["diagnostics_period"])
@@ -226,6 +229,8 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
 
     def process(frame: InputFrame) -> None:
         last_in[:] = [frame]
+        if geo is not None:
+            geo.resolve(frame)
         runner.submit(frame)
         if progress is not None:
             progress.update(1)
@@ -233,7 +238,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     t_start = time.perf_counter()
     pending: deque[InputFrame] = deque()
     next_settings: dict[str, Any] = {}
-    wanted = [t for t in (image_topic, det_topic, query_topic, cam_topic) if t]
+    wanted = [t for t in (image_topic, det_topic, query_topic, cam_topic, *(geo.by_topic if geo else ())) if t]
     # detections decoded here (a malformed one is skipped and counted, as the node does), unless the bag's own
     # definition is needed
     decode = {t for t in (query_topic,) if t} | ({det_topic} if det_topic and reader.list_topics().get(det_topic)
@@ -244,6 +249,12 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                 for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
                     if stop.signum:
                         break
+                    if geo is not None and geo.feed(m.topic, m.data):
+                        while pending and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
+                            if len(pending) <= LOOKAHEAD:
+                                break
+                            process(pending.popleft())
+                        continue
                     if m.topic == det_topic:
                         try:
                             msg = m.msg if m.msg is not None else factory.store.deserialize_cdr(m.data, m.msgtype)
@@ -277,7 +288,8 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                                                   settings=dict(next_settings) or None))
                         next_settings.clear()
                         summary.frames_in += 1
-                        while len(pending) > LOOKAHEAD:
+                        while len(pending) > LOOKAHEAD and (geo is None or geo.ready(
+                                pending[0], m.log_time_ns, len(pending) - LOOKAHEAD)):
                             process(pending.popleft())
             except BagError as exc:
                 summary.error = str(exc)

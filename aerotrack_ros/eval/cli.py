@@ -18,6 +18,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--results", required=True, help="YouTube-VIS results JSON (list)")
     p.add_argument("--json", dest="json_out", help="write metrics JSON here")
     p.add_argument("--plot", help="write a per-category bar chart PNG here")
+    p.add_argument("--geo-bag", metavar="OUT.mcap", help="also the geo error (m) of the replay output's "
+                   "/aerotrack/tracks/geo against the GT's ground positions (a generated geo bag's GT)")
     return p
 
 
@@ -29,10 +31,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_outputs([args.gt, args.results], {k: v for k, v in (("--json", args.json_out), ("--plot", args.plot)) if v})
         metrics = evaluate_files(args.gt, args.results)
-    except ValueError as exc:
-        print(f"aerotrack-eval: error: {exc}", file=sys.stderr)
+        if args.geo_bag:
+            from aerotrack_ros.eval.geo import geo_errors
+
+            metrics["geo"] = geo_errors(args.gt, args.geo_bag)
+    except (ValueError, OSError) as exc:
+        print(f"aerotrack-eval: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     print(format_table(metrics))
+    if "geo" in metrics:
+        from aerotrack_ros.eval.geo import format_geo_table
+
+        print("\ngeo error (matched instances, IoU >= 0.5):")
+        print(format_geo_table(metrics["geo"]))
     try:
         if args.json_out:
             write_text(args.json_out, json.dumps(metrics, indent=2))

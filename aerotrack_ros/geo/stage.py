@@ -98,9 +98,9 @@ class GeoStage:
         except PoseUnavailable as exc:
             return exc
 
-    def _count(self, key: str) -> None:
+    def count(self, key: str, n: int = 1) -> None:
         with self._lock:
-            self.counts[key] += 1
+            self.counts[key] += n
 
     def compute(self, result: object, camera_info: object | None, pose: GeoPose | PoseUnavailable | None = None
                 ) -> GeoFrame | None:
@@ -109,12 +109,12 @@ class GeoStage:
         if pose is None:
             pose = self.pose_at(r.stamp)  # type: ignore[attr-defined]
         if isinstance(pose, PoseUnavailable):
-            self._count(f"skipped.{pose.cause}")
+            self.count(f"skipped.{pose.cause}")
             return None
         try:
             cam = self.camera(camera_info, r.image_size)  # type: ignore[attr-defined]
         except ValueError:
-            self._count("skipped.no_camera_info")
+            self.count("skipped.no_camera_info")
             return None
         cfg = self.config
         insts = r.instances  # type: ignore[attr-defined]
@@ -128,8 +128,7 @@ class GeoStage:
         ok = np.flatnonzero(gp.valid)
         above = len(idx) - len(ok)
         if above:
-            with self._lock:
-                self.counts["tracks_above_horizon"] += above
+            self.count("tracks_above_horizon", above)
         lat, lon, alt = ground.to_geodetic(gp.en[ok, 0], gp.en[ok, 1])
         de, dn, _ = self._ref.to_enu(pose.lat, pose.lon, pose.ground_alt)
         ids = [int(insts[idx[j]].global_id) for j in ok]

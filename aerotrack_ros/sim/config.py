@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from .geo_camera import GEO_PRESETS, GeoCamera
+
 # AeroVIS category order (the paper's dataset): GT category id = 1-based position here = position in QUERY.
 CATEGORIES: tuple[str, ...] = ("person", "car", "truck", "bus", "bicycle", "motorcycle", "tricycle", "boat")
 QUERY = ", ".join(CATEGORIES)
@@ -43,6 +45,7 @@ class ScenarioConfig:
     water: bool = True
     noise_sigma: float = 2.0
     stop_prob: float = 0.15  # share of road vehicles that stop for a while (traffic lights, jams)
+    geo: GeoCamera | None = None  # a real camera (GPS, attitude, intrinsics) instead of the 2-D camera motion
 
     def validate(self) -> ScenarioConfig:
         """Return self or raise ValueError naming the offending value."""
@@ -63,6 +66,8 @@ class ScenarioConfig:
                 raise ValueError(f"road_mix entry ({cat!r}, {w}) is invalid (categories: {ROAD_CATEGORIES})")
         if not 0 <= self.tilt_deg <= 60:
             raise ValueError(f"tilt_deg must be within 0..60, got {self.tilt_deg}")
+        if self.geo is not None:
+            self.geo.validate()
         return self
 
     def with_(self, **changes: object) -> ScenarioConfig:
@@ -83,3 +88,8 @@ scenario_presets: dict[str, ScenarioConfig] = {
                             road_mix=(("car", 0.7), ("truck", 0.12), ("bus", 0.05), ("motorcycle", 0.08),
                                       ("bicycle", 0.02), ("tricycle", 0.03))),
 }
+
+# Geo-referenced scenes (issue 24): light_pan's town seen by a real camera at 100 m, nadir and 30° oblique.
+for _name, _cam in GEO_PRESETS.items():
+    scenario_presets[f"geo_{_name}"] = scenario_presets["light_pan"].with_(
+        name=f"geo_{_name}", frames=150, world_scale=2.4, tilt_deg=_cam.pitch_deg, geo=_cam)

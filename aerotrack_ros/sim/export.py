@@ -12,6 +12,7 @@ from ..bag.names import COMPRESSED_TYPE, DETECTIONS_TYPE, IMAGE_TYPE
 from .config import QUERY, ScenarioConfig
 from .detections import DetectorConfig, DetectorEmulator
 from .generator import SimFrame, generate
+from .geo_export import GeoRecorder
 from .gt import YtvisGT
 
 log = logging.getLogger(__name__)
@@ -59,6 +60,9 @@ def write_frames_bag(frames: Iterable[SimFrame], scenario: ScenarioConfig, out: 
     image_topic = COMPRESSED_TOPIC if opts.compressed else IMAGE_TOPIC
     with BagWriter(out, opts.fmt, overwrite=opts.overwrite) as w:
         ts = w.typestore
+        geo = GeoRecorder(w, scenario, opts.frame_id) if scenario.geo is not None else None
+        if geo is not None:
+            gt.extra_info["geo"] = geo.info()
         if opts.query is not None:
             w.add_topic(QUERY_TOPIC, "std_msgs/msg/String")
         w.add_topic(image_topic, COMPRESSED_TYPE if opts.compressed else IMAGE_TYPE)
@@ -74,7 +78,9 @@ def write_frames_bag(frames: Iterable[SimFrame], scenario: ScenarioConfig, out: 
             w.write(image_topic, f.stamp_ns, msg)
             if opts.detections:
                 w.write(DETECTIONS_TOPIC, f.stamp_ns, make_detections_msg(ts, emulate(f), f.stamp_ns, opts.frame_id))
-            gt.add(f)
+            if geo is not None:
+                geo.frame(f)
+            gt.add(f, geo.ground_truth(f) if geo is not None else None)
     gpath = gt_path_for(out)
     gt.write(gpath)
     log.info("wrote %s and %s (%d frames, %d tracks)", out, gpath, gt.n, len(gt.tracks))

@@ -44,6 +44,7 @@ class SimFrame:
     instance_ids: np.ndarray  # H x W uint16, 0 = background
     objects: list[SimObject] = field(default_factory=list)
     homography: np.ndarray | None = None  # 3x3 world → image
+    ground_px: dict[int, tuple[float, float]] = field(default_factory=dict)  # geo scenes: drawn objects' centres
 
 
 @dataclass
@@ -187,6 +188,8 @@ class _Scene:
         n = max(1, cfg.frames - 1)
         u = k / n
         hw, ww = self.world.ground.shape[:2]
+        if cfg.geo is not None:  # the exact pinhole view (sim/geo_camera.py)
+            return cfg.geo.homography(k / cfg.fps, n / cfg.fps, u, (ww, hw), cfg.ppm, (cfg.width, cfg.height))
         pan = np.array(cfg.pan_px) * n
         c = np.array([ww / 2, hw / 2]) + pan * (u - 0.5) + 2.0 * np.array([math.sin(k / 23), math.cos(k / 31)])
         th = math.radians(cfg.rotation_deg) * (u - 0.5)
@@ -268,7 +271,8 @@ def render(scene: _Scene, k: int) -> SimFrame:
         objects = []
     img = scene.noise(img)
     stamp = cfg.start_ns + round(k * 1e9 / cfg.fps)
-    return SimFrame(k, stamp, img, labels, objects, hm)
+    ground = {agents[i].track_id: agents[i].xy for i in rois} if agents and cfg.geo is not None else {}
+    return SimFrame(k, stamp, img, labels, objects, hm, ground)
 
 
 def apply_shadows(img: np.ndarray, outlines: list[np.ndarray], sigma: float) -> np.ndarray:

@@ -23,10 +23,13 @@ class YtvisGT:
         self.stamps: list[int] = []
         self.tracks: dict[int, dict] = {}
 
-    def add(self, frame: SimFrame) -> None:
+    def add(self, frame: SimFrame, ground: dict[int, list[float]] | None = None) -> None:
+        """One frame; ``ground``: track id → [lat, lon] of its ground position (geo scenes)."""
         h, w = frame.instance_ids.shape
         for o in frame.objects:
-            tr = self.tracks.setdefault(o.track_id, {"category": o.category, "seg": {}, "box": {}, "area": {}})
+            tr = self.tracks.setdefault(o.track_id, {"category": o.category, "seg": {}, "box": {}, "area": {}, "geo": {}})
+            if ground and o.track_id in ground:
+                tr["geo"][self.n] = ground[o.track_id]
             x1, y1, x2, y2 = o.visible_box
             m = np.zeros((h, w), bool)
             m[y1:y2, x1:x2] = frame.instance_ids[y1:y2, x1:x2] == o.track_id
@@ -45,6 +48,8 @@ class YtvisGT:
                          "segmentations": [tr["seg"].get(k) for k in range(n)],
                          "areas": [tr["area"].get(k) for k in range(n)],
                          "bboxes": [tr["box"].get(k) for k in range(n)]})
+            if tr["geo"]:
+                anns[-1]["ground_positions"] = [tr["geo"].get(k) for k in range(n)]
         return {
             "info": {"description": f"aerotrack_ros synthetic UAV clip {self.name!r}", "query": QUERY,
                      "scenario": cfg.name, "seed": cfg.seed, "fps": cfg.fps, "stamps_ns": self.stamps,
