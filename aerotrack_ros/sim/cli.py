@@ -19,6 +19,7 @@ from ..outputs import atomic, check_outputs, describe
 from .config import scenario_presets
 from .detections import DetectorConfig
 from .export import BagOptions, gt_path_for, write_scenario_bag
+from .geo_cli import add_geo_args, geo_changes
 from .uavdt import CAMERAS, UavdtConfig, write_uavdt_bag
 
 
@@ -42,6 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-detections", action="store_true")
     p.add_argument("--force", action="store_true",
                    help="replace an existing bag at --out (a folder only when it is a bag aerotrack_ros wrote)")
+    add_geo_args(p)
     u = p.add_argument_group("UAVDT (with --uavdt)")
     u.add_argument("--start-frame", type=int, default=0, help="first sequence frame of the clip (0-based)")
     u.add_argument("--camera", choices=CAMERAS, default="boxes",
@@ -105,7 +107,9 @@ def main(argv: list[str] | None = None) -> int:
                     changes["frames"] = args.frames
                 if size:
                     changes.update(width=size[0], height=size[1])
-                cfg = scenario_presets[args.preset or "light_pan"].with_(**changes)
+                base = scenario_presets[args.preset or "light_pan"]
+                changes.update(geo_changes(args, base))
+                cfg = base.with_(**changes)
                 _, gt = write_scenario_bag(cfg, tmp_bag, opts, det)
             os.replace(gt, tmp_gt)
         bag, gt = out, gt_out

@@ -71,6 +71,8 @@ def write_frames_bag(frames: Iterable[SimFrame], scenario: ScenarioConfig, out: 
         if opts.query is not None:
             w.write(QUERY_TOPIC, scenario.start_ns, make_string_msg(ts, opts.query))
         for f in frames:
+            if geo is not None:  # the CameraInfo and poses before the image they belong to
+                geo.frame(f)
             if opts.compressed:
                 msg = make_compressed_msg(ts, f.image_rgb, f.stamp_ns, opts.frame_id, opts.compressed, opts.jpeg_quality)
             else:
@@ -78,8 +80,6 @@ def write_frames_bag(frames: Iterable[SimFrame], scenario: ScenarioConfig, out: 
             w.write(image_topic, f.stamp_ns, msg)
             if opts.detections:
                 w.write(DETECTIONS_TOPIC, f.stamp_ns, make_detections_msg(ts, emulate(f), f.stamp_ns, opts.frame_id))
-            if geo is not None:
-                geo.frame(f)
             gt.add(f, geo.ground_truth(f) if geo is not None else None)
     gpath = gt_path_for(out)
     gt.write(gpath)
