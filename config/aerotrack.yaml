@@ -66,3 +66,16 @@
     output_qos:
       reliability: reliable                   # reliability of the published topics
       depth: 10                               # depth of the published topics
+    geo:                                      # geo-referenced tracks (~/tracks/geo, ~/tracks/geojson; docs/node.md)
+      fix_topic: ""                           # sensor_msgs/NavSatFix (e.g. /mavros/global_position/global); '' = no geo output
+      attitude_topic: ""                      # vehicle attitude in ENU: sensor_msgs/Imu or geometry_msgs/PoseStamped (e.g. /mavros/imu/data)
+      gimbal_topic: ""                        # geometry_msgs/QuaternionStamped: camera body (x = optical axis) in ENU; replaces attitude + mount
+      mount_rpy: [0.0, 90.0, 0.0]             # camera body in the vehicle body (FLU), roll pitch yaw degrees; [0, 90, 0] = nadir
+      ground_altitude: 0.0                    # ground altitude in the fix's datum (WGS84 ellipsoid), m
+      range_topic: ""                         # sensor_msgs/Range: height above ground directly (replaces ground_altitude)
+      pose_tolerance_s: 0.2                   # pose samples count only within this many seconds of the image stamp
+      contact: centroid                       # centroid (mask, vehicles from above) | bottom_centre (box, upright objects)
+      pixel_sigma_px: 2.0                     # contact point standard error, px (covariance)
+      attitude_sigma_deg: 1.0                 # camera attitude standard error per axis, degrees (covariance)
+      height_sigma_m: 0.5                     # height above ground standard error, m (covariance)
+      velocity_window_s: 1.0                  # ground velocity: least squares over this much track history, s

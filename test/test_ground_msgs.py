@@ -34,6 +34,8 @@ UPSTREAM = {
     "foxglove_msgs/msg/Point2": "RIHS01_d85e823b78e2e88bc31629e305558bcdd2ecc9225f5f9390f96d91930f5696f0",
     "foxglove_msgs/msg/Color": "RIHS01_ed1b16da40c954e6456b950c2ef4559c179e5cb98f1363cb28c3b90c6ee14120",
     "foxglove_msgs/msg/KeyValuePair": "RIHS01_3a1aafc9b6c5876181434af49e3077c3e63174d48c4be9fbc8f65547c59aaded",
+    # ~/tracks/geojson: rosidl_generator_type_description's hash of the verbatim 3.4.3 text (= rosbags')
+    "foxglove_msgs/msg/GeoJSON": "RIHS01_c2dca8294d90ef1cbf4ef2dfdb2a3ffccddb97233f8e6ecf62f64efdef88cdd6",
 }
 VISION_UPSTREAM = "RIHS01_214274120007f4a683866481336b70310268cfa107aebe9d594a6acf75bda968"  # Detection2DArray
 

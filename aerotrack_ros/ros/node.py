@@ -64,6 +64,7 @@ from aerotrack_ros.ros.cli_args import (
     wants_help,
 )
 from aerotrack_ros.ros.diagnostics import rss_bytes
+from aerotrack_ros.ros.geo_node import attach_geo, geo_config, geo_publishers
 from aerotrack_ros.ros.msgtypes import AEROTRACK_DETECTIONS, VISION_DETECTIONS, cdr_stamp_ns, rclpy_class
 from aerotrack_ros.ros.qos import profile, silent_topic_hint
 from aerotrack_ros.ros.runner import PromptRunner, install_runner
@@ -229,6 +230,7 @@ class AeroTrackNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             self.pipeline = self._build()
+            geo_config(self.pipeline.settings.values)  # a bad geo.* set fails here, with its reason
             out_qos = profile(self.value("output_qos.reliability"), self.value("output_qos.depth"))
             self._image_qos = profile(self.value("image_qos.reliability"), self.value("image_qos.depth"))
         except (ValueError, RuntimeError, OSError, ImportError) as exc:
@@ -238,6 +240,7 @@ class AeroTrackNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.last_error = ""
         self._create_output_publishers(out_qos)
+        self._pubs.update(geo_publishers(self, self.pipeline.settings.values, out_qos))
         s = self.pipeline.settings
         self.get_logger().info(
             f"configured: recognizer {s.recognizer_backend}, segmenter {s.segmenter_backend}, "
@@ -308,6 +311,7 @@ class AeroTrackNode(LifecycleNode):
             self.create_subscription(msg_cls, self.value("image_topic"), self._on_image, self._image_qos, raw=True),
             self.create_subscription(String, self.value("query_topic"), self._on_query, 10),
         ]
+        self._subs += attach_geo(self, self.processor, self.pipeline.settings.values, self._detections_qos())
         self._activated_mono = time.monotonic()
         self.get_logger().info(f"active: {self._subs[0].topic_name} [{msgtype}] -> "
                                f"{self._pubs['instances'].topic_name}")
