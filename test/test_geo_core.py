@@ -190,8 +190,9 @@ def test_contact_points_centroid_and_bottom_centre():
     crop[2:10, 1:5] = True  # 8 rows x 4 cols
     inst = _instance(3, crop, 100, 200)
     idx, px = contact_points([inst], "centroid")
+    assert idx == [0]
     np.testing.assert_allclose(px, [[102.5, 205.5]])
-    idx, px = contact_points([inst], "bottom_centre")
+    _, px = contact_points([inst], "bottom_centre")
     np.testing.assert_allclose(px, [[102.5, 209.5]])  # box x 101..104, last row 209: bottom edge 209.5
 
 
