@@ -127,10 +127,13 @@ def build_stage(values: dict[str, Any]) -> GeoStage | None:
 def geo_tracks_msg(factory: Any, g: GeoFrame) -> object:
     t = factory.store.types
     track, arr = t[GEO_TRACK_TYPE], t[GEO_TRACKS_TYPE]
-    tracks = [track(global_id=tr.global_id, label=tr.label, score=tr.score, latitude=tr.lat, longitude=tr.lon,
-                    altitude=tr.alt, position_covariance=tr.covariance.reshape(9).astype(np.float64),
-                    velocity_east=tr.velocity[0], velocity_north=tr.velocity[1], velocity_valid=tr.velocity_valid,
-                    u=tr.pixel[0], v=tr.pixel[1], range=tr.range_m) for tr in g.tracks]
+    cov = g.covariance.reshape(-1, 9)
+    vel, ok, px = g.velocity.tolist(), g.velocity_valid.tolist(), g.pixel.tolist()
+    tracks = [track(global_id=g.ids[k], label=g.labels[k], score=g.scores[k], latitude=lat, longitude=lon,
+                    altitude=alt, position_covariance=cov[k], velocity_east=vel[k][0], velocity_north=vel[k][1],
+                    velocity_valid=ok[k], u=px[k][0], v=px[k][1], range=rng)
+              for k, (lat, lon, alt, rng) in enumerate(zip(g.lat.tolist(), g.lon.tolist(), g.alt.tolist(),
+                                                             g.range_m.tolist(), strict=True))]
     p = g.pose
     return arr(header=factory.header(g.stamp, g.frame_id), frame_index=int(g.frame_index), camera_latitude=p.lat,
                camera_longitude=p.lon, camera_altitude=p.alt, height_above_ground=p.height,
@@ -141,17 +144,19 @@ def geojson_text(g: GeoFrame) -> str:
     """A FeatureCollection: one Point per track ([lon, lat], GeoJSON order); properties ``id`` (global id),
     ``label``, ``score``, ``sigma_m`` (1-σ horizontal radius), ``speed_mps`` when known, ``name`` and a
     ``style`` colour (the id's colour in the overlay) for Foxglove's Map panel."""
+    sigma = np.sqrt(np.maximum(0.0, (g.covariance[:, 0, 0] + g.covariance[:, 1, 1]) / 2)).round(2).tolist()
+    speed = np.hypot(g.velocity[:, 0], g.velocity[:, 1]).round(2).tolist()
+    ok = g.velocity_valid.tolist()
     feats = []
-    for tr in g.tracks:
-        r, gr, b = id_colour(tr.global_id)
-        props: dict[str, Any] = {"id": tr.global_id, "label": tr.label, "score": round(tr.score, 3),
-                                 "name": f"#{tr.global_id} {tr.label}",
-                                 "sigma_m": round(math.sqrt(max(0.0, (tr.covariance[0, 0] + tr.covariance[1, 1]) / 2)), 2),
+    for k, (lat, lon) in enumerate(zip(g.lat.round(8).tolist(), g.lon.round(8).tolist(), strict=True)):
+        gid = g.ids[k]
+        r, gr, b = id_colour(gid)
+        props: dict[str, Any] = {"id": gid, "label": g.labels[k], "score": round(g.scores[k], 3),
+                                 "name": f"#{gid} {g.labels[k]}", "sigma_m": sigma[k],
                                  "style": {"color": f"#{r:02x}{gr:02x}{b:02x}"}}
-        if tr.velocity_valid:
-            props["speed_mps"] = round(math.hypot(*tr.velocity), 2)
-        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [round(tr.lon, 8),
-                                                                                        round(tr.lat, 8)]},
+        if ok[k]:
+            props["speed_mps"] = speed[k]
+        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [lon, lat]},
                       "properties": props})
     return json.dumps({"type": "FeatureCollection", "features": feats}, separators=(",", ":"))
 

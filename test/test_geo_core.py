@@ -196,6 +196,19 @@ def test_contact_points_centroid_and_bottom_centre():
     np.testing.assert_allclose(px, [[102.5, 209.5]])  # box x 101..104, last row 209: bottom edge 209.5
 
 
+def test_centroids_of_small_and_large_masks_equal_the_pixel_mean():
+    rng = np.random.default_rng(2)
+    insts = []
+    for k, (h, w) in enumerate([(7, 12), (100, 80), (30, 64), (65, 3)]):  # batch and one-by-one paths
+        crop = rng.random((h, w)) < 0.6
+        crop[0, 0] = True
+        insts.append(_instance(k + 1, crop, 10 + 5 * k, 20 + 3 * k))
+    _, px = contact_points(insts)
+    for inst, p in zip(insts, px, strict=True):
+        ys, xs = np.nonzero(inst.mask.full())
+        np.testing.assert_allclose(p, [xs.mean(), ys.mean()], atol=1e-9)
+
+
 def test_stage_end_to_end_lat_lon():
     cfg = GeoConfig(fix_topic="fix", attitude_topic="imu", ground_altitude=400.0, pose_tolerance_s=0.05)
     st = GeoStage(cfg)

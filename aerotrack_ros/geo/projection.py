@@ -2,7 +2,13 @@
 
 The ground is the plane z = 0 of a local ENU frame whose origin lies on the ground straight below the
 camera; the camera is at (0, 0, height). A ray that points less than ``MIN_DEPRESSION_DEG`` below the
-horizon never meets the ground in front of the camera usefully and is marked invalid (not guessed).
+horizon does not meet the ground usefully and is marked invalid (never guessed).
+
+For a ray d (ENU) the ground point is p = height · d_xy / (−d_z). Its first-order change for a change dd
+of the ray is dp = height · (dd_xy / (−d_z) + d_xy · dd_z / d_z²): with dd = a × d for a small rotation
+about axis a (attitude) and dd = R e_x, R e_y for a step of the normalised image coordinates (pixels,
+through the undistortion's own local derivative). The Jacobians are thus exact to first order and cost
+one undistortion call for all points.
 """
 
 from __future__ import annotations
@@ -13,12 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import CameraModel
-from .rotations import small_rotation
 
 MIN_DEPRESSION_DEG = 3.0
 _SIN_MIN = math.sin(math.radians(MIN_DEPRESSION_DEG))
-PIXEL_STEP = 0.5  # finite-difference steps of the Jacobians
-ANGLE_STEP = 1e-4
+PIXEL_STEP = 0.5  # finite-difference step of the undistortion's derivative, px
 
 
 @dataclass
@@ -32,52 +36,66 @@ class GroundPoints:
     range_m: np.ndarray
 
 
-def _intersect(rays: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """N x 3 ENU rays from (0, 0, height) → (N x 2 ground points, valid, range)."""
-    norm = np.linalg.norm(rays, axis=1)
+def _ground(rays: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(ground points N x 2, valid, range, −d_z guarded) of N x 3 ENU rays from (0, 0, height)."""
+    norm = np.sqrt(np.einsum("ij,ij->i", rays, rays))
     down = -rays[:, 2]
     valid = down > _SIN_MIN * norm
-    t = np.where(valid, height / np.where(valid, down, 1.0), np.nan)
-    return rays[:, :2] * t[:, None], valid, t * norm
+    safe = np.where(valid, down, 1.0)
+    t = np.where(valid, height / safe, np.nan)
+    return rays[:, :2] * t[:, None], valid, t * norm, safe
 
 
 def rays_enu(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray) -> np.ndarray:
     """N x 3 ray directions in ENU of the pixels (undistorted through ``camera``)."""
     n = camera.normalised(pixels)
-    return np.column_stack([n, np.ones(len(n))]) @ r_enu_optical.T
+    return n @ r_enu_optical[:, :2].T + r_enu_optical[:, 2]
+
+
+def _jacobian(rays: np.ndarray, safe_down: np.ndarray, dd: np.ndarray, height: float) -> np.ndarray:
+    """N x 2 x K: ground point change per unit of K ray changes ``dd`` (N x K x 3)."""
+    inv = 1.0 / safe_down
+    return height * (dd[:, :, :2] * inv[:, None, None]
+                     + rays[:, None, :2] * (dd[:, :, 2] * (inv * inv)[:, None])[..., None]).transpose(0, 2, 1)
 
 
 def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray, height: float,
                       pixel_sigma: float = 0.0, attitude_sigma_rad: float = 0.0,
                       height_sigma: float = 0.0) -> GroundPoints:
     """Cast ``pixels`` (N x 2) through ``camera`` oriented ``r_enu_optical`` (optical axes in ENU) at
-    ``height`` m above the ground. The covariance is first order: J Σ Jᵀ with Σ = diag(pixel_sigma² (u, v),
-    attitude_sigma² (about east, north, up), height_sigma²); the Jacobians by finite differences."""
+    ``height`` m above the ground. Covariance: J Σ Jᵀ with Σ = diag(pixel_sigma² (u, v), attitude_sigma²
+    (about east, north, up), height_sigma²)."""
     px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
     if not height > 0:
         raise ValueError(f"height above ground must be > 0 m, got {height:.3f}")
-    rays = rays_enu(camera, px, r_enu_optical)
-    en, valid, rng = _intersect(rays, height)
-    cols: list[np.ndarray] = []
+    n = len(px)
+    if pixel_sigma > 0:  # one undistortion call: the points and a step in u and in v
+        norm3 = camera.normalised(np.concatenate([px, px + (PIXEL_STEP, 0.0), px + (0.0, PIXEL_STEP)]))
+        norm = norm3[:n]
+        dn = np.stack([norm3[n:2 * n] - norm, norm3[2 * n:] - norm], axis=2) / PIXEL_STEP  # N x 2 (x, y) x 2 (u, v)
+    else:
+        norm = camera.normalised(px)
+    r = r_enu_optical
+    rays = norm @ r[:, :2].T + r[:, 2]
+    en, valid, rng, safe = _ground(rays, height)
+    blocks: list[np.ndarray] = []
     sig: list[float] = []
     if pixel_sigma > 0:
-        for d in ((PIXEL_STEP, 0.0), (0.0, PIXEL_STEP)):
-            e2, _, _ = _intersect(rays_enu(camera, px + d, r_enu_optical), height)
-            cols.append((e2 - en) / PIXEL_STEP)
-            sig.append(pixel_sigma)
+        j_norm = _jacobian(rays, safe, np.broadcast_to(r[:, :2].T, (n, 2, 3)), height)  # per normalised x, y
+        blocks.append(j_norm @ dn)
+        sig += [pixel_sigma] * 2
     if attitude_sigma_rad > 0:
-        for axis in np.eye(3):
-            e2, _, _ = _intersect(rays @ small_rotation(axis * ANGLE_STEP).T, height)
-            cols.append((e2 - en) / ANGLE_STEP)
-            sig.append(attitude_sigma_rad)
+        dd = np.cross(np.eye(3)[None, :, :], rays[:, None, :])  # a_k x d for the ENU axes
+        blocks.append(_jacobian(rays, safe, dd, height))
+        sig += [attitude_sigma_rad] * 3
     if height_sigma > 0:
-        cols.append(en / height)  # the ground point scales with the height
+        blocks.append((en / height)[:, :, None])  # the ground point scales with the height
         sig.append(height_sigma)
-    if cols:
-        j = np.stack(cols, axis=2)  # N x 2 x K
-        s2 = np.square(np.asarray(sig))
-        cov = np.einsum("nik,k,njk->nij", j, s2, j)
+    if blocks:
+        j = np.concatenate(blocks, axis=2)
+        js = j * np.asarray(sig)
+        cov = js @ js.transpose(0, 2, 1)
     else:
-        cov = np.zeros((len(px), 2, 2))
+        cov = np.zeros((n, 2, 2))
     cov[~valid] = np.nan
     return GroundPoints(en, valid, cov, rng)

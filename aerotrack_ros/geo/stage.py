@@ -24,6 +24,8 @@ from .rotations import R_BODY_OPTICAL
 from .velocity import VelocityTracker
 from .wgs84 import LocalFrame
 
+PAD_MAX = 64  # masks with crops up to this many px a side are summed in one padded batch
+
 
 @dataclass
 class GeoTrack:
@@ -44,30 +46,62 @@ class GeoTrack:
 
 @dataclass
 class GeoFrame:
+    """One frame's geo tracks as arrays (N = tracks): ids, labels, scores, lat, lon, alt, covariance
+    N x 3 x 3 (ENU m²), velocity N x 2 (ENU m/s, NaN where not valid), velocity_valid, pixel N x 2, range_m."""
+
     stamp: int
     frame_id: str
     frame_index: int
     pose: GeoPose
-    tracks: list[GeoTrack] = field(default_factory=list)
+    ids: list[int] = field(default_factory=list)
+    labels: list[str] = field(default_factory=list)
+    scores: list[float] = field(default_factory=list)
+    lat: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lon: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    alt: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    velocity_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    pixel: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    range_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def tracks(self) -> list[GeoTrack]:
+        """The same, one object per track (convenience; the outputs read the arrays)."""
+        return [GeoTrack(self.ids[k], self.labels[k], self.scores[k], float(self.lat[k]), float(self.lon[k]),
+                         float(self.alt[k]), self.covariance[k], (float(self.velocity[k, 0]), float(self.velocity[k, 1])),
+                         bool(self.velocity_valid[k]), (float(self.pixel[k, 0]), float(self.pixel[k, 1])),
+                         float(self.range_m[k])) for k in range(len(self.ids))]
 
 
 def contact_points(instances: Sequence[object], contact: str = "centroid") -> tuple[list[int], np.ndarray]:
-    """(indices of the instances with a mask, N x 2 contact pixels): the mask centroid, or the box's
-    bottom-centre (pixel centres at integer coordinates, as OpenCV and CameraInfo's K)."""
-    idx: list[int] = []
-    pts: list[tuple[float, float]] = []
-    for i, inst in enumerate(instances):
-        mask = inst.mask  # type: ignore[attr-defined]
-        if not mask.area:
-            continue
-        if contact == "bottom_centre":
-            x1, _, x2, y2 = inst.box  # type: ignore[attr-defined]
-            pts.append(((x1 + x2 - 1) / 2, y2 - 0.5))
-        else:
-            m = cv2.moments(mask.crop.view(np.uint8), binaryImage=True)
-            pts.append((mask.x0 + m["m10"] / m["m00"], mask.y0 + m["m01"] / m["m00"]))
-        idx.append(i)
-    return idx, np.array(pts, dtype=np.float64).reshape(-1, 2)
+    """(indices of the instances with a mask, N x 2 contact pixels): the mask centroid (the small masks in
+    one padded batch, larger ones by OpenCV's moments), or the box's bottom-centre; pixel centres at integer
+    coordinates, as OpenCV and CameraInfo's K."""
+    idx = [i for i, inst in enumerate(instances) if inst.mask.area]  # type: ignore[attr-defined]
+    if not idx:
+        return idx, np.zeros((0, 2))
+    if contact == "bottom_centre":
+        b = np.array([instances[i].box for i in idx], dtype=np.float64)  # type: ignore[attr-defined]
+        return idx, np.column_stack([(b[:, 0] + b[:, 2] - 1) / 2, b[:, 3] - 0.5])
+    masks = [instances[i].mask for i in idx]  # type: ignore[attr-defined]
+    out = np.empty((len(masks), 2))
+    small = [k for k, m in enumerate(masks) if m.crop.shape[0] <= PAD_MAX and m.crop.shape[1] <= PAD_MAX]
+    if small:  # one padded batch: row and column sums of all small masks at once
+        hm = max(masks[k].crop.shape[0] for k in small)
+        wm = max(masks[k].crop.shape[1] for k in small)
+        batch = np.zeros((len(small), hm, wm), np.uint8)
+        for j, k in enumerate(small):
+            h, w = masks[k].crop.shape
+            batch[j, :h, :w] = masks[k].crop
+        cols, rows = batch.sum(1, dtype=np.float64), batch.sum(2, dtype=np.float64)
+        area = cols.sum(1)
+        out[small, 0] = cols @ np.arange(wm) / area + [masks[k].x0 for k in small]
+        out[small, 1] = rows @ np.arange(hm) / area + [masks[k].y0 for k in small]
+    for k in set(range(len(masks))) - set(small):  # large masks one by one
+        m = cv2.moments(masks[k].crop.view(np.uint8), binaryImage=True)
+        out[k] = (masks[k].x0 + m["m10"] / m["m00"], masks[k].y0 + m["m01"] / m["m00"])
+    return idx, out
 
 
 class GeoStage:
@@ -126,29 +160,24 @@ class GeoStage:
         gp = project_to_ground(cam, px, pose.r_enu_camera @ R_BODY_OPTICAL, pose.height, cfg.pixel_sigma_px,
                                math.radians(cfg.attitude_sigma_deg), cfg.height_sigma_m)
         ok = np.flatnonzero(gp.valid)
-        above = len(idx) - len(ok)
-        if above:
-            self.count("tracks_above_horizon", above)
-        lat, lon, alt = ground.to_geodetic(gp.en[ok, 0], gp.en[ok, 1])
+        if len(ok) < len(idx):
+            self.count("tracks_above_horizon", len(idx) - len(ok))
+        out.lat, out.lon, out.alt = ground.to_geodetic(gp.en[ok, 0], gp.en[ok, 1])
         de, dn, _ = self._ref.to_enu(pose.lat, pose.lon, pose.ground_alt)
-        ids = [int(insts[idx[j]].global_id) for j in ok]
-        vel, vok = self.velocity.update(r.stamp / 1e9, ids, gp.en[ok] + [de, dn])  # type: ignore[attr-defined]
-        cov = gp.cov[ok]
-        if pose.fix_cov is not None:
-            cov = cov + pose.fix_cov
-        zz = cfg.height_sigma_m ** 2
-        for k, j in enumerate(ok):
-            inst = insts[idx[j]]
-            c3 = np.zeros((3, 3))
-            c3[:2, :2] = cov[k]
-            c3[2, 2] = zz
-            out.tracks.append(GeoTrack(
-                int(inst.global_id), str(inst.label), float(inst.score), float(lat[k]), float(lon[k]), float(alt[k]),
-                c3, (float(vel[k, 0]), float(vel[k, 1])) if vok[k] else (math.nan, math.nan), bool(vok[k]),
-                (float(px[j, 0]), float(px[j, 1])), float(gp.range_m[j])))
+        chosen = [insts[idx[j]] for j in ok]
+        out.ids = [int(i.global_id) for i in chosen]
+        out.labels = [str(i.label) for i in chosen]
+        out.scores = [float(i.score) for i in chosen]
+        out.velocity, out.velocity_valid = self.velocity.update(r.stamp / 1e9, out.ids,  # type: ignore[attr-defined]
+                                                                gp.en[ok] + (de, dn))
+        cov = np.zeros((len(ok), 3, 3))
+        cov[:, :2, :2] = gp.cov[ok] + (pose.fix_cov if pose.fix_cov is not None else 0.0)
+        cov[:, 2, 2] = cfg.height_sigma_m ** 2
+        out.covariance = cov
+        out.pixel, out.range_m = px[ok], gp.range_m[ok]
         with self._lock:
             self.counts["frames"] += 1
-            self.counts["tracks"] += len(out.tracks)
+            self.counts["tracks"] += len(ok)
         return out
 
     def reset_stream(self) -> None:

@@ -2,7 +2,7 @@
 
 pymap3d's ``enu2geodetic`` costs ~0.13 ms per call even for one point (its ``ecef2geodetic`` iterates),
 its ``geodetic2enu`` ~0.04 ms for a whole array. :class:`LocalFrame` therefore inverts the cheap
-direction: a first guess from the local derivatives at the origin, then one Newton step through
+direction: a first guess from the local derivatives at (or near) the origin, then one Newton step through
 ``geodetic2enu`` for all of a frame's points at once — equal to ``enu2geodetic`` within 1 mm up to
 2 km from the origin (test_geo_core), at a third of its cost.
 """
@@ -15,6 +15,10 @@ import numpy as np
 import pymap3d
 
 _STEP_DEG = 1e-4
+# The last origin's derivatives are reused within ~100 m / 100 m of altitude (they change by < 2e-5
+# relatively there; after the Newton step that leaves < 1e-6 m at 2 km).
+_REUSE_DEG, _REUSE_M = 1e-3, 100.0
+_JACOBIAN: list[tuple[float, float, float, np.ndarray] | None] = [None]
 _EARTH_R = 6_371_000.0
 
 
@@ -28,11 +32,17 @@ class LocalFrame:
     _inv: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        cached = _JACOBIAN[0]
+        if cached is not None and abs(cached[0] - self.lat) < _REUSE_DEG and abs(cached[1] - self.lon) < _REUSE_DEG \
+                and abs(cached[2] - self.alt) < _REUSE_M:
+            object.__setattr__(self, "_inv", cached[3])  # a neighbour's: the Newton step absorbs the difference
+            return
         e, n, _ = pymap3d.geodetic2enu(np.array([self.lat + _STEP_DEG, self.lat]),
                                        np.array([self.lon, self.lon + _STEP_DEG]),
                                        np.array([self.alt, self.alt]), self.lat, self.lon, self.alt)
         jac = np.array([[e[0], e[1]], [n[0], n[1]]]) / _STEP_DEG  # d(E, N) / d(lat, lon)
         object.__setattr__(self, "_inv", np.linalg.inv(jac))
+        _JACOBIAN[0] = (self.lat, self.lon, self.alt, self._inv)
 
     def to_geodetic(self, east: np.ndarray, north: np.ndarray, up: np.ndarray | float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,0 +1,148 @@
+"""Cost of the geo-referenced track outputs per frame against the number of tracks (issue 24: <= 0.5 ms at 60).
+
+A frame of a 640x512 stream holds ``n`` car-sized masks (22 x 10 px); the stage has a fix and an attitude
+sample every 33 ms (interpolated), an oblique camera (30° off nadir) at 100 m. Measured per frame:
+``core`` = GeoStage.compute (wall time; ``core_cpu`` its thread CPU time, less sensitive to a busy host) (contact points, undistortion, ground projection with covariance Jacobians,
+WGS84, pose interpolation, velocity), ``messages`` = ~/tracks/geo + ~/tracks/geojson built and
+serialised; and, for scale in the same run, the frame's ~/instances message (built and serialised) that
+the frame path publishes anyway. Per frame, the median of the fastest of 3 passes counts (shared host).
+The geo core is a fixed number of small numpy operations, so its cost scales with the host's per-call
+overhead: the run also times one 10-element numpy add (``numpy_add10_us``) and reports the core's
+cost in those units (``core_in_numpy_ops``), comparable across hosts.
+
+Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_geo.py   → prints JSON, writes
+benchmarks/results/geo.{json,png}.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from aerotrack_ros import rle
+from aerotrack_ros.core.types import CropMask, FrameResult, Instance
+from aerotrack_ros.geo.config import GeoConfig
+from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
+from aerotrack_ros.geo.stage import GeoStage
+from aerotrack_ros.geo_frames import GEO_TRACKS_TYPE, GEOJSON_TYPE, geo_tracks_msg, geojson_text
+from aerotrack_ros.messages import INSTANCES_TYPE, MessageFactory
+
+H, W = 512, 640
+FRAMES, PASSES = 150, 3
+COUNTS = (1, 10, 30, 60, 120)
+BUDGET_MS = 0.5
+INFO = SimpleNamespace(k=[500.0, 0, 320.0, 0, 500.0, 256.0, 0, 0, 1], d=[-0.1, 0.01, 0, 0, 0],
+                       distortion_model="plumb_bob", width=W, height=H)
+
+
+def frames(n: int, rng: np.random.Generator) -> list[FrameResult]:
+    crop = np.ones((10, 22), bool)
+    xy = rng.uniform([0, 0], [W - 22, H - 10], (n, 2))
+    out = []
+    for k in range(FRAMES):
+        insts = []
+        for i, (x, y) in enumerate(xy + k * np.array([0.6, 0.2])):
+            m = CropMask.from_crop(crop, int(x) % (W - 22), int(y) % (H - 10), (H, W))
+            insts.append(Instance(i + 1, i + 1, "car", 0.9, m, m.box))
+        out.append(FrameResult(k, k * 33_333_333, "camera", (H, W), k % 25 == 0, k // 25, insts))
+    return out
+
+
+def stage() -> GeoStage:
+    s = GeoStage(GeoConfig(fix_topic="f", attitude_topic="a", mount_rpy_deg=(0.0, 60.0, 0.0), ground_altitude=400.0))
+    for k in range(-5, FRAMES + 5):
+        t = k * 33_333_333 + 16_000_000
+        s.inputs.fix.add(t, [47.0 + k * 1e-6, 8.0, 500.0, math.nan, math.nan, math.nan])
+        s.inputs.attitude.add(t, matrix_quat(rpy_matrix(0.0, 0.0, 0.3 + 1e-3 * k)))
+    return s
+
+
+def measure(n: int) -> dict[str, float]:
+    rng = np.random.default_rng(n)
+    fr = frames(n, rng)
+    f = MessageFactory()
+    encoded = [dict(zip([i.global_id for i in r.instances], rle.encode_many([i.mask for i in r.instances]),
+                        strict=True)) for r in fr]
+    best: dict[str, list[float]] = {}
+    for _ in range(PASSES):
+        st = stage()
+        t_core, t_msg, t_inst = [], [], []
+        t_cpu = []
+        for r, enc in zip(fr, encoded, strict=True):
+            c0 = time.thread_time()
+            t0 = time.perf_counter()
+            g = st.compute(r, INFO)
+            t1 = time.perf_counter()
+            t_cpu.append(time.thread_time() - c0)
+            f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
+            f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_text(g)), GEOJSON_TYPE)
+            t2 = time.perf_counter()
+            f.serialize(f.instances(r, enc), INSTANCES_TYPE)
+            t3 = time.perf_counter()
+            t_core.append(t1 - t0)
+            t_msg.append(t2 - t1)
+            t_inst.append(t3 - t2)
+            assert len(g.tracks) == n
+        for key, vals in (("core_ms", t_core), ("core_cpu_ms", t_cpu), ("messages_ms", t_msg),
+                          ("instances_msg_ms", t_inst)):
+            med = 1e3 * float(np.median(vals))
+            best.setdefault(key, []).append(med)
+    out = {k: round(min(v), 4) for k, v in best.items()}
+    out["total_ms"] = round(out["core_ms"] + out["messages_ms"], 4)
+    out["core_vs_instances_msg"] = round(out["core_ms"] / out["instances_msg_ms"], 3)
+    return out
+
+
+def numpy_op_us() -> float:
+    """Host speed reference measured in the same run: one 10-element numpy add, µs (fastest of 5)."""
+    a = np.ones(10)
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(20_000):
+            a + a
+        best = min(best, (time.perf_counter() - t0) / 20_000 * 1e6)
+    return round(best, 3)
+
+
+def main() -> int:
+    op = numpy_op_us()
+    rows = {n: measure(n) for n in COUNTS}
+    for r in rows.values():
+        r["core_in_numpy_ops"] = round(1e3 * r["core_ms"] / op)
+    doc = {"frames": FRAMES, "passes": PASSES, "budget_ms_at_60": BUDGET_MS, "per_tracks": rows,
+           "at_60": rows[60], "core_within_budget_at_60": rows[60]["core_ms"] <= BUDGET_MS,
+           "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "numpy_add10_us": op}
+    print(json.dumps(doc, indent=2))
+    res = Path(__file__).resolve().parent / "results"
+    res.mkdir(exist_ok=True)
+    (res / "geo.json").write_text(json.dumps(doc, indent=2) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
+    x = list(rows)
+    for key, label in (("core_ms", "geo core (GeoStage.compute)"), ("messages_ms", "geo messages (geo + geojson)"),
+                       ("instances_msg_ms", "~/instances message (for scale)")):
+        ax.plot(x, [rows[n][key] for n in x], marker="o", label=label)
+    ax.axhline(BUDGET_MS, color="red", ls="--", lw=1, label="0.5 ms budget")
+    ax.set_xlabel("tracks per frame")
+    ax.set_ylabel("ms per frame (median)")
+    ax.set_title("Geo-referenced tracks: cost per frame")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(res / "geo.png", dpi=100)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
