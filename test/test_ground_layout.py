@@ -15,6 +15,7 @@ from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE
 from aerotrack_ros.cli.view import layout
 from aerotrack_ros.cli.view import main as view_main
 from aerotrack_ros.frames import OUTPUTS
+from aerotrack_ros.geo_frames import GEO_OUTPUTS
 from aerotrack_ros.messages import typestore
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,7 +27,9 @@ PANELS = {"Image": {"imageMode", "foxglovePanelTitle"}, "Table": {"topicPath", "
                                     "foxglovePanelTitle"},
           "DiagnosticSummary": {"minLevel", "pinnedIds", "hardwareIdFilter", "topicToRender", "sortByLevel",
                                 "foxglovePanelTitle"},
-          "Tab": {"activeTabIdx", "tabs"}}
+          "Tab": {"activeTabIdx", "tabs"},
+          "map": {"foxglovePanelTitle", "customTileUrl", "disabledTopics", "followTopic", "layer", "topicColors",
+                  "zoomLevel"}}
 
 
 def leaves(tree: object) -> list[str]:
@@ -42,6 +45,8 @@ def published(ns: str) -> dict[str, str]:
     """Topic -> type of everything the node named aerotrack publishes in namespace ``ns``, and its input."""
     out = {("/diagnostics" if k == "diagnostics" else f"{ns}/aerotrack/{k}"): t for k, t in OUTPUTS.items()}
     out[f"{ns}/camera/image_raw"] = IMAGE_TYPE  # the default image_topic, relative to the namespace
+    out.update({f"{ns}/aerotrack/{k}": t for k, t in GEO_OUTPUTS.items()})  # with geo.fix_topic set
+    out[f"{ns}/mavros/global_position/global"] = "sensor_msgs/msg/NavSatFix"  # the geo input the Map follows
     return out
 
 
@@ -78,6 +83,9 @@ def test_layout_file_is_the_generated_one_and_consistent() -> None:
         if pid.startswith("Table!"):
             topic, *path = conf["topicPath"].split(".")
             assert topics[topic] == "aerotrack_msgs/msg/TrackArray" and field_exists(topics[topic], path)
+        if pid.startswith("map!"):  # follows the drone's fix; draws the node's GeoJSON over it
+            assert topics[conf["followTopic"]] == "sensor_msgs/msg/NavSatFix"
+            assert {topics[t] for t in conf["topicColors"]} == {"sensor_msgs/msg/NavSatFix", "foxglove_msgs/msg/GeoJSON"}
         if "topicToRender" in conf:
             assert topics[conf["topicToRender"]] == "diagnostic_msgs/msg/DiagnosticArray"
         if pid.startswith("DiagnosticStatusPanel!"):  # the node's status: hardware_id and name
@@ -86,7 +94,7 @@ def test_layout_file_is_the_generated_one_and_consistent() -> None:
     assert field_exists("aerotrack_msgs/msg/TrackArray", ["tracks", "label"])
     assert not field_exists("aerotrack_msgs/msg/TrackArray", ["tracks", "colour"])
     per_drone = {ns: [p for p in cfg if p.split("!")[1].startswith(ns.strip("/") + "_")] for ns in DRONES}
-    assert all(len(v) == 4 for v in per_drone.values())
+    assert all(len(v) == 5 for v in per_drone.values())
 
 
 def test_layout_cli(tmp_path: Path, capsys) -> None:

@@ -5,8 +5,8 @@
 
 ``layout`` writes a Foxglove layout (the app's "Import from file..." JSON) with one tab per drone
 namespace: the camera image with ``~/annotations`` drawn by the Image panel, the pre-rendered
-``~/overlay/compressed`` (the one to use over a radio link), the ``~/tracks`` table and the drone's
-diagnostics; beside the tabs, a diagnostics summary of every drone. ``tracks`` prints the lifecycle of
+``~/overlay/compressed`` (the one to use over a radio link), a Map panel with the geo-referenced tracks
+(``~/tracks/geojson``) over the drone's NavSatFix, the ``~/tracks`` table and the drone's diagnostics; beside the tabs, a diagnostics summary of every drone. ``tracks`` prints the lifecycle of
 every global id in an output MCAP of ``aerotrack-replay`` (or a recording of the node): its label and
 its states with frame ranges, e.g. ``#7 car  NEW 0  ACTIVE 1-74  LOST 75-99  RECOVERED 100  ACTIVE 101-149``.
 
@@ -41,8 +41,10 @@ def _key(ns: str) -> str:
     return ns.strip("/").replace("/", "_") or "root"
 
 
-def layout(namespaces: list[str], image_topic: str = "camera/image_raw", node: str = NODE_NAME) -> dict[str, Any]:
-    """The Foxglove layout (app export format: configById + mosaic layout) for drones ``namespaces``."""
+def layout(namespaces: list[str], image_topic: str = "camera/image_raw", node: str = NODE_NAME,
+           fix_topic: str = "mavros/global_position/global") -> dict[str, Any]:
+    """The Foxglove layout (app export format: configById + mosaic layout) for drones ``namespaces``; the Map
+    panel follows the drone's ``fix_topic`` (NavSatFix) and draws ``~/tracks/geojson`` over it."""
     nss = [_ns(n) for n in namespaces] or [""]
     if len(set(nss)) != len(nss):
         raise ValueError(f"namespaces repeat: {', '.join(namespaces)}")
@@ -51,20 +53,28 @@ def layout(namespaces: list[str], image_topic: str = "camera/image_raw", node: s
     for ns in nss:
         k, fq = _key(ns), f"{ns}/{node}"
         camera = image_topic if image_topic.startswith("/") else f"{ns}/{image_topic.lstrip('/')}"
+        fix = fix_topic if fix_topic.startswith("/") else f"{ns}/{fix_topic.lstrip('/')}"
         ids = {name: f"{kind}!{k}_{name}" for name, kind in (
-            ("camera", "Image"), ("overlay", "Image"), ("tracks", "Table"), ("status", "DiagnosticStatusPanel"))}
+            ("camera", "Image"), ("overlay", "Image"), ("tracks", "Table"), ("status", "DiagnosticStatusPanel"),
+            ("map", "map"))}
         config[ids["camera"]] = {
             "foxglovePanelTitle": f"{ns or '/'}: camera + annotations",
             "imageMode": {"imageTopic": camera, "annotations": {f"{fq}/annotations": {"visible": True}},
                           "synchronize": True}}  # annotations carry the image's stamp
         config[ids["overlay"]] = {"foxglovePanelTitle": f"{ns or '/'}: overlay (JPEG)",
                                   "imageMode": {"imageTopic": f"{fq}/overlay/compressed"}}
+        # Foxglove's Map panel: every NavSatFix and GeoJSON topic is drawn unless disabled; it follows the drone
+        config[ids["map"]] = {"foxglovePanelTitle": f"{ns or '/'}: tracks on the map", "customTileUrl": "",
+                              "disabledTopics": [], "followTopic": fix, "layer": "map",
+                              "topicColors": {fix: "#ffffff", f"{fq}/tracks/geojson": "#ffd700"}, "zoomLevel": 18}
         config[ids["tracks"]] = {"foxglovePanelTitle": f"{ns or '/'}: tracks", "topicPath": f"{fq}/tracks.tracks"}
         config[ids["status"]] = {"foxglovePanelTitle": f"{ns or '/'}: diagnostics", "topicToRender": "/diagnostics",
                                  "selectedHardwareId": fq, "selectedName": f"{fq}: pipeline", "splitFraction": 0.5}
         tabs.append({"title": ns.strip("/") or node, "layout": {
             "direction": "column", "splitPercentage": 62,
-            "first": {"direction": "row", "first": ids["camera"], "second": ids["overlay"], "splitPercentage": 50},
+            "first": {"direction": "row", "first": ids["camera"], "splitPercentage": 40,
+                      "second": {"direction": "row", "first": ids["overlay"], "second": ids["map"],
+                                 "splitPercentage": 50}},
             "second": {"direction": "row", "first": ids["tracks"], "second": ids["status"], "splitPercentage": 60}}})
     config["Tab!drones"] = {"activeTabIdx": 0, "tabs": tabs}
     config["DiagnosticSummary!all"] = {"foxglovePanelTitle": "all drones", "minLevel": 0, "pinnedIds": [],
@@ -112,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     lay.add_argument("--image-topic", default="camera/image_raw",
                      help="camera topic the annotations are drawn on (relative: in each namespace)")
     lay.add_argument("--node", default=NODE_NAME, help="node name")
+    lay.add_argument("--fix-topic", default="mavros/global_position/global",
+                     help="the drone's NavSatFix the Map panel follows (relative: in each namespace)")
     lay.add_argument("--output", "-o", help="file to write (default: stdout)")
     tr = sub.add_parser("tracks", help="print the lifecycle of every id in an output bag")
     tr.add_argument("bag", help="output MCAP of aerotrack-replay, or a recording of the node's ~/tracks")
@@ -123,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "layout":
-            text = dump(layout(args.namespace, args.image_topic, args.node))
+            text = dump(layout(args.namespace, args.image_topic, args.node, args.fix_topic))
             if args.output:
                 check_outputs([], {"--output": args.output})
                 write_text(args.output, text)  # whole or not at all (aerotrack_ros.outputs)
