@@ -226,3 +226,23 @@ def test_stage_end_to_end_lat_lon():
     assert st.compute(r, None) is None
     assert st.values() == {"geo.frames": 1, "geo.skipped.no_camera_info": 1, "geo.skipped.stale_pose": 1,
                            "geo.tracks": 1}
+
+
+def test_generator_camera_is_the_pinhole_model_the_node_inverts():
+    """sim/geo_camera.py's homography (what the images are rendered with) and the geo core's projection are
+    inverse to each other: pixel → ground (geo core) → world px → pixel (homography) is the identity."""
+    from aerotrack_ros.sim.geo_camera import GeoCamera
+
+    cam = GeoCamera(pitch_deg=30.0, heading_deg=30.0, yaw_deg=5.0)
+    world, ppm, size = (1536, 1228), 5.0, (640, 512)
+    u = 0.3
+    hm = cam.homography(1.5, 5.0, u, world, ppm, size)
+    c = cam.position(1.5, 5.0, u)
+    model = CameraModel.from_camera_info(SimpleNamespace(k=cam.k_matrix(ppm, *size).reshape(9), d=[],
+                                                         distortion_model="plumb_bob", width=640, height=512))
+    px = np.array([[10.0, 20.0], [320.0, 256.0], [600.0, 500.0]])
+    g = project_to_ground(model, px, cam.camera_rotation(u) @ R_BODY_OPTICAL, c[2])
+    en = g.en + c[:2]
+    wpx = np.column_stack([en[:, 0] * ppm + world[0] / 2, -en[:, 1] * ppm + world[1] / 2, np.ones(3)])
+    back = wpx @ hm.T
+    np.testing.assert_allclose(back[:, :2] / back[:, 2:], px, atol=1e-6)
