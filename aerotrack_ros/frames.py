@@ -366,7 +366,7 @@ class FrameProcessor:
             result = self.engine.push(d.rgb, d.stamp, d.frame_id)  # type: ignore[arg-type]
             self._last_stamp = d.stamp
             self._engine_result = result
-            geo = self._geo_of(result, d.frame)
+            geo = self.geo.compute_safe(result, self._camera_info, d.frame) if self.geo is not None else None
             return FrameOutput(d.frame, d.rgb, result, {}, t0=d.t0, stream=self.stream_values(),  # type: ignore[arg-type]
                                health=self._health_state(), camera_info=self._camera_info, geo=geo)
         except InputError as exc:
@@ -375,16 +375,6 @@ class FrameProcessor:
             log.exception("frame %d: processing failed", d.frame.index)
             self._skip(d.frame, "internal_error", f"{type(exc).__name__}: {exc}")
         return None
-
-    def _geo_of(self, result: FrameResult, frame: InputFrame) -> object | None:
-        if self.geo is None:
-            return None
-        try:
-            return self.geo.compute(result, self._camera_info, frame.geo_pose)  # type: ignore[arg-type]
-        except Exception:  # a geo bug costs that frame's geo output only (counted), never the frame
-            log.exception("frame %d: geo output failed", frame.index)
-            self.geo.count("skipped.internal_error")
-            return None
 
     def stage_emit(self, frame: InputFrame, out: FrameOutput | None) -> FrameResult | None:
         """Stage 3 (one thread, frame order): encode (RLE from crops, messages, overlay) and emit; for a

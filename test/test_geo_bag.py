@@ -120,6 +120,19 @@ def test_geo_error_targets_with_exact_poses(bags: dict, view: str, gimbal: bool,
         np.testing.assert_allclose(a, b, atol=1e-10)
 
 
+def test_range_input_gives_the_positions_of_the_ground_altitude(bags: dict, tmp_path: Path) -> None:
+    bag, gt = bags["nadir"]
+    got = []
+    for name, params in (("alt", geo_params(gt)), ("range", [p for p in geo_params(gt) if "ground_altitude" not in p]
+                                                    + [f"geo.range_topic:={gt['info']['geo']['topics']['range']}"])):
+        code, out, _ = replay(tmp_path, bag, params, name)
+        assert code == 0
+        with open_bag(out) as r:
+            got.append(np.array([[t.latitude, t.longitude] for m in r.messages([T + "tracks/geo"]) for t in m.msg.tracks]))
+    assert len(got[0]) > 200
+    np.testing.assert_allclose(got[0], got[1], atol=1e-8)  # the range equals the height over the flat ground
+
+
 def test_covariance_contains_the_error_under_1_degree_attitude_noise(bags: dict, tmp_path: Path,
                                                                      capsys: pytest.CaptureFixture) -> None:
     bag, gt = bags["noisy"]

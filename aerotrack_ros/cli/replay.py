@@ -249,10 +249,8 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                 for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
                     if stop.signum:
                         break
-                    if geo is not None and geo.feed(m.topic, m.data):
-                        while pending and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
-                            if len(pending) <= LOOKAHEAD:
-                                break
+                    if geo is not None and geo.feed(m.topic, m.data):  # frames held for their poses may go
+                        while len(pending) > LOOKAHEAD and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
                             process(pending.popleft())
                         continue
                     if m.topic == det_topic:

@@ -7,6 +7,7 @@ uncalibrated, or the height above ground is not positive.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from collections import Counter
@@ -24,6 +25,7 @@ from .rotations import R_BODY_OPTICAL
 from .velocity import VelocityTracker
 from .wgs84 import LocalFrame
 
+log = logging.getLogger("aerotrack_ros.geo")
 PAD_MAX = 64  # masks with crops up to this many px a side are summed in one padded batch
 
 
@@ -179,6 +181,16 @@ class GeoStage:
             self.counts["frames"] += 1
             self.counts["tracks"] += len(ok)
         return out
+
+    def compute_safe(self, result: object, camera_info: object | None, frame: object) -> GeoFrame | None:
+        """:meth:`compute` for the frame path: the pose the frame carries (replay) or the live one; a failure
+        costs that frame's geo output only (logged, counted), never the frame."""
+        try:
+            return self.compute(result, camera_info, getattr(frame, "geo_pose", None))
+        except Exception:
+            log.exception("frame %s: geo output failed", getattr(frame, "index", "?"))
+            self.count("skipped.internal_error")
+            return None
 
     def reset_stream(self) -> None:
         self.velocity.reset()

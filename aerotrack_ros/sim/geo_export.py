@@ -1,5 +1,6 @@
 """The recorded truth of a geo scene: NavSatFix, vehicle attitude (Imu), gimbal orientation
-(QuaternionStamped), CameraInfo, and each visible object's exact ground position for the GT.
+(QuaternionStamped), a downward rangefinder (Range), CameraInfo, and each visible object's exact ground
+position for the GT.
 
 Timing: attitude and gimbal at each image stamp, the fix half a frame after it (so a frame's position
 is interpolated between two fixes, as a live GPS never lands on the image stamps), the CameraInfo once.
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..bag.names import CAMERA_INFO_TYPE, IMU_TYPE, NAVSATFIX_TYPE, QUATERNION_STAMPED_TYPE
+from ..bag.names import CAMERA_INFO_TYPE, IMU_TYPE, NAVSATFIX_TYPE, QUATERNION_STAMPED_TYPE, RANGE_TYPE
 from .config import ScenarioConfig
 from .generator import SimFrame
 
@@ -20,6 +21,7 @@ FIX_TOPIC = "/mavros/global_position/global"
 IMU_TOPIC = "/mavros/imu/data"
 GIMBAL_TOPIC = "/gimbal/camera_orientation"
 CAMERA_INFO_TOPIC = "/camera/camera_info"
+RANGE_TOPIC = "/mavros/rangefinder/rangefinder"
 
 
 class GeoRecorder:
@@ -34,7 +36,7 @@ class GeoRecorder:
         self.duration = max(1, scenario.frames - 1) / scenario.fps
         self.rng = np.random.default_rng([self.cam.seed, scenario.seed, 0x6E0])
         for topic, msgtype in ((FIX_TOPIC, NAVSATFIX_TYPE), (IMU_TOPIC, IMU_TYPE), (GIMBAL_TOPIC, QUATERNION_STAMPED_TYPE),
-                               (CAMERA_INFO_TOPIC, CAMERA_INFO_TYPE)):
+                               (CAMERA_INFO_TOPIC, CAMERA_INFO_TYPE), (RANGE_TOPIC, RANGE_TYPE)):
             writer.add_topic(topic, msgtype)
         self._camera_info_written = False
 
@@ -79,6 +81,9 @@ class GeoRecorder:
             linear_acceleration_covariance=none.copy()))
         self.w.write(GIMBAL_TOPIC, f.stamp_ns, t[QUATERNION_STAMPED_TYPE](
             header=self._header(f.stamp_ns, "base_link"), quaternion=self._quat(cam.quaternion(rc))))
+        self.w.write(RANGE_TOPIC, f.stamp_ns, t[RANGE_TYPE](  # a downward rangefinder over the flat ground
+            header=self._header(f.stamp_ns, "rangefinder"), radiation_type=1, field_of_view=0.05, min_range=0.2,
+            max_range=1000.0, range=float(cam.altitude), variance=0.0))
         a, b = cam.fix_gap
         if not a <= f.index < b:
             fix_ns = f.stamp_ns + round(0.5e9 / self.cfg.fps)
@@ -104,7 +109,8 @@ class GeoRecorder:
         return {"origin": [cam.lat, cam.lon, cam.ground_alt], "altitude_m": cam.altitude, "heading_deg": cam.heading_deg,
                 "pitch_deg": cam.pitch_deg, "focal_px": cam.focal(c.ppm), "speed_mps": cam.speed_mps,
                 "attitude_noise_deg": cam.attitude_noise_deg, "fix_gap": list(cam.fix_gap),
-                "topics": {"fix": FIX_TOPIC, "attitude": IMU_TOPIC, "gimbal": GIMBAL_TOPIC, "camera_info": CAMERA_INFO_TOPIC},
+                "topics": {"fix": FIX_TOPIC, "attitude": IMU_TOPIC, "gimbal": GIMBAL_TOPIC, "camera_info": CAMERA_INFO_TOPIC,
+                           "range": RANGE_TOPIC},
                 "params": {"geo.fix_topic": FIX_TOPIC, "geo.attitude_topic": IMU_TOPIC,
                            "geo.mount_rpy": list(cam.mount_rpy), "geo.ground_altitude": cam.ground_alt,
                            "camera_info_topic": CAMERA_INFO_TOPIC},
