@@ -246,3 +246,28 @@ def test_generator_camera_is_the_pinhole_model_the_node_inverts():
     wpx = np.column_stack([en[:, 0] * ppm + world[0] / 2, -en[:, 1] * ppm + world[1] / 2, np.ones(3)])
     back = wpx @ hm.T
     np.testing.assert_allclose(back[:, :2] / back[:, 2:], px, atol=1e-6)
+
+
+def test_covariance_equals_finite_differences_off_axis():
+    """The closed-form Jacobians against central differences of the projection itself (oblique, off-centre,
+    with distortion): attitude about E, N, U and pixel u, v."""
+    from aerotrack_ros.geo.rotations import small_rotation
+
+    c = cam(d=[-0.2, 0.04, 0.001, -0.002, 0.0])
+    r = r_opt(pitch=55.0, yaw=-35.0)
+    px = np.array([[80.0, 90.0], [600.0, 420.0]])
+    h, eps = 80.0, 1e-6
+    cols = []
+    for axis in np.eye(3):
+        plus = project_to_ground(c, px, small_rotation(axis * eps) @ r, h).en
+        minus = project_to_ground(c, px, small_rotation(-axis * eps) @ r, h).en
+        cols.append((plus - minus) / (2 * eps))
+    j = np.stack(cols, axis=2)
+    want = np.einsum("nik,njk->nij", j, j) * math.radians(1.0) ** 2
+    got = project_to_ground(c, px, r, h, attitude_sigma_rad=math.radians(1.0)).cov
+    np.testing.assert_allclose(got, want, rtol=1e-5)
+    cols = [(project_to_ground(c, px + d, r, h).en - project_to_ground(c, px - d, r, h).en) / 0.02
+            for d in ((0.01, 0.0), (0.0, 0.01))]
+    j = np.stack(cols, axis=2)
+    np.testing.assert_allclose(project_to_ground(c, px, r, h, pixel_sigma=1.0).cov, j @ j.transpose(0, 2, 1),
+                               rtol=1e-4, atol=1e-8)

@@ -22,7 +22,7 @@ from .camera import CameraModel
 
 MIN_DEPRESSION_DEG = 3.0
 _SIN_MIN = math.sin(math.radians(MIN_DEPRESSION_DEG))
-PIXEL_STEP = 0.5  # finite-difference step of the undistortion's derivative, px
+PIXEL_STEP = 0.5  # central-difference step of the undistortion's derivative, px
 
 
 @dataclass
@@ -69,10 +69,11 @@ def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np
     if not height > 0:
         raise ValueError(f"height above ground must be > 0 m, got {height:.3f}")
     n = len(px)
-    if pixel_sigma > 0:  # one undistortion call: the points and a step in u and in v
-        norm3 = camera.normalised(np.concatenate([px, px + (PIXEL_STEP, 0.0), px + (0.0, PIXEL_STEP)]))
-        norm = norm3[:n]
-        dn = np.stack([norm3[n:2 * n] - norm, norm3[2 * n:] - norm], axis=2) / PIXEL_STEP  # N x 2 (x, y) x 2 (u, v)
+    if pixel_sigma > 0:  # one undistortion call: the points and central steps in u and in v
+        du, dv = (PIXEL_STEP, 0.0), (0.0, PIXEL_STEP)
+        n5 = camera.normalised(np.concatenate([px, px + du, px - du, px + dv, px - dv])).reshape(5, n, 2)
+        norm = n5[0]
+        dn = np.stack([n5[1] - n5[2], n5[3] - n5[4]], axis=2) / (2 * PIXEL_STEP)  # N x 2 (x, y) x 2 (u, v)
     else:
         norm = camera.normalised(px)
     r = r_enu_optical
@@ -84,9 +85,11 @@ def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np
         j_norm = _jacobian(rays, safe, np.broadcast_to(r[:, :2].T, (n, 2, 3)), height)  # per normalised x, y
         blocks.append(j_norm @ dn)
         sig += [pixel_sigma] * 2
-    if attitude_sigma_rad > 0:
-        dd = np.cross(np.eye(3)[None, :, :], rays[:, None, :])  # a_k x d for the ENU axes
-        blocks.append(_jacobian(rays, safe, dd, height))
+    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes, in closed form
+        dx, dy = rays[:, 0] / safe, rays[:, 1] / safe
+        hxy = height * dx * dy
+        blocks.append(np.stack([np.stack([hxy, -height * (1 + dx * dx), -height * dy]),  # east row
+                                np.stack([height * (1 + dy * dy), -hxy, height * dx])]).transpose(2, 0, 1))
         sig += [attitude_sigma_rad] * 3
     if height_sigma > 0:
         blocks.append((en / height)[:, :, None])  # the ground point scales with the height

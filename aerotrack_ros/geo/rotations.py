@@ -54,16 +54,19 @@ def matrix_quat(r: np.ndarray) -> np.ndarray:
 
 def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
     """Spherical interpolation from ``q0`` (t = 0) to ``q1`` (t = 1), shortest way, normalised."""
-    a = np.asarray(q0, dtype=np.float64) / np.linalg.norm(q0)
-    b = np.asarray(q1, dtype=np.float64) / np.linalg.norm(q1)
-    d = float(a @ b)
+    a, b = [float(v) for v in q0], [float(v) for v in q1]  # 4 floats: plain Python is faster than numpy
+    na, nb = math.sqrt(sum(v * v for v in a)), math.sqrt(sum(v * v for v in b))
+    a, b = [v / na for v in a], [v / nb for v in b]
+    d = sum(x * y for x, y in zip(a, b, strict=True))
     if d < 0:
-        b, d = -b, -d
+        b, d = [-v for v in b], -d
     if d > 0.9995:
-        out = a + t * (b - a)
-        return out / np.linalg.norm(out)
+        out = [x + t * (y - x) for x, y in zip(a, b, strict=True)]
+        n = math.sqrt(sum(v * v for v in out))
+        return np.array([v / n for v in out])
     th = math.acos(min(1.0, d))
-    return (math.sin((1 - t) * th) * a + math.sin(t * th) * b) / math.sin(th)
+    wa, wb = math.sin((1 - t) * th) / math.sin(th), math.sin(t * th) / math.sin(th)
+    return np.array([wa * x + wb * y for x, y in zip(a, b, strict=True)])
 
 
 def small_rotation(axis_angle: np.ndarray) -> np.ndarray:
