@@ -87,6 +87,11 @@ def test_local_frame_matches_pymap3d():
     lat2, lon2, alt2 = pymap3d.enu2geodetic(e, n, np.zeros(6), f.lat, f.lon, f.alt)
     assert distance_m(lat, lon, lat2, lon2).max() < 1e-3  # equal to pymap3d's enu2geodetic within 1 mm to 2 km
     np.testing.assert_allclose(alt, alt2, atol=1e-3)
+    near = LocalFrame(47.3769 + 8e-4, 8.5417 - 8e-4, 420.0)  # ~100 m away: reuses the derivatives above
+    la, lo, al = near.to_geodetic(e, n)
+    la2, lo2, al2 = pymap3d.enu2geodetic(e, n, np.zeros(6), near.lat, near.lon, near.alt)
+    assert distance_m(la, lo, la2, lo2).max() < 1e-3
+    np.testing.assert_allclose(al, al2, atol=1e-3)
     np.testing.assert_allclose(f.to_enu(float(lat[1]), float(lon[1]), float(alt[1]))[:2], [100, 50], atol=0.005)
 
 
