@@ -52,13 +52,6 @@ def rays_enu(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray)
     return n @ r_enu_optical[:, :2].T + r_enu_optical[:, 2]
 
 
-def _jacobian(rays: np.ndarray, safe_down: np.ndarray, dd: np.ndarray, height: float) -> np.ndarray:
-    """N x 2 x K: ground point change per unit of K ray changes ``dd`` (N x K x 3)."""
-    inv = 1.0 / safe_down
-    return height * (dd[:, :, :2] * inv[:, None, None]
-                     + rays[:, None, :2] * (dd[:, :, 2] * (inv * inv)[:, None])[..., None]).transpose(0, 2, 1)
-
-
 def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray, height: float,
                       pixel_sigma: float = 0.0, attitude_sigma_rad: float = 0.0,
                       height_sigma: float = 0.0) -> GroundPoints:
@@ -81,8 +74,9 @@ def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np
     en, valid, rng, safe = _ground(rays, height)
     blocks: list[np.ndarray] = []
     sig: list[float] = []
-    if pixel_sigma > 0:
-        j_norm = _jacobian(rays, safe, np.broadcast_to(r[:, :2].T, (n, 2, 3)), height)  # per normalised x, y
+    if pixel_sigma > 0:  # dd = R e_x, R e_y per unit of normalised x, y (constant vectors)
+        h_d = height / safe
+        j_norm = h_d[:, None, None] * r[:2, :2] + (rays[:, :2] * (h_d / safe)[:, None])[:, :, None] * r[2, :2]
         blocks.append(j_norm @ dn)
         sig += [pixel_sigma] * 2
     if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes, in closed form

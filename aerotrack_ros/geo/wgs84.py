@@ -20,6 +20,7 @@ _STEP_DEG = 1e-4
 _REUSE_DEG, _REUSE_M = 1e-3, 100.0
 _JACOBIAN: list[tuple[float, float, float, np.ndarray] | None] = [None]
 _EARTH_R = 6_371_000.0
+WGS84 = pymap3d.Ellipsoid.from_name("wgs84")  # built once (pymap3d builds it per call otherwise)
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,7 @@ class LocalFrame:
             return
         e, n, _ = pymap3d.geodetic2enu(np.array([self.lat + _STEP_DEG, self.lat]),
                                        np.array([self.lon, self.lon + _STEP_DEG]),
-                                       np.array([self.alt, self.alt]), self.lat, self.lon, self.alt)
+                                       np.array([self.alt, self.alt]), self.lat, self.lon, self.alt, WGS84)
         jac = np.array([[e[0], e[1]], [n[0], n[1]]]) / _STEP_DEG  # d(E, N) / d(lat, lon)
         object.__setattr__(self, "_inv", np.linalg.inv(jac))
         _JACOBIAN[0] = (self.lat, self.lon, self.alt, self._inv)
@@ -56,13 +57,13 @@ class LocalFrame:
         lat = self.lat + inv[0, 0] * e + inv[0, 1] * n
         lon = self.lon + inv[1, 0] * e + inv[1, 1] * n
         alt = self.alt + u + (e * e + n * n) / (2 * _EARTH_R)  # the tangent plane rises over the ellipsoid
-        e2, n2, u2 = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt)
+        e2, n2, u2 = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt, WGS84)
         de, dn = e - e2, n - n2
         return lat + inv[0, 0] * de + inv[0, 1] * dn, lon + inv[1, 0] * de + inv[1, 1] * dn, alt + (u - u2)
 
     def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """One geodetic point → ENU metres in this frame (exact)."""
-        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt)
+        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt, WGS84)
         return float(e), float(n), float(u)
 
 
