@@ -160,7 +160,7 @@ def test_no_geo_output_when_the_fix_is_older_than_the_tolerance(bags: dict, tmp_
         assert sorted(set(inst) - set(geo)) == list(missing)
         vals = {kv.key: kv.value for kv in diag.status[0].values}
         assert vals["geo.skipped.stale_pose"] == str(len(missing)) and vals["geo.frames"] == str(FRAMES - len(missing))
-        assert vals["skipped_inputs"] == "0"
+        assert vals["skipped_frames"] == "0"
 
 
 def test_without_geo_parameters_nothing_changes(bags: dict, tmp_path: Path) -> None:

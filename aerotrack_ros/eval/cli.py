@@ -29,13 +29,17 @@ def main(argv: list[str] | None = None) -> int:
     The outputs go through ``aerotrack_ros.outputs``: never an input, written whole or not at all."""
     args = _parser().parse_args(argv)
     try:
-        check_outputs([args.gt, args.results], {k: v for k, v in (("--json", args.json_out), ("--plot", args.plot)) if v})
+        check_outputs([args.gt, args.results, *([args.geo_bag] if args.geo_bag else [])],
+                      {k: v for k, v in (("--json", args.json_out), ("--plot", args.plot)) if v})
         metrics = evaluate_files(args.gt, args.results)
         if args.geo_bag:
             from aerotrack_ros.eval.geo import geo_errors
 
             metrics["geo"] = geo_errors(args.gt, args.geo_bag)
-    except (ValueError, OSError) as exc:
+    except OSError as exc:
+        print(f"aerotrack-eval: error: {describe(exc)}", file=sys.stderr)
+        return 1
+    except ValueError as exc:
         print(f"aerotrack-eval: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     print(format_table(metrics))
