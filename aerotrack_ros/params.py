@@ -173,6 +173,8 @@ def load_params_file(path: str | Path, node_name: str = NODE_NAME, fq_name: str 
     """
     fq = fq_name or f"/{node_name}"
     p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"params file {str(p)!r} is a directory, not a YAML file")
     if not p.is_file():
         raise ValueError(f"params file {str(p)!r} does not exist")
     if p.stat().st_size > MAX_PARAMS_FILE_BYTES:

@@ -79,6 +79,7 @@ class DetectionsRecognizer:
         self._store: OrderedDict[int, list[Detection]] = OrderedDict()
         self._sorted: list[int] = []  # the stored stamps, sorted (nearest-stamp look-up)
         self._latest: int | None = None  # the stamp added last (a looped source restarts it)
+        self._looked_up: int | None = None  # the image stamp detect() was asked for last
         self._cond = threading.Condition()
         self.missing_stamps = 0  # keyframes for which no detections arrived
 
@@ -91,10 +92,22 @@ class DetectionsRecognizer:
             self._store[stamp] = list(detections)
             self._store.move_to_end(stamp)
             while len(self._store) > self.config.max_stamps:
-                old, _ = self._store.popitem(last=False)
-                del self._sorted[bisect.bisect_left(self._sorted, old)]
+                self._evict()
             self._latest = stamp
             self._cond.notify_all()
+
+    def _evict(self) -> None:
+        """Caller holds the lock: drop one stamp. Once an image was looked up: those older than it first
+        (images come in stamp order: they will not match again), oldest first; then the one furthest ahead.
+        So a flood of detections whose stamps match no image (far past or future) cannot push out the ones
+        the next images need."""
+        if self._looked_up is None:  # no image asked for yet: the earliest added
+            old = next(iter(self._store))
+        else:
+            floor = self._looked_up - self.config.tolerance_ns
+            old = self._sorted[0] if self._sorted[0] < floor else self._sorted[-1]
+        del self._store[old]
+        del self._sorted[bisect.bisect_left(self._sorted, old)]
 
     def _lookup(self, stamp: int) -> int | None:
         """Caller holds the lock: the stored stamp matching ``stamp``, or None."""
@@ -130,6 +143,7 @@ class DetectionsRecognizer:
                 self._cond.wait_for(lambda: self._decided(stamp), timeout=self.config.wait_s)
             key = self._lookup(stamp)
             dets = self._store.get(key) if key is not None else None
+            self._looked_up = stamp
         if dets is None:
             self.missing_stamps += 1
             log.debug("no detections for stamp %d", stamp)

@@ -94,11 +94,30 @@ def compressed_size(data: bytes | memoryview) -> tuple[int, int]:
     Hand-written because OpenCV has no header-only read (IMREAD_REDUCED_* still allocates) and PIL is
     not a runtime dependency. ``CorruptImage`` when neither header is found.
     """
+    w, h, _ = compressed_header(data)
+    return w, h
+
+
+# Huffman-coded JPEG spends at least 2 bits (a DC code, an end-of-block code) per 8x8 luma block in a
+# sequential frame, at least 1 bit in a progressive one: data shorter than that cannot hold the declared size.
+_MIN_BITS_PER_BLOCK = {0xC0: 2, 0xC1: 2, 0xC2: 1}
+
+
+def check_jpeg_size(n_bytes: int, w: int, h: int, marker: int) -> None:
+    """``CorruptImage`` when ``n_bytes`` of JPEG cannot encode a ``w`` x ``h`` frame (a header that lies)."""
+    need = -(-w // 8) * -(-h // 8) * _MIN_BITS_PER_BLOCK.get(marker, 0) // 8
+    if n_bytes < need:
+        raise CorruptImage(f"JPEG header declares {w}x{h}, but {n_bytes} bytes cannot hold that image "
+                           f"(at least {need} needed): the header lies")
+
+
+def compressed_header(data: bytes | memoryview) -> tuple[int, int, int]:
+    """(width, height, kind): kind is the JPEG start-of-frame marker (0xC0...), 0 for PNG."""
     b = bytes(data[:65536]) if len(data) > 65536 else bytes(data)
     if b.startswith(_PNG_MAGIC):
         if len(b) < 24 or b[12:16] != b"IHDR":
             raise CorruptImage("PNG data has no IHDR header")
-        return int.from_bytes(b[16:20], "big"), int.from_bytes(b[20:24], "big")
+        return int.from_bytes(b[16:20], "big"), int.from_bytes(b[20:24], "big"), 0
     if b[:2] == b"\xff\xd8":
         i = 2
         while i + 4 <= len(b):
@@ -113,7 +132,8 @@ def compressed_size(data: bytes | memoryview) -> tuple[int, int]:
                 continue
             length = int.from_bytes(b[i + 2 : i + 4], "big")
             if marker in _SOF and i + 9 <= len(b):
-                return int.from_bytes(b[i + 7 : i + 9], "big"), int.from_bytes(b[i + 5 : i + 7], "big")
+                return (int.from_bytes(b[i + 7 : i + 9], "big"), int.from_bytes(b[i + 5 : i + 7], "big"),
+                        marker)
             if marker == 0xDA or length < 2:  # start of scan before any frame header
                 break
             i += 2 + length
@@ -129,7 +149,7 @@ def _compressed_to_rgb(msg: object, max_pixels: int = MAX_IMAGE_PIXELS) -> np.nd
     if buf.size == 0:
         raise EmptyData(f"CompressedImage data has 0 bytes (format {msg.format!r})")  # type: ignore[attr-defined]
     try:
-        w, h = compressed_size(memoryview(buf))
+        w, h, kind = compressed_header(memoryview(buf))
     except CorruptImage as exc:
         raise CorruptImage(f"CompressedImage data ({buf.size} bytes, format {msg.format!r}) does not decode: "  # type: ignore
                            f"{exc}") from None
@@ -137,6 +157,8 @@ def _compressed_to_rgb(msg: object, max_pixels: int = MAX_IMAGE_PIXELS) -> np.nd
         raise InvalidSize(f"CompressedImage declares an invalid size {w}x{h}")
     if w * h > max_pixels:
         raise ImageTooLarge(f"CompressedImage declares {w}x{h}, which exceeds max_image_pixels={max_pixels}")
+    if kind:
+        check_jpeg_size(buf.size, w, h, kind)
     img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise CorruptImage(f"CompressedImage data ({buf.size} bytes, format {msg.format!r}) does not decode")  # type: ignore

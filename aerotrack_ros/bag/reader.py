@@ -265,9 +265,15 @@ def _resolve_files(path: Path) -> list[Path]:
     meta = path / "metadata.yaml"
     if meta.is_file():
         try:
-            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            doc = yaml.safe_load(meta.read_text())
+            info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+            if not isinstance(info, dict):
+                raise BagError(f"{str(meta)!r} is not rosbag2 metadata: it holds no "
+                               f"'rosbag2_bagfile_information' mapping (a {type(doc).__name__} at the top)")
             storage = info.get("storage_identifier", "mcap")
             rel = list(info.get("relative_file_paths") or [])
+        except BagError:
+            raise
         except Exception as err:  # noqa: BLE001 - malformed YAML / missing key
             raise BagError(f"{str(meta)!r} is not rosbag2 metadata: {_reason(err)}") from None
         if storage != "mcap":

@@ -77,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("input", help="bare .mcap file or rosbag2 directory")
     ap.add_argument("--output", "-o", required=True, help="output MCAP with the node's topics")
     ap.add_argument("--ytvis", required=True, help="YouTube-VIS results JSON to write")
-    ap.add_argument("--params-file", help="ROS 2 params YAML (e.g. config/aerotrack.yaml)")
+    ap.add_argument("--params-file", action="append", default=[],
+                    help="ROS 2 params YAML (e.g. config/aerotrack.yaml); repeat: later files win, as the node")
     ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                     help="set a parameter, e.g. -p query:='car, person' -p lia.enabled:=false")
     ap.add_argument("--overlay", metavar="FILE.mp4", help="render masks, ids and labels to a video")
@@ -124,7 +125,9 @@ class _Stop:
 
 
 def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
-    params: dict[str, Any] = load_params_file(args.params_file) if args.params_file else {}
+    params: dict[str, Any] = {}
+    for f in args.params_file:  # in order, later files win (as rcl does for the node)
+        params.update(load_params_file(f))
     params.update(parse_overrides(args.params))
     if params.get("recognizer.backend", "detections") == "detections":
         params["recognizer.wait_s"] = 0.0  # offline, the lookahead has read the detections near each frame

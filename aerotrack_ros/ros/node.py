@@ -36,6 +36,7 @@ from aerotrack_msgs.srv import SetQuery
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -460,6 +461,12 @@ class AeroTrackNode(LifecycleNode):
         result = self.set_parameters([Parameter("query", value=query)])[0]
         return bool(result.successful), result.reason
 
+    def _check_undeclared_parameters(self, parameter_list: list[Parameter]) -> None:
+        """rclpy's own check names no parameter (its generator is spent by ``any``): name each, with a hint."""
+        names = [p.name for p in parameter_list if p.name not in self._parameters]
+        if names and not self._allow_undeclared_parameters:
+            raise ParameterNotDeclaredException([n + unknown_hint(n, list(self._known)) for n in names])
+
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes = {}
         params = [p for p in params if not is_ros_param(p.name)]  # rclpy's own (use_sim_time, ...)
@@ -470,6 +477,9 @@ class AeroTrackNode(LifecycleNode):
             if p.type_ == Parameter.Type.NOT_SET:
                 return SetParametersResult(successful=False, reason=f"parameter {p.name} cannot be unset "
                                            f"(set it to a value; default {self._known[p.name]!r})")
+            if isinstance(self._known[p.name], str) and p.type_ != Parameter.Type.STRING:
+                return SetParametersResult(successful=False, reason=f"parameter {p.name} must be a string, got "
+                                           f"{p.type_.name.lower()} {p.value!r}")
             changes[p.name] = p.value
         try:
             if "query" in changes and self.pipeline is not None:
