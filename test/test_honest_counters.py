@@ -116,3 +116,43 @@ def test_a_zero_budget_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture,
     r = subprocess.run([sys.executable, "-m", "aerotrack_ros.ros.node", "--ros-args", "-p", f"{name}:=0"],
                        cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 2 and name in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_node_raises_error_diagnostics_on_sustained_skips(tmp_path: Path) -> None:
+    """60 frames in a row that cannot be used (an unsupported encoding): /diagnostics goes to ERROR once 30 in a
+    row were skipped, and the counters add up (frames_in = frames_out + dropped_frames + skipped_frames). (The
+    first few may be lost before DDS matching completes on the publisher's side: counted from what arrived.)"""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import Image
+    from test_ros_common import Client, diag_values, domain_env, image_bytes, spawn, stop, wait_until
+
+    frames, _ = make_clip()
+    domain, env = domain_env()
+    node = spawn("aerotrack_ros.ros.node", ["--ros-args", "-p", "query:=car", "-p", "image_qos.reliability:=reliable",
+                                            "-p", "image_qos.depth:=100", "-p", "diagnostics_period:=0.2"],
+                 env, tmp_path / "node.log")
+    client = Client(domain)
+    try:
+        diags = client.listen("/diagnostics", DiagnosticArray)
+        pub = client.publisher("/camera/image_raw", Image)
+        wait_until(lambda: pub.get_subscription_count() > 0, 60, "the node's image subscription")
+        for i in range(60):
+            pub.publish(image_bytes(frames[0], 1_000_000_000 + i * DT, encoding="yuv422"))
+
+        def settled() -> bool:  # the books are read once every frame that arrived is through (none in flight)
+            with client._lock:
+                m = diags[-1] if diags else None
+            v = diag_values(m) if m is not None else {}
+            return m is not None and m.status[0].level in (2, b"\x02") and int(v["frames_in"]) == (
+                int(v["frames_out"]) + int(v["dropped_frames"]) + int(v["skipped_frames"]))
+
+        wait_until(settled, 60, "ERROR diagnostics after 60 skipped frames")
+        with client._lock:
+            m = diags[-1]
+        v = diag_values(m)
+        assert "all skipped" in m.status[0].message and int(v["skipped_frames"]) >= 30, v
+        assert int(v["frames_in"]) == int(v["frames_out"]) + int(v["dropped_frames"]) + int(v["skipped_frames"])
+        assert v["frames_out"] == "0"
+    finally:
+        client.close()
+        stop(node)
