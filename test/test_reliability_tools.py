@@ -148,3 +148,17 @@ def test_ctrl_c_stops_a_ray_batch_with_a_summary(tmp_path: Path) -> None:
     out = tmp_path / "out"
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no hidden temporaries left
     shutil.rmtree(out)
+
+
+def test_a_bag_whose_files_cannot_be_written_fails_alone(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    bags = [write_bag(tmp_path / f"{n}.mcap", n=4) for n in ("a", "b")]
+    out = tmp_path / "out"
+    (out / "a.log").mkdir(parents=True)  # a's log cannot be written: a folder of the user's is in its place
+    (out / "a.log" / "keep.txt").write_text("the user's")
+    code = batch_main([*map(str, bags), "--out", str(out), "--serial", "--no-progress"])
+    cap = capsys.readouterr()
+    assert code == 1 and "2 bags: 1 replayed, 0 complete from before (skipped), 1 failed" in cap.out, cap
+    failed = next(ln for ln in cap.err.splitlines() if ln.startswith("FAILED a:"))
+    assert "a.log" in failed and "Traceback" not in cap.err
+    assert (out / "a.log" / "keep.txt").read_text() == "the user's"
+    assert json.loads((out / "b.done").read_text())["exit_code"] == 0

@@ -17,7 +17,7 @@ from contextlib import redirect_stderr, redirect_stdout
 from typing import TextIO
 
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, write_manifest
-from aerotrack_ros.outputs import AtomicPath, describe, is_disk_full
+from aerotrack_ros.outputs import AtomicPath, OutputError, describe, is_disk_full
 
 ERROR_PREFIX = "aerotrack-replay: error: "
 DISK_FULL = os.strerror(errno.ENOSPC)
@@ -62,6 +62,8 @@ def run_job(job: ReplayJob) -> JobResult:
     except OSError as exc:
         code = EXIT_DISK_FULL if is_disk_full(exc) else -1
         return JobResult(job.name, job.bag, code, f"cannot write {describe(exc)}", time.perf_counter() - t0)
+    except OutputError as exc:
+        return JobResult(job.name, job.bag, -1, f"cannot write {exc}", time.perf_counter() - t0)
 
 
 def _run_job(job: ReplayJob, t0: float) -> JobResult:
