@@ -410,17 +410,18 @@ class FrameProcessor:
     def _emit(self, out: FrameOutput) -> None:
         f, r, sink = self.factory, out.result, self.sink
 
-        def emit(key: str, msg: object, msgtype: str) -> None:
-            sink.emit(key, f.serialize(msg, msgtype), out.frame, r.stamp)
+        def emit(key: str, msg: object, msgtype: str | None = None) -> None:
+            sink.emit(key, f.serialize(msg, msgtype) if msgtype else msg, out.frame, r.stamp)  # type: ignore[arg-type]
             self.counters.mark_built(key)
 
-        emit("instances", f.instances(r, out.rles), INSTANCES_TYPE)
+        # the per-object messages are written straight to CDR (msg_encode: the same bytes as serialize())
+        emit("instances", f.instances_cdr(r, out.rles))
         if sink.wants("detections"):
-            emit("detections", f.detections(r), VISION_DETECTIONS)
+            emit("detections", f.detections_cdr(r))
         if sink.wants("tracks"):
-            emit("tracks", f.tracks(r), TRACKS_TYPE)
+            emit("tracks", f.tracks_cdr(r))
         if sink.wants("annotations"):
-            emit("annotations", f.annotations(r, self.options.annotations_simplify_px), IMAGE_ANNOTATIONS_TYPE)
+            emit("annotations", f.annotations_cdr(r, self.options.annotations_simplify_px))
         if out.camera_info is not None and sink.wants("camera_info"):
             emit("camera_info", f.camera_info(out.camera_info, r.stamp, r.frame_id), CAMERA_INFO_TYPE)
         if out.geo is not None:

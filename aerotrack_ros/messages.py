@@ -32,6 +32,7 @@ from aerotrack_ros.bag.names import (  # noqa: F401 - re-exported for callers of
     VISION_DETECTIONS,
 )
 from aerotrack_ros.core.types import FrameResult, LifecycleState, TrackState
+from aerotrack_ros.msg_encode import annotations_cdr, detections_cdr, instances_cdr, tracks_cdr
 from aerotrack_ros.overlay import id_colour, outline_polygons
 
 STATE_CODE = {LifecycleState.NEW: 0, LifecycleState.ACTIVE: 1, LifecycleState.LOST: 2}
@@ -228,3 +229,18 @@ class MessageFactory:
 
     def serialize(self, msg: object, msgtype: str) -> bytes:
         return bytes(self.store.serialize_cdr(msg, msgtype))
+
+    # -- the per-frame messages as CDR bytes, written directly (aerotrack_ros.msg_encode): the same bytes as
+    # ``serialize`` of the builders above, without building message objects (what the frame path emits)
+    def instances_cdr(self, r: FrameResult, encoded: dict[int, dict] | None = None) -> bytes:
+        enc = encoded if encoded is not None and all(i.global_id in encoded for i in r.instances) else None
+        return instances_cdr(r, enc if enc is not None else encode_instances(r), STATE_CODE)
+
+    def detections_cdr(self, r: FrameResult) -> bytes:
+        return detections_cdr(r)
+
+    def tracks_cdr(self, r: FrameResult) -> bytes:
+        return tracks_cdr(r, TRACK_STATE_CODE)
+
+    def annotations_cdr(self, r: FrameResult, epsilon: float = 0.5) -> bytes:
+        return annotations_cdr(r, epsilon, LINE_LOOP, OUTLINE_THICKNESS, FONT_SIZE, FILL_ALPHA)

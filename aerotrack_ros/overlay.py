@@ -10,14 +10,35 @@ import numpy as np
 
 from aerotrack_ros.core.types import CropMask, FrameResult
 
-_3x3 = np.ones((3, 3), np.uint8)
-
 
 def id_colour(gid: int) -> tuple[int, int, int]:
     """A stable, well-spread RGB colour per global id (golden-ratio hue walk)."""
     h = (gid * 0.618033988749895) % 1.0
     r, g, b = colorsys.hsv_to_rgb(h, 0.85, 1.0)
     return int(r * 255), int(g * 255), int(b * 255)
+
+
+# Moore-neighbour directions by angle index k (k * 45 degrees, y up): E, NE, N, NW, W, SW, S, SE.
+_DIR_INDEX = np.full((3, 3), 64, np.int64)  # [dy + 1, dx + 1] (image rows down) -> k; (0, 0): a lone pixel
+
+
+def _corner_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per (k_in, k_out) code (k_in * 8 + k_out; 64 = a lone pixel): how many corners of the pixel's square
+    the outline passes, where they start in the flat (x, y) offset tables, and those offsets."""
+    corner = {1: (1, 0), 3: (0, 0), 5: (0, 1), 7: (1, 1)}  # NE, NW, SW, SE: offsets from the top-left corner
+    seqs = []
+    for code in range(65):
+        k_in, k_out = divmod(code, 8) if code < 64 else (0, 0)
+        span = (k_out - k_in) % 8 or 8  # a reversal (a one-pixel-wide end) or a lone pixel: all the way round
+        seqs.append([corner[(k_in + j) % 8] for j in range(span + 1) if (k_in + j) % 2 == 1])
+    count = np.array([len(q) for q in seqs])
+    flat = np.array([c for q in seqs for c in q], np.int64)
+    return count, np.cumsum(count) - count, flat
+
+
+for _k, (_dx, _dy) in enumerate(((1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1))):
+    _DIR_INDEX[_dy + 1, _dx + 1] = _k
+_N_CORNERS, _FIRST_CORNER, _CORNERS = _corner_table()
 
 
 def outline_polygons(mask: CropMask, epsilon: float = 0.5) -> list[np.ndarray]:
@@ -28,49 +49,69 @@ def outline_polygons(mask: CropMask, epsilon: float = 0.5) -> list[np.ndarray]:
     pixels (a pixel centre (x + 0.5, y + 0.5) lies inside iff the pixel is set); holes are not outlined.
     ``epsilon`` > 0 simplifies each polygon (Douglas-Peucker, at most ``epsilon`` px off the exact one):
     straight staircase edges become one segment, which keeps messages small.
-
-    OpenCV traces the centres of boundary pixels, not pixel edges; so each mask pixel (x, y) becomes the
-    closed square [2x, 2x + 2]^2 of a grid twice as fine (the crop on the odd cells, then a 3 x 3
-    dilation), whose traced boundary cells / 2 are points on pixel edges. The 8-connected trace cuts
-    each concave corner diagonally; the corner (the neighbour with both coordinates even) is put back.
     """
-    if not mask.area:
-        return []
-    h, w = mask.crop.shape
-    grid = np.zeros((2 * h + 1, 2 * w + 1), np.uint8)
-    grid[1::2, 1::2] = mask.crop
-    grid = cv2.dilate(grid, _3x3)
-    contours, _ = cv2.findContours(grid, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    out = []
-    for c in contours:
-        poly = _pixel_edge_polygon(c.reshape(-1, 2).tolist())
+    return outline_polygons_many([mask], epsilon)[0]
+
+
+def outline_polygons_many(masks: list[CropMask], epsilon: float = 0.5) -> list[list[np.ndarray]]:
+    """:func:`outline_polygons` of each mask, all traced contours of all masks turned into outlines at once.
+
+    OpenCV traces the boundary pixels of each crop (8-connected, background on the right). Around each
+    traced pixel the outline runs along the corners of its square met when sweeping from the previous
+    boundary pixel's direction to the next one's through the background (Moore tracing: every neighbour
+    swept is background); a diagonal step's shared corner is one of them, which restores the concave
+    corners and the touch points of diagonal-only parts. One numpy pass over every contour of the frame.
+    """
+    chains, owner = [], []
+    for i, m in enumerate(masks):
+        if m.area:
+            contours, _ = cv2.findContours(np.ascontiguousarray(m.crop).view(np.uint8), cv2.RETR_EXTERNAL,
+                                           cv2.CHAIN_APPROX_NONE, offset=(int(m.x0), int(m.y0)))
+            chains.extend(contours)
+            owner.extend([i] * len(contours))
+    out: list[list[np.ndarray]] = [[] for _ in masks]
+    if not chains:
+        return out
+    for i, poly in zip(owner, _pixel_edge_polygons(chains), strict=True):
         if epsilon > 0 and len(poly) > 4:
-            poly = cv2.approxPolyDP(np.asarray(poly, np.int32).reshape(-1, 1, 2), 2.0 * epsilon, True).reshape(-1, 2)
-        out.append(np.asarray(poly, np.float64) * 0.5 + (mask.x0, mask.y0))
+            poly = cv2.approxPolyDP(poly.reshape(-1, 1, 2), float(epsilon), True).reshape(-1, 2)
+        out[i].append(poly.astype(np.float64))
     return out
 
 
-def _pixel_edge_polygon(pts: list[list[int]]) -> list[tuple[int, int]]:
-    """Traced boundary vertices (grid units) with the concave corners restored and collinear points dropped.
+def _ring(lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the previous and the next element of each element of closed rings stored one after another."""
+    idx = np.arange(int(lengths.sum()))
+    starts = np.cumsum(lengths) - lengths
+    ends = starts + lengths - 1
+    prev, nxt = idx - 1, idx + 1
+    prev[starts], nxt[ends] = ends, starts
+    return prev, nxt
 
-    Plain Python on the few vertices of one outline: cheaper here than numpy's per-call overhead.
-    """
-    n = len(pts)
-    full: list[tuple[int, int]] = []
-    for k in range(n):
-        (ax, ay), (bx, by) = pts[k], pts[(k + 1) % n]
-        full.append((ax, ay))
-        if ax != bx and ay != by:  # a diagonal cut joins (even, odd) and (odd, even): its (even, even) corner
-            full.append((ax, by) if ax % 2 == 0 else (bx, ay))
-    m = len(full)
-    if m < 3:
-        return full
-    out = []
-    for k in range(m):
-        (px, py), (x, y), (nx, ny) = full[k - 1], full[k], full[(k + 1) % m]
-        if (x - px) * (ny - y) != (y - py) * (nx - x) or (x - px) * (nx - x) + (y - py) * (ny - y) < 0:
-            out.append((x, y))  # a turn (or a reversal, on a one-pixel-wide part) is a vertex
-    return out
+
+def _pixel_edge_polygons(chains: list[np.ndarray]) -> list[np.ndarray]:
+    """Traced boundary-pixel chains ((n, 1, 2) x, y) → their pixel-corner outlines ((m, 2) int32), collinear
+    corners dropped."""
+    lengths = np.array([len(c) for c in chains])
+    pts = np.concatenate(chains).reshape(-1, 2).astype(np.int64)
+    prev, nxt = _ring(lengths)
+    back, ahead = pts[prev] - pts, pts[nxt] - pts
+    k_in = _DIR_INDEX[back[:, 1] + 1, back[:, 0] + 1]
+    code = np.where(k_in == 64, 64, k_in * 8 + _DIR_INDEX[ahead[:, 1] + 1, ahead[:, 0] + 1])
+    count = _N_CORNERS[code]
+    first = np.cumsum(count) - count
+    which = np.repeat(_FIRST_CORNER[code] - first, count) + np.arange(int(count.sum()))
+    full = np.repeat(pts, count, axis=0) + _CORNERS[which]
+    ring = np.repeat(np.repeat(np.arange(len(chains)), lengths), count)
+    x, y = full[:, 0], full[:, 1]
+    prev, _ = _ring(np.bincount(ring, minlength=len(chains)))
+    keep = (x != x[prev]) | (y != y[prev])  # consecutive repeats (the corner two pixels share)
+    x, y, ring = x[keep], y[keep], ring[keep]
+    prev, nxt = _ring(np.bincount(ring, minlength=len(chains)))
+    ax, ay, bx, by = x - x[prev], y - y[prev], x[nxt] - x, y[nxt] - y
+    keep = (ax * by != ay * bx) | (ax * bx + ay * by < 0)  # a turn (or a reversal: one-pixel-wide) is a vertex
+    lengths = np.bincount(ring[keep], minlength=len(chains))
+    return np.split(np.stack([x[keep], y[keep]], axis=1).astype(np.int32), np.cumsum(lengths)[:-1])
 
 
 def render(image_rgb: np.ndarray, result: FrameResult, alpha: float = 0.45) -> np.ndarray:
