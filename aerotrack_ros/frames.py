@@ -415,7 +415,8 @@ class FrameProcessor:
             self.counters.mark_built(key)
 
         # the per-object messages are written straight to CDR (msg_encode: the same bytes as serialize())
-        emit("instances", f.instances_cdr(r, out.rles))
+        if sink.wants("instances"):  # the node: always (its one output per frame); replay: unless --topics
+            emit("instances", f.instances_cdr(r, out.rles))
         if sink.wants("detections"):
             emit("detections", f.detections_cdr(r))
         if sink.wants("tracks"):

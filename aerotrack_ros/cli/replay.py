@@ -1,11 +1,12 @@
 """``aerotrack-replay``: run the node's frame path over a recorded bag, frame by frame.
 
-    aerotrack-replay IN.mcap --output OUT.mcap --ytvis RESULTS.json [--params-file F.yaml] [-p name:=value ...]
-                     [--overlay FILE.mp4]
+    aerotrack-replay IN.mcap [--output OUT.mcap] [--topics TOPIC ...] [--ytvis RESULTS.json]
+                     [--params-file F.yaml] [-p name:=value ...] [--overlay FILE.mp4]
 
 Writes the node's topics (/aerotrack/instances, /aerotrack/detections, /aerotrack/tracks,
 /aerotrack/label_image, /aerotrack/overlay[/compressed], /aerotrack/annotations, /aerotrack/camera_info
-when the bag has camera_info_topic, /diagnostics) to OUT.mcap and the tracks as YouTube-VIS results,
+when the bag has camera_info_topic, /diagnostics; ``--topics`` narrows them, as ``ros2 bag record``) to
+OUT.mcap and/or the tracks as YouTube-VIS results (at least one of the two),
 through the same FrameProcessor as the live node (same messages, counters and bad-input policy). Every input frame yields an output or
 a counted skip. Outputs are written under temporary names and renamed when complete; an output that
 is, contains or lies inside the input is refused before anything is written.
@@ -34,9 +35,9 @@ from typing import Any, Self
 from aerotrack_ros.backends.detections import matched_stamps
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
 from aerotrack_ros.bag.names import CAMERA_INFO_TYPE, IMAGE_TYPES
-from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
+from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs, output_topics, select_topics
 from aerotrack_ros.core.recognizer import parse_query
-from aerotrack_ros.frames import FrameProcessor, InputFrame, frame_runner
+from aerotrack_ros.frames import OVERLAYS, FrameProcessor, InputFrame, frame_runner
 from aerotrack_ros.geo_frames import GEO_OUTPUTS, ReplayGeo
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
@@ -75,8 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
                                         "5 detections match no image, 6 recognizer failed on every keyframe, "
                                         "130/143 interrupted")
     ap.add_argument("input", help="bare .mcap file or rosbag2 directory")
-    ap.add_argument("--output", "-o", required=True, help="output MCAP with the node's topics")
-    ap.add_argument("--ytvis", required=True, help="YouTube-VIS results JSON to write")
+    ap.add_argument("--output", "-o", help="output MCAP with the node's topics")
+    ap.add_argument("--topics", nargs="+", metavar="TOPIC",
+                    help="write only these output topics to --output (e.g. /aerotrack/instances /aerotrack/tracks; "
+                         "the key alone works too: instances tracks); default every output topic")
+    ap.add_argument("--ytvis", help="YouTube-VIS results JSON to write")
     ap.add_argument("--params-file", help="ROS 2 params YAML (e.g. config/aerotrack.yaml)")
     ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                     help="set a parameter, e.g. -p query:='car, person' -p lia.enabled:=false")
@@ -133,9 +137,14 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
         raise ValueError(f"--max-frames must be >= 0 (0 = all), got {args.max_frames}")
     summary = ReplaySummary()
     explicit_query = bool(settings.engine.query.strip(" ,"))
-    check_outputs([Path(args.input)], {"--output": Path(args.output), "--ytvis": Path(args.ytvis),
-                                       **({"--overlay": Path(args.overlay)} if args.overlay else {})},
-                  dir_outputs=("--output",) if args.format == "rosbag2" else ())
+    if not args.output and not args.ytvis:
+        raise ValueError("nothing to write: pass --output OUT.mcap and/or --ytvis RESULTS.json")
+    if args.topics and not args.output:
+        raise ValueError("--topics selects what --output holds: pass --output OUT.mcap")
+    keys = select_topics(args.topics, extra_outputs=GEO_OUTPUTS)
+    outputs = {opt: Path(p) for opt, p in (("--output", args.output), ("--ytvis", args.ytvis),
+                                           ("--overlay", args.overlay)) if p}
+    check_outputs([Path(args.input)], outputs, dir_outputs=("--output",) if args.format == "rosbag2" else ())
     reader = open_bag(args.input)
     topics = reader.list_topics()
     image_topic = _pick_image_topic(topics, settings.node["image_topic"])
@@ -167,10 +176,14 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     results = YtvisResults(pipe.engine.phrases)
     first_logs = [m.log_time_ns for _, m in zip(range(2), reader.messages([image_topic], decode=False))]
     fps = 1e9 / (first_logs[1] - first_logs[0]) if len(first_logs) == 2 and first_logs[1] > first_logs[0] else 30.0
-    sink = BagSink(Path(args.output), Path(args.ytvis), results, factory, fmt=args.format,
-                   overlay_video=Path(args.overlay) if args.overlay else None,
-                   publish_overlay=bool(settings.node["publish_overlay"]), video_fps=fps,
-                   camera_info=cam_topic is not None, extra_outputs=GEO_OUTPUTS if geo else None)
+    if args.topics:
+        _check_producible(keys, cam_topic, bool(settings.node["publish_overlay"]), geo is not None)
+    elif geo is None:
+        keys = [k for k in keys if k not in GEO_OUTPUTS]
+    sink = BagSink(outputs.get("--output"), outputs.get("--ytvis"), results, factory, fmt=args.format,
+                   overlay_video=outputs.get("--overlay"), publish_overlay=bool(settings.node["publish_overlay"]),
+                   video_fps=fps, camera_info=cam_topic is not None, extra_outputs=GEO_OUTPUTS if geo else None,
+                   keys=keys)
     try:
         code = _run(args, reader, pipe, sink, factory, summary, image_topic, det_topic,
                     query_topic if not explicit_query else None, cam_topic, geo)
@@ -181,6 +194,18 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     sink.close(commit=commit)
     _print_summary(args, summary, results, pipe.engine, list(sink.topics.values()), commit)
     return code, summary
+
+
+def _check_producible(keys: list[str], cam_topic: str | None, publish_overlay: bool, geo: bool) -> None:
+    """``--topics`` naming an output this run cannot produce: one line, before anything is written."""
+    topics = output_topics(extra_outputs=GEO_OUTPUTS)
+    if "camera_info" in keys and cam_topic is None:
+        raise ValueError(f"--topics: {topics['camera_info']} needs CameraInfo in the bag (camera_info_topic)")
+    if not publish_overlay and any(k in keys for k in OVERLAYS):
+        raise ValueError("--topics: the overlays need publish_overlay:=true")
+    if not geo and any(k in keys for k in GEO_OUTPUTS):
+        raise ValueError(f"--topics: {', '.join(topics[k] for k in GEO_OUTPUTS if k in keys)} need geo.fix_topic "
+                         "(docs/geo.md)")
 
 
 def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factory: MessageFactory,
@@ -210,6 +235,8 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
         """As of ``out`` (its engine-stage snapshot: the same bytes however many threads), or live (the end)."""
         nonlocal last_diag, diag_problems
         last_diag = stamp
+        if not sink.wants("diagnostics"):
+            return
         vals = proc.diagnostic_values(out)
         problems = int(vals["dropped_frames"]) + int(vals["skipped_inputs"])
         data = proc.diagnostics_message(stamp, f"{NODE_NAME}: pipeline", NODE_NAME, vals, problems - diag_problems,
@@ -359,8 +386,10 @@ def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisRes
     if not wrote:
         print("nothing written: earlier outputs, if any, are as they were")
         return
-    print(f"wrote {args.output} (topics {', '.join(topics)})")
-    print(f"wrote {args.ytvis} (YouTube-VIS results, {len(lengths)} tracks)")
+    if args.output:
+        print(f"wrote {args.output} (topics {', '.join(topics) or 'none'})")
+    if args.ytvis:
+        print(f"wrote {args.ytvis} (YouTube-VIS results, {len(lengths)} tracks)")
     if args.overlay:
         print(f"wrote {args.overlay} (overlay video)")
 
