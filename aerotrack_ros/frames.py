@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
-import queue
 import threading
 import time
 from collections import Counter, deque
@@ -105,8 +103,6 @@ class FrameOutput:
     result: FrameResult
     rles: dict[int, dict]
     t0: float = 0.0  # perf_counter when its decoding ended (processing time)
-    stream: dict[str, object] = field(default_factory=dict)  # stream_values() right after its engine stage
-    health: tuple[bool, int, int, str] = (False, 0, 0, "")  # the engine's failure state then
     camera_info: object | None = None  # the CameraInfo received last before this frame (deserialised)
     geo: object | None = None  # its geo tracks (geo_frames), computed in the engine stage
     _overlay: np.ndarray | None = None
@@ -233,20 +229,16 @@ class FrameOptions:
     overlay_max_rate: float = 5.0  # Hz of stamp time; 0 = every frame
     stamp_jump_s: float = 1.0
 
-    threads: int = 1  # 1 = the three stages in a row; more: pipelined (decode workers = threads - 1)
     overlay_jpeg_quality: int = 80  # ~/overlay/compressed
     annotations_simplify_px: float = 0.5  # ~/annotations outlines
 
     @classmethod
     def from_settings(cls, node: dict[str, Any]) -> FrameOptions:
+        if int(node.get("threads", 1)) != 1:
+            log.warning("parameter threads:=%s is deprecated and ignored: the frame path is serial (threads did not "
+                        "pay on 2 cores: GIL-bound); it will be removed in the next release", node["threads"])
         return cls(int(node["max_image_pixels"]), bool(node["publish_overlay"]), float(node["overlay_max_rate"]),
-                   float(node["stamp_jump_s"]), resolve_threads(int(node["threads"])),
-                   int(node["overlay_jpeg_quality"]), float(node["annotations_simplify_px"]))
-
-
-def resolve_threads(threads: int) -> int:
-    """``threads`` parameter: 0 = auto (the CPU count, at most 4: more buys nothing for one stream)."""
-    return max(1, min(4, os.cpu_count() or 1)) if threads == 0 else threads
+                   float(node["stamp_jump_s"]), int(node["overlay_jpeg_quality"]), float(node["annotations_simplify_px"]))
 
 
 class FrameProcessor:
@@ -344,10 +336,9 @@ class FrameProcessor:
             raise DuplicateStamp(f"image stamp {stamp} is a duplicate of the previous image's")
         raise StampOutOfOrder(f"image stamp {stamp} is older than the previous image's {last} (out of order)")
 
-    # The three stages of one frame. ``process`` runs them in a row; ``ThreadedFrames`` runs decode of
-    # frame t+1, the engine on frame t and encode/emit of frame t-1 at the same time, in order.
+    # The three stages of one frame, run in a row by ``process``.
     def stage_decode(self, frame: InputFrame) -> _Decoded:
-        """Stage 1 (no state: any thread): raw CDR → image, stamp, frame_id; or the error."""
+        """Stage 1: raw CDR → image, stamp, frame_id; or the error."""
         try:
             rgb, stamp, frame_id = self.decode(frame)
             return _Decoded(frame, time.perf_counter(), rgb, stamp, frame_id)
@@ -355,7 +346,7 @@ class FrameProcessor:
             return _Decoded(frame, time.perf_counter(), error=exc)
 
     def stage_engine(self, d: _Decoded) -> FrameOutput | None:
-        """Stage 2 (the stream's state: one thread, frame order): settings, stamp policy, ``engine.push``."""
+        """Stage 2 (the stream's state, frame order): settings, stamp policy, ``engine.push``."""
         try:
             if d.frame.settings:
                 self.stage(**d.frame.settings)
@@ -367,8 +358,8 @@ class FrameProcessor:
             self._last_stamp = d.stamp
             self._engine_result = result
             geo = self.geo.compute_safe(result, self._camera_info, d.frame) if self.geo is not None else None
-            return FrameOutput(d.frame, d.rgb, result, {}, t0=d.t0, stream=self.stream_values(),  # type: ignore[arg-type]
-                               health=self._health_state(), camera_info=self._camera_info, geo=geo)
+            return FrameOutput(d.frame, d.rgb, result, {}, t0=d.t0, camera_info=self._camera_info,  # type: ignore[arg-type]
+                               geo=geo)
         except InputError as exc:
             self._skip(d.frame, cause_of(exc), str(exc))
         except Exception as exc:  # a bug on one frame must not end the stream: counted, logged
@@ -377,7 +368,7 @@ class FrameProcessor:
         return None
 
     def stage_emit(self, frame: InputFrame, out: FrameOutput | None) -> FrameResult | None:
-        """Stage 3 (one thread, frame order): encode (RLE from crops, messages, overlay) and emit; for a
+        """Stage 3 (frame order): encode (RLE from crops, messages, overlay) and emit; for a
         skipped frame (``out`` None) only the sink's per-frame bookkeeping."""
         if out is None:
             self.sink.frame_done(frame, None)
@@ -451,8 +442,7 @@ class FrameProcessor:
 
     # -- diagnostics ------------------------------------------------------------------------------
     def stream_values(self) -> dict[str, object]:
-        """The stream's state as of the frame the engine processed last: engine counters, tracks, skips,
-        query. Replay snapshots it per frame (so its diagnostics do not depend on threads)."""
+        """The stream's state as of the frame the engine processed last: engine counters, tracks, skips, query."""
         c = self.counters
         with c._lock:
             vals: dict[str, object] = {"dropped_frames": sum(c.dropped.values()), "skipped_inputs": sum(c.skipped.values()),
@@ -484,13 +474,10 @@ class FrameProcessor:
                 st.last_error)
 
     def diagnostic_values(self, at: FrameOutput | None = None) -> dict[str, object]:
-        """Counts of input, engine and tracks. ``at``: as of that frame (its engine-stage snapshot; frames_in
-        = frames read up to it) — deterministic for a given input; else the live values (node)."""
-        if at is None:
-            vals = {"frames_in": self.counters.frames_in, "frames_out": self.counters.frames_out,
-                    **self.stream_values()}
-        else:
-            vals = {"frames_in": at.frame.index + 1, "frames_out": self.counters.frames_out, **at.stream}
+        """Counts of input, engine and tracks. ``at``: the frame just emitted (replay: frames_in = frames read up
+        to it, not the images read ahead) — deterministic for a given input; else the live values (node)."""
+        vals = {"frames_in": self.counters.frames_in if at is None else at.frame.index + 1,
+                "frames_out": self.counters.frames_out, **self.stream_values()}
         with self.counters._lock:
             vals.update({f"built.{k}": v for k, v in sorted(self.counters.built.items())})
         return vals
@@ -502,8 +489,9 @@ class FrameProcessor:
         return ", ".join(parse_query(staged)) if staged is not None else ", ".join(self.engine.phrases)
 
     def health(self, new_problems: int, at: FrameOutput | None = None) -> tuple[int, str]:
-        """(level, message) of the pipeline: ERROR when the Recognizer keeps failing or hangs."""
-        hung, failed, ok, last_error = at.health if at is not None else self._health_state()
+        """(level, message) of the pipeline: ERROR when the Recognizer keeps failing or hangs. ``at``: replay's
+        frame (its totals: no in-a-row skip ERROR)."""
+        hung, failed, ok, last_error = self._health_state()
         if hung:
             return DIAG_ERROR, f"recognizer hung: no result within recognizer.timeout_s; {last_error}"
         if failed >= RECOGNIZER_ERROR_AFTER or (failed and ok == 0):
@@ -512,7 +500,7 @@ class FrameProcessor:
         if in_a_row >= SKIP_ERROR_AFTER:
             return DIAG_ERROR, f"the last {in_a_row} frames were all skipped; first: {self.first_skip}"
         if failed or new_problems:
-            v = at.stream if at is not None else self.stream_values()
+            v = self.stream_values()
             return DIAG_WARN, (f"{v['dropped_frames']} dropped, {v['skipped_frames']} frames and "
                                f"{v['skipped_other_inputs']} other inputs skipped in total"
                                + (f"; recognizer failed: {last_error}" if failed else ""))
@@ -524,108 +512,3 @@ class FrameProcessor:
         msg = self.factory.diagnostics(stamp_ns, name, level, message, values, hardware_id)
         self.counters.mark_built("diagnostics")
         return self.factory.serialize(msg, DIAGNOSTICS_TYPE)
-
-
-class ThreadedFrames:
-    """The three stages on their own threads, in frame order: decode frame t+1 (``decode_workers``
-    threads) while the engine works on frame t and frame t-1 is encoded and emitted.
-
-    Output is identical to :meth:`FrameProcessor.process` in a row (same calls, same order); only the
-    stateless decode runs ahead. ``submit`` blocks when ``depth`` frames are in flight (back-pressure:
-    the node's drop-oldest queue in front of it then does the dropping).
-    """
-
-    def __init__(self, processor: FrameProcessor, decode_workers: int = 1, depth: int = 4) -> None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        self.processor = processor
-        self._pool = ThreadPoolExecutor(max_workers=max(1, decode_workers), thread_name_prefix="aerotrack-decode")
-        self._engine_q: queue.Queue = queue.Queue(maxsize=max(1, depth))
-        self._emit_q: queue.Queue = queue.Queue(maxsize=max(1, depth))
-        self._threads = [threading.Thread(target=self._engine_loop, name="aerotrack-engine", daemon=True),
-                         threading.Thread(target=self._emit_loop, name="aerotrack-emit", daemon=True)]
-        self.error: BaseException | None = None  # the sink's failure, raised from submit / flush / close
-        for t in self._threads:
-            t.start()
-
-    def submit(self, frame: InputFrame) -> None:
-        """Queue one frame; raises (in the caller's thread) what made the sink fail on an earlier frame."""
-        self._raise()
-        self._engine_q.put(self._pool.submit(self.processor.stage_decode, frame))
-
-    def _engine_loop(self) -> None:
-        while True:
-            fut = self._engine_q.get()
-            try:
-                if fut is None:
-                    self._emit_q.put(None)
-                    return
-                decoded = fut.result()
-                self._emit_q.put((decoded.frame, self.processor.stage_engine(decoded)))
-            finally:
-                self._engine_q.task_done()
-
-    def _emit_loop(self) -> None:
-        while True:
-            item = self._emit_q.get()
-            try:
-                if item is None:
-                    return
-                if self.error is None:  # after a sink failure the rest is drained, not emitted
-                    self.processor.stage_emit(*item)
-            except BaseException as exc:  # noqa: BLE001 - a sink failure (e.g. a full disk) is re-raised
-                self.error = exc
-            finally:
-                self._emit_q.task_done()
-
-    def _raise(self) -> None:
-        if self.error is not None:
-            raise self.error
-
-    def waiting(self) -> int:
-        """Frames submitted that the engine stage has not taken yet (decoding or decoded)."""
-        return self._engine_q.qsize()
-
-    def flush(self) -> None:
-        """Wait until every submitted frame went through all stages."""
-        self._engine_q.join()
-        self._emit_q.join()
-        self._raise()
-
-    def close(self) -> None:
-        """Finish what was submitted, then stop the threads."""
-        self._engine_q.put(None)
-        for t in self._threads:
-            t.join()
-        self._pool.shutdown(wait=True)
-        self._raise()
-
-
-class SerialFrames:
-    """The same interface as :class:`ThreadedFrames` with the stages in a row on the caller's thread."""
-
-    def __init__(self, processor: FrameProcessor) -> None:
-        self.processor = processor
-
-    def submit(self, frame: InputFrame) -> None:
-        self.processor.process(frame)
-
-    def waiting(self) -> int:
-        """Nothing waits: the caller's thread runs each frame through."""
-        return 0
-
-    def flush(self) -> None:
-        """Nothing is in flight."""
-
-    def close(self) -> None:
-        """Nothing to stop."""
-
-
-def frame_runner(processor: FrameProcessor, threads: int | None = None) -> SerialFrames | ThreadedFrames:
-    """``threads`` (default: the processor's option) 1 → serial; n > 1 → pipelined with n - 1 decode
-    workers. Also sets OpenCV's own thread count to ``threads``."""
-    import cv2
-
-    n = processor.options.threads if threads is None else resolve_threads(threads)
-    cv2.setNumThreads(n)
-    return SerialFrames(processor) if n <= 1 else ThreadedFrames(processor, decode_workers=n - 1)

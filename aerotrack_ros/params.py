@@ -116,8 +116,8 @@ NODE_PARAMS: dict[str, Param] = {
     "stamp_jump_s": Param(1.0, "an image stamp this many seconds older than the previous one starts a new "
                                "stream (looped bag, clock reset); smaller steps back are skipped as out of order",
                           0.001, 1e9),
-    "threads": Param(0, "frame path threads: 1 = serial; n > 1 = decode (n - 1 threads), engine and encode/publish "
-                        "pipelined, and OpenCV's thread count; 0 = auto (CPU count, at most 4)", 0, 64),
+    "threads": Param(1, "deprecated, ignored (the frame path is serial); any value but 1 logs a WARN; "
+                        "removed in the next release", 0, 64),
     "hardware_id": Param("", "diagnostics hardware_id ('' = the node's fully qualified name)"),
 }
 NODE_PARAMS.update({k: Param(*v) for k, v in GEO_PARAMS.items()})  # geo.*: aerotrack_ros/geo/config.py

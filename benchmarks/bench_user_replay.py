@@ -37,10 +37,18 @@ OUT = Path(__file__).resolve().parent / "results"
 BUNDLED = {"light_pan": ROOT / "bags" / "light_pan.mcap", "dense": ROOT / "bags" / "dense.mcap"}
 GENERATED = {  # aerotrack-generate-bag scenes (seeds other than the bundled bags')
     "gen_light": ["--preset", "light_pan", "--seed", "11", "--frames", "150"],
-    "gen_dense": ["--preset", "dense", "--seed", "12", "--frames", "60"],
+    "gen_dense": ["--preset", "dense", "--seed", "12", "--frames", "120"],
 }
 MODES = ("floor", "default", "ytvis")
 FIRST = 1  # frames of the start-up runs (``--max-frames``): start-up and the first frame
+
+
+def generate(name: str, tmp: Path) -> Path:
+    """The ``aerotrack-generate-bag`` scene ``name`` (JPEG q75, as the bundled bags) under ``tmp``."""
+    bag = tmp / f"{name}.mcap"
+    subprocess.run([sys.executable, "-m", "aerotrack_ros.sim.cli", *GENERATED[name], "--compressed", "jpeg",
+                    "--jpeg-quality", "75", "--out", str(bag)], cwd=ROOT, check=True, capture_output=True)
+    return bag
 
 
 def floor(bag: str, max_frames: int = 0) -> None:
@@ -111,11 +119,7 @@ def main() -> None:
     res: dict = {"label": a.label, "cpus": os.cpu_count(), "repeats": a.repeats, "bags": {}}
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
-        bags = {b: BUNDLED[b] for b in a.bags if b in BUNDLED}
-        for name in (b for b in a.bags if b in GENERATED):
-            bags[name] = tmp / f"{name}.mcap"
-            subprocess.run([sys.executable, "-m", "aerotrack_ros.sim.cli", *GENERATED[name], "--compressed", "jpeg",
-                            "--jpeg-quality", "75", "--out", str(bags[name])], cwd=ROOT, check=True, capture_output=True)
+        bags = {b: BUNDLED[b] if b in BUNDLED else generate(b, tmp) for b in a.bags}
         cpu = {b: {m: [] for m in (*MODES, *(f"{m}_start" for m in MODES))} for b in bags}
         wall = {b: {m: [] for m in MODES} for b in bags}
         frames, objects = {}, {}

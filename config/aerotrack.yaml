@@ -23,7 +23,7 @@
     max_image_pixels: 16777216                # images above this many pixels are rejected before decoding
     no_image_warn_s: 5.0                      # WARN when no image arrived for this long (0 = never)
     stamp_jump_s: 1.0                         # a stamp this much older than the previous one starts a new stream
-    threads: 0                                # frame path threads (1 = serial, 0 = auto: CPU count, at most 4)
+    threads: 1                                # deprecated, ignored (serial frame path); other values WARN
     hardware_id: ""                           # diagnostics hardware_id ('' = the node's fully qualified name)
     recognizer:
       backend: detections                     # detections | grounding_dino | owlv2 | sam3 | yolo_world

@@ -262,16 +262,3 @@ def test_camera_info_is_passed_through_with_the_image_header(tmp_path: Path) -> 
     with open_bag(out) as r:
         assert code == 0 and T + "camera_info" not in r.list_topics()
 
-
-def test_outputs_of_a_raw_bag_do_not_depend_on_threads(tmp_path: Path) -> None:
-    """Every ground-station channel (not only instances) is byte-identical for threads 1 and 3."""
-    bag = ROOT / "bags" / "raw_short.mcap"
-    outs = []
-    for threads in (1, 3):
-        code, out = replay(tmp_path, bag, f"threads:={threads}", "overlay_max_rate:=0", name=f"t{threads}")
-        assert code == 0
-        with open_bag(out) as r:
-            outs.append([(m.topic, m.data) for m in r.messages(decode=False)])
-    assert outs[0] == outs[1]
-    assert {t for t, _ in outs[0]} >= {T + "tracks", T + "annotations", T + "detections", T + "overlay/compressed"}
-

@@ -232,13 +232,20 @@ def test_shutil_copy_of_a_bag_replays_identically(tmp_path: Path) -> None:
     assert os.path.getsize(tmp_path / "in.out.mcap") > 0
 
 
-def test_pipelined_frame_path_gives_the_serial_bytes(tmp_path: Path) -> None:
-    """threads > 1 (decode / engine / encode on their own threads) changes nothing in the outputs."""
+def test_deprecated_threads_warns_once_and_changes_nothing(tmp_path: Path) -> None:
+    """``threads`` (the frame path is serial now) is still accepted: any value but 1 gives one WARN line and
+    the serial bytes."""
     bag = ROOT / "bags" / "light_pan.mcap"
-    outs = {}
+    outs, errs = {}, {}
     for threads in (1, 3):
         o, r = tmp_path / f"t{threads}.mcap", tmp_path / f"t{threads}.json"
-        assert replay_main([str(bag), "-o", str(o), "--ytvis", str(r), "--no-progress", "--max-frames", "60",
-                            "-p", f"threads:={threads}"]) in (0, 4)
-        outs[threads] = (o.read_bytes(), r.read_bytes())
+        p = subprocess.run([sys.executable, "-m", "aerotrack_ros.cli.replay", str(bag), "-o", str(o), "--ytvis",
+                            str(r), "--no-progress", "--max-frames", "20", "-p", f"threads:={threads}"],
+                           capture_output=True, text=True, check=False)
+        assert p.returncode in (0, 4), p.stderr
+        outs[threads], errs[threads] = (o.read_bytes(), r.read_bytes()), p.stderr
     assert outs[1] == outs[3]
+    assert "threads" not in errs[1]
+    assert [ln for ln in errs[3].splitlines() if "threads" in ln] == [
+        ("WARNING aerotrack_ros.frames: parameter threads:=3 is deprecated and ignored: the frame path is serial "
+        "(threads did not pay on 2 cores: GIL-bound); it will be removed in the next release")]

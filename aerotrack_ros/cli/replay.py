@@ -37,7 +37,7 @@ from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
 from aerotrack_ros.bag.names import CAMERA_INFO_TYPE, IMAGE_TYPES
 from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs, output_topics, select_topics
 from aerotrack_ros.core.recognizer import parse_query
-from aerotrack_ros.frames import OVERLAYS, FrameProcessor, InputFrame, frame_runner
+from aerotrack_ros.frames import OVERLAYS, FrameProcessor, InputFrame
 from aerotrack_ros.geo_frames import GEO_OUTPUTS, ReplayGeo
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
@@ -232,7 +232,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     last_out: list[Any] = []  # the last emitted frame (final diagnostics)
 
     def diagnostics(out: Any | None, frame: InputFrame, stamp: int) -> None:
-        """As of ``out`` (its engine-stage snapshot: the same bytes however many threads), or live (the end)."""
+        """As of ``out`` (frames_in: the frames up to it, not those read ahead), or live (the end)."""
         nonlocal last_diag, diag_problems
         last_diag = stamp
         if not sink.wants("diagnostics"):
@@ -244,13 +244,12 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
         diag_problems = problems
         sink.emit("diagnostics", data, frame, stamp)
 
-    def on_output(out: Any) -> None:  # stage 3, in frame order (its own thread when pipelined)
+    def on_output(out: Any) -> None:  # after each emitted frame, in frame order
         last_out[:] = [out]
         if last_diag is None or out.result.stamp - last_diag >= diag_period_ns:
             diagnostics(out, out.frame, out.result.stamp)
 
     proc.on_output = on_output
-    runner = frame_runner(proc)
 
     last_in: list[InputFrame] = []  # the last frame read (final diagnostics when every frame was skipped)
 
@@ -258,7 +257,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
         last_in[:] = [frame]
         if geo is not None:
             geo.resolve(frame)
-        runner.submit(frame)
+        proc.process(frame)
         if progress is not None:
             progress.update(1)
 
@@ -270,59 +269,56 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     # definition is needed
     decode = {t for t in (query_topic,) if t} | ({det_topic} if det_topic and reader.list_topics().get(det_topic)
                                                   not in factory.store.fielddefs else set())
-    try:
-        with _Stop() as stop:
-            try:
-                for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
-                    if stop.signum:
-                        break
-                    if geo is not None and geo.feed(m.topic, m.data):  # frames held for their poses may go
-                        while len(pending) > LOOKAHEAD and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
-                            process(pending.popleft())
+    with _Stop() as stop:
+        try:
+            for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
+                if stop.signum:
+                    break
+                if geo is not None and geo.feed(m.topic, m.data):  # frames held for their poses may go
+                    while len(pending) > LOOKAHEAD and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
+                        process(pending.popleft())
+                    continue
+                if m.topic == det_topic:
+                    try:
+                        msg = m.msg if m.msg is not None else factory.store.deserialize_cdr(m.data, m.msgtype)
+                        stamp, dets = detections_from_msg(msg)
+                    except Exception as exc:  # noqa: BLE001 - one bad message is skipped, not fatal
+                        counters.skip_input("bad_detections")
+                        proc.first_skip = proc.first_skip or f"detections message skipped: {exc}"
+                        log.warning("detections message skipped: %s", exc)
                         continue
-                    if m.topic == det_topic:
-                        try:
-                            msg = m.msg if m.msg is not None else factory.store.deserialize_cdr(m.data, m.msgtype)
-                            stamp, dets = detections_from_msg(msg)
-                        except Exception as exc:  # noqa: BLE001 - one bad message is skipped, not fatal
-                            counters.skip_input("bad_detections")
-                            proc.first_skip = proc.first_skip or f"detections message skipped: {exc}"
-                            log.warning("detections message skipped: %s", exc)
-                            continue
-                        recognizer.add(stamp, dets)  # type: ignore[attr-defined]
-                        det_stamps.append(stamp)
-                        summary.detections_msgs += 1
-                    elif m.topic == cam_topic:  # re-published with the next image's header, as the node does
-                        next_settings["camera_info"] = m.data
-                    elif m.topic == query_topic and m.msgtype != STRING_TYPE:
+                    recognizer.add(stamp, dets)  # type: ignore[attr-defined]
+                    det_stamps.append(stamp)
+                    summary.detections_msgs += 1
+                elif m.topic == cam_topic:  # re-published with the next image's header, as the node does
+                    next_settings["camera_info"] = m.data
+                elif m.topic == query_topic and m.msgtype != STRING_TYPE:
+                    counters.skip_input("bad_query")
+                    log.warning("ignoring a %s message on the query topic %s (not std_msgs/msg/String)",
+                                m.msgtype, query_topic)
+                elif m.topic == query_topic:
+                    try:  # from the next recorded image on, whatever runs ahead in the pipeline
+                        sink.results.add_phrases(parse_query(str(m.msg.data)))
+                        next_settings["query"] = str(m.msg.data)
+                    except ValueError as exc:
                         counters.skip_input("bad_query")
-                        log.warning("ignoring a %s message on the query topic %s (not std_msgs/msg/String)",
-                                    m.msgtype, query_topic)
-                    elif m.topic == query_topic:
-                        try:  # from the next recorded image on, whatever runs ahead in the pipeline
-                            sink.results.add_phrases(parse_query(str(m.msg.data)))
-                            next_settings["query"] = str(m.msg.data)
-                        except ValueError as exc:
-                            counters.skip_input("bad_query")
-                            log.warning("ignoring query message: %s", exc)
-                    else:
-                        if args.max_frames and summary.frames_in >= args.max_frames:
-                            break
-                        counters.image_in()
-                        pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=summary.frames_in,
-                                                  settings=dict(next_settings) or None))
-                        next_settings.clear()
-                        summary.frames_in += 1
-                        while len(pending) > LOOKAHEAD and (geo is None or geo.ready(
-                                pending[0], m.log_time_ns, len(pending) - LOOKAHEAD)):
-                            process(pending.popleft())
-            except BagError as exc:
-                summary.error = str(exc)
-            while pending:  # also after a signal: the (at most LOOKAHEAD) frames already read are finished
-                process(pending.popleft())
-            summary.signal = stop.signum
-    finally:
-        runner.close()  # every submitted frame through all stages; re-raises a sink failure
+                        log.warning("ignoring query message: %s", exc)
+                else:
+                    if args.max_frames and summary.frames_in >= args.max_frames:
+                        break
+                    counters.image_in()
+                    pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=summary.frames_in,
+                                              settings=dict(next_settings) or None))
+                    next_settings.clear()
+                    summary.frames_in += 1
+                    while len(pending) > LOOKAHEAD and (geo is None or geo.ready(
+                            pending[0], m.log_time_ns, len(pending) - LOOKAHEAD)):
+                        process(pending.popleft())
+        except BagError as exc:
+            summary.error = str(exc)
+        while pending:  # also after a signal: the (at most LOOKAHEAD) frames already read are finished
+            process(pending.popleft())
+        summary.signal = stop.signum
     proc.finish()
     if last_out:  # the run's totals, at the stamp of the last processed frame
         diagnostics(None, last_out[0].frame, last_out[0].result.stamp)

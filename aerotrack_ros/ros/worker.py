@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from aerotrack_ros.frames import FrameOutput, FrameProcessor, InputFrame, frame_runner
+from aerotrack_ros.frames import FrameOutput, FrameProcessor, InputFrame
 
 log = logging.getLogger("aerotrack_ros.node")
 
@@ -59,7 +59,6 @@ class FrameWorker:
         self._cond = threading.Condition()
         self._stop = threading.Event()
         self._index = 0
-        self._runner = frame_runner(processor)  # serial, or decode / engine / publish pipelined (``threads``)
         self._thread = threading.Thread(target=self._run, name="aerotrack-processing", daemon=True)
 
     # -- called from ROS callbacks (executor thread) ------------------------------------------------
@@ -80,9 +79,9 @@ class FrameWorker:
         return len(self._queue)
 
     def has_input(self) -> bool:
-        """A frame is waiting (queued, or in the pipelined frame path before the engine), or the worker is
-        stopping: a keyframe's wait for its detections ends (ros/runner.py)."""
-        return bool(self._queue) or self._runner.waiting() > 0 or self._stop.is_set()
+        """A frame is waiting in the queue, or the worker is stopping: a keyframe's wait for its detections
+        ends (ros/runner.py)."""
+        return bool(self._queue) or self._stop.is_set()
 
     # -- thread --------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -97,7 +96,6 @@ class FrameWorker:
             self.wake()
         if self._thread.is_alive():
             self._thread.join(timeout)
-        self._runner.close()
         with self._cond:
             if self._queue:
                 self.counters.drop("shutdown", len(self._queue))
@@ -111,7 +109,7 @@ class FrameWorker:
                     self._cond.wait(0.1)
                     continue
                 frame = self._queue.popleft()
-            self._runner.submit(frame)  # never raises: bad frames are skipped and counted
+            self.processor.process(frame)  # never raises: bad frames are skipped and counted
             if self.wake is not None:  # the frame moved from the queue into the frame path: re-check
                 self.wake()
             if self.on_frame is not None:
