@@ -135,18 +135,20 @@ def annotations_cdr(r: FrameResult, epsilon: float, line_loop: int, thickness: f
     outlines = outline_polygons_many([inst.mask for inst in r.instances], epsilon)
     colours = [tuple(v / 255.0 for v in id_colour(inst.global_id)) for inst in r.instances]
     c.u32(sum(len(polys) for polys in outlines))
+    buf = c.buf
+    head = stamp + bytes([line_loop, 0, 0, 0])  # timestamp, type, padding to the points' length
     for polys, (cr, cg, cb) in zip(outlines, colours, strict=True):
-        line, fill = _COLOR.pack(cr, cg, cb, 1.0), _COLOR.pack(cr, cg, cb, fill_alpha)
-        for poly in polys:
-            c.raw(stamp, 4)
-            c.buf.append(line_loop)
-            c.u32(len(poly))
-            c.raw(np.ascontiguousarray(poly, "<f8").tobytes(), 8)
-            c.raw(line, 8)
-            c.u32(0)  # outline_colors
-            c.raw(fill, 8)
-            c.buf += _F64.pack(thickness)
-            c.u32(0)  # metadata
+        # after the points (8-aligned): outline_color, outline_colors = [] + padding to 8, fill_color, thickness,
+        # metadata = [] — the same bytes for every outline of this instance
+        tail = _COLOR.pack(cr, cg, cb, 1.0) + bytes(8) + _COLOR.pack(cr, cg, cb, fill_alpha) + _F64.pack(thickness) \
+            + bytes(4)
+        for poly in polys:  # each PointsAnnotation starts 4-aligned (the previous one ends with a uint32)
+            buf += head
+            buf += _U32.pack(len(poly))
+            if (len(buf) - 4) % 8:
+                buf += bytes(4)
+            buf += np.ascontiguousarray(poly, "<f8").tobytes()
+            buf += tail
     c.u32(len(r.instances))
     clear = _COLOR.pack(0.0, 0.0, 0.0, 0.6)
     for inst, (cr, cg, cb) in zip(r.instances, colours, strict=True):

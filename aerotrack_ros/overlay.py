@@ -60,19 +60,27 @@ def outline_polygons_many(masks: list[CropMask], epsilon: float = 0.5) -> list[l
     traced pixel the outline runs along the corners of its square met when sweeping from the previous
     boundary pixel's direction to the next one's through the background (Moore tracing: every neighbour
     swept is background); a diagonal step's shared corner is one of them, which restores the concave
-    corners and the touch points of diagonal-only parts. One numpy pass over every contour of the frame.
+    corners and the touch points of diagonal-only parts. One OpenCV trace (the crops stacked in one image)
+and one numpy pass over every contour of the frame.
     """
-    chains, owner = [], []
-    for i, m in enumerate(masks):
-        if m.area:
-            contours, _ = cv2.findContours(np.ascontiguousarray(m.crop).view(np.uint8), cv2.RETR_EXTERNAL,
-                                           cv2.CHAIN_APPROX_NONE, offset=(int(m.x0), int(m.y0)))
-            chains.extend(contours)
-            owner.extend([i] * len(contours))
+    live = [i for i, m in enumerate(masks) if m.area]
     out: list[list[np.ndarray]] = [[] for _ in masks]
-    if not chains:
+    if not live:
         return out
-    for i, poly in zip(owner, _pixel_edge_polygons(chains), strict=True):
+    # every crop in one image, stacked with a blank row between them: one trace for the frame
+    heights = np.array([masks[i].crop.shape[0] for i in live])
+    rows = np.cumsum(heights + 1) - (heights + 1)
+    canvas = np.zeros((int(rows[-1] + heights[-1] + 1), max(masks[i].crop.shape[1] for i in live)), np.uint8)
+    for i, y in zip(live, rows.tolist(), strict=True):
+        crop = masks[i].crop
+        canvas[y : y + crop.shape[0], : crop.shape[1]] = crop
+    contours, _ = cv2.findContours(canvas, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    which = np.searchsorted(rows, [int(c[0, 0, 1]) for c in contours], side="right") - 1
+    order = np.argsort(which, kind="stable")  # by crop; a crop's contours in the order of its own trace
+    chains, k = [contours[j] for j in order], which[order]
+    shift = np.array([(masks[i].x0, masks[i].y0) for i in live], np.int64) - np.c_[np.zeros_like(rows), rows]
+    owner = [live[j] for j in k.tolist()]
+    for i, poly in zip(owner, _pixel_edge_polygons(chains, shift[k]), strict=True):
         if epsilon > 0 and len(poly) > 4:
             poly = cv2.approxPolyDP(poly.reshape(-1, 1, 2), float(epsilon), True).reshape(-1, 2)
         out[i].append(poly.astype(np.float64))
@@ -89,11 +97,11 @@ def _ring(lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return prev, nxt
 
 
-def _pixel_edge_polygons(chains: list[np.ndarray]) -> list[np.ndarray]:
-    """Traced boundary-pixel chains ((n, 1, 2) x, y) → their pixel-corner outlines ((m, 2) int32), collinear
-    corners dropped."""
+def _pixel_edge_polygons(chains: list[np.ndarray], shift: np.ndarray) -> list[np.ndarray]:
+    """Traced boundary-pixel chains ((n, 1, 2) x, y), each moved by its ``shift`` (x, y) → their pixel-corner
+    outlines ((m, 2) int32), collinear corners dropped."""
     lengths = np.array([len(c) for c in chains])
-    pts = np.concatenate(chains).reshape(-1, 2).astype(np.int64)
+    pts = np.concatenate(chains).reshape(-1, 2).astype(np.int64) + np.repeat(shift, lengths, axis=0)
     prev, nxt = _ring(lengths)
     back, ahead = pts[prev] - pts, pts[nxt] - pts
     k_in = _DIR_INDEX[back[:, 1] + 1, back[:, 0] + 1]
