@@ -75,11 +75,11 @@ def floor(bag: str, max_frames: int = 0) -> None:
     print(json.dumps({"frames": n, "loop_cpu_s": time.process_time() - t0}))
 
 
-def timed(cmd: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
+def timed(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float, subprocess.CompletedProcess]:
     """(CPU s, wall s, result) of one child process."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False, env=env)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode not in (0, 4):
@@ -90,7 +90,7 @@ def timed(cmd: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
 def command(mode: str, bag: Path, tmp: Path, max_frames: int = 0) -> list[str]:
     if mode == "floor":
         return [sys.executable, str(Path(__file__).resolve()), "--floor", str(bag), "--max-frames", str(max_frames)]
-    out = ["--output", str(tmp / "o.mcap")] if mode == "default" else []
+    out = ["--output", str(tmp / "o.mcap")] if mode.startswith("default") else []
     return [sys.executable, "-m", "aerotrack_ros.cli.replay", str(bag), *out, "--ytvis", str(tmp / "r.json"),
             "--no-progress", "--max-frames", str(max_frames)]
 
@@ -111,43 +111,50 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--bags", nargs="*", default=[*BUNDLED, *GENERATED], choices=[*BUNDLED, *GENERATED])
     ap.add_argument("--label", default="", help="stored in the JSON (e.g. the commit)")
+    ap.add_argument("--baseline-label", default="", help="the baseline's name in the JSON and plot")
+    ap.add_argument("--baseline", metavar="DIR",
+                    help="also time the default command of another source tree (e.g. `git archive` of an earlier "
+                         "commit), PYTHONPATH=DIR, alternating with this one: mode default_base")
     ap.add_argument("--out", default=str(OUT / "user_replay"), help="output path without extension")
     a = ap.parse_args()
     if a.floor:
         floor(a.floor, a.max_frames)
         return
-    res: dict = {"label": a.label, "cpus": os.cpu_count(), "repeats": a.repeats, "bags": {}}
+    res: dict = {"label": a.label, "cpus": os.cpu_count(), "repeats": a.repeats, "baseline_label": a.baseline_label,
+                 "bags": {}}
+    modes_all = (*MODES, "default_base") if a.baseline else MODES
+    envs = {"default_base": {**os.environ, "PYTHONPATH": str(Path(a.baseline).resolve())}} if a.baseline else {}
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         bags = {b: BUNDLED[b] if b in BUNDLED else generate(b, tmp) for b in a.bags}
-        cpu = {b: {m: [] for m in (*MODES, *(f"{m}_start" for m in MODES))} for b in bags}
-        wall = {b: {m: [] for m in MODES} for b in bags}
+        cpu = {b: {m: [] for m in (*modes_all, *(f"{m}_start" for m in modes_all))} for b in bags}
+        wall = {b: {m: [] for m in modes_all} for b in bags}
         frames, objects = {}, {}
         for k in range(a.repeats):
             for name, bag in bags.items():
-                modes = MODES if k % 2 == 0 else MODES[::-1]  # alternate the order too
+                modes = modes_all if k % 2 == 0 else modes_all[::-1]  # alternate the order too
                 for mode in modes:
-                    c, w, r = timed(command(mode, bag, tmp))
+                    c, w, r = timed(command(mode, bag, tmp), envs.get(mode))
                     cpu[name][mode].append(c)
                     wall[name][mode].append(w)
                     if mode == "floor":
                         frames[name] = json.loads(r.stdout)["frames"]
                     elif mode == "ytvis":
                         objects[name] = objects_per_frame(tmp / "r.json")
-                    cpu[name][f"{mode}_start"].append(timed(command(mode, bag, tmp, FIRST))[0])
+                    cpu[name][f"{mode}_start"].append(timed(command(mode, bag, tmp, FIRST), envs.get(mode))[0])
         for name in bags:
             best = {m: min(v) for m, v in cpu[name].items()}
-            per_frame = {m: (best[m] - best[f"{m}_start"]) / (frames[name] - FIRST) for m in MODES}
+            per_frame = {m: (best[m] - best[f"{m}_start"]) / (frames[name] - FIRST) for m in modes_all}
             res["bags"][name] = {
                 "frames": frames[name], "objects_median": objects[name],
                 "cpu_s": {m: [round(x, 3) for x in v] for m, v in cpu[name].items()},
                 "wall_s": {m: [round(x, 3) for x in v] for m, v in wall[name].items()},
-                "cpu_ms_per_frame": {m: round(1e3 * best[m] / frames[name], 2) for m in MODES},
-                "start_cpu_s": {m: round(best[f"{m}_start"], 3) for m in MODES},
-                **{f"ratio_{m}": round(best[m] / best["floor"], 3) for m in MODES[1:]},
-                **{f"ratio_{m}_after_start": round(per_frame[m] / per_frame["floor"], 3) for m in MODES[1:]},
+                "cpu_ms_per_frame": {m: round(1e3 * best[m] / frames[name], 2) for m in modes_all},
+                "start_cpu_s": {m: round(best[f"{m}_start"], 3) for m in modes_all},
+                **{f"ratio_{m}": round(best[m] / best["floor"], 3) for m in modes_all[1:]},
+                **{f"ratio_{m}_after_start": round(per_frame[m] / per_frame["floor"], 3) for m in modes_all[1:]},
                 **{f"ratio_{m}_per_round": [round(x / f, 3) for x, f in zip(cpu[name][m], cpu[name]["floor"],
-                                                                             strict=True)] for m in MODES[1:]},
+                                                                             strict=True)] for m in modes_all[1:]},
             }
     res["load_avg"] = os.getloadavg()
     out = Path(a.out)
@@ -165,12 +172,15 @@ def plot(res: dict, path: Path) -> None:
 
     names = list(res["bags"])
     fig, ax = plt.subplots(figsize=(7.5, 3.8))
-    width = 0.38
-    for j, (mode, colour) in enumerate((("default", "#4477aa"), ("ytvis", "#66ccee"))):
+    shown = [("default_base", "#bbbbbb"), ("default", "#4477aa"), ("ytvis", "#66ccee")]
+    shown = [(m, c) for m, c in shown if f"ratio_{m}" in res["bags"][names[0]]]
+    width = 0.8 / len(shown)
+    labels = {"default": "--output + --ytvis (every topic)", "ytvis": "--ytvis only",
+              "default_base": f"before: {res.get('baseline_label') or 'baseline'}, every topic"}
+    for j, (mode, colour) in enumerate(shown):
         vals = [res["bags"][n][f"ratio_{mode}"] for n in names]
-        xs = [i + (j - 0.5) * width for i in range(len(names))]
-        ax.bar(xs, vals, width, label={"default": "--output + --ytvis (every topic)", "ytvis": "--ytvis only"}[mode],
-               color=colour)
+        xs = [i + (j - (len(shown) - 1) / 2) * width for i in range(len(names))]
+        ax.bar(xs, vals, width, label=labels[mode], color=colour)
         for x, v in zip(xs, vals, strict=True):
             ax.text(x, v, f"{v:.2f}", ha="center", va="bottom", fontsize=8)
     ax.axhline(1.0, color="k", lw=0.8, ls="--")
