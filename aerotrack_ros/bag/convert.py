@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import logging
 import math
+import struct
 
 import cv2
 import numpy as np
 from rosbags.typesys.store import Typestore
 
+from ..core.boxes import valid_rows
 from ..core.errors import (
     CorruptImage,
     DeserializeError,
@@ -174,6 +176,92 @@ def detections_from_msg(msg: object) -> tuple[int, list[Detection]]:
                 raise ValueError(f"detection {i} score is {score}")
         except ValueError as err:
             log.warning("stamp %d: skipping detection: %s", stamp, err)
+            continue
+        out.append(Detection(box=box, label=label, score=score))
+    return stamp, out
+
+
+_U32, _STAMP, _F64, _BOX = struct.Struct("<I"), struct.Struct("<iI"), struct.Struct("<d"), struct.Struct("<5d")
+_POSE_BYTES = (7 + 36) * 8  # ObjectHypothesisWithPose.pose: position, orientation, covariance (float64)
+
+
+def detections_from_cdr(data: bytes | memoryview, msgtype: str, store: Typestore) -> tuple[int, list[Detection]]:
+    """CDR bytes of a detections message → what :func:`detections_from_msg` returns for it (the same values,
+    the same skipped detections and log lines).
+
+    ``vision_msgs/msg/Detection2DArray`` (little-endian CDR) is read field by field with ``struct`` and its
+    boxes checked in one numpy call, without building message objects (a dense scene has 130 detections a
+    frame); any other type, or bytes that do not parse, go through the typestore.
+    """
+    if msgtype == DETECTIONS_TYPE and bytes(data[:2]) == b"\x00\x01":
+        try:
+            return _detection2d_array(memoryview(data))
+        except (struct.error, UnicodeDecodeError, IndexError):
+            pass  # malformed here: the typestore's deserialiser names the problem
+    return detections_from_msg(store.deserialize_cdr(data, msgtype))
+
+
+def _detection2d_array(buf: memoryview) -> tuple[int, list[Detection]]:
+    pos = 4  # after the encapsulation header; alignment counts from there
+
+    def align(n: int) -> None:
+        nonlocal pos
+        pos += -(pos - 4) % n
+
+    def u32() -> int:
+        nonlocal pos
+        align(4)
+        v = _U32.unpack_from(buf, pos)[0]
+        pos += 4
+        return v
+
+    def string() -> str:
+        nonlocal pos
+        n = u32()
+        s = bytes(buf[pos : pos + n - 1]).decode()
+        if n < 1 or pos + n > len(buf):
+            raise IndexError("string runs past the message")
+        pos += n
+        return s
+
+    def header() -> int:
+        nonlocal pos
+        align(4)
+        sec, nsec = _STAMP.unpack_from(buf, pos)
+        pos += 8
+        string()  # frame_id
+        return sec * 1_000_000_000 + nsec
+
+    stamp = header()
+    rows, labels, scores = [], [], []
+    for _ in range(u32()):
+        header()
+        label, score = "", 1.0
+        for k in range(u32()):  # results: hypothesis (class_id, score) and pose
+            cls = string()
+            align(8)
+            sc = _F64.unpack_from(buf, pos)[0]
+            pos += 8 + _POSE_BYTES
+            if k == 0:
+                label, score = cls, sc
+        align(8)
+        cx, cy, _, w, h = _BOX.unpack_from(buf, pos)
+        pos += 40
+        string()  # id
+        rows.append((cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2))
+        labels.append(label)
+        scores.append(score)
+    if pos > len(buf):
+        raise IndexError("message ends early")
+    ok = valid_rows(np.asarray(rows, np.float64).reshape(-1, 4)) & np.isfinite(np.asarray(scores, np.float64))
+    out: list[Detection] = []
+    for i, (box, label, score, good) in enumerate(zip(rows, labels, scores, ok.tolist(), strict=True)):
+        if not good:  # the slow path names the reason (and logs it) exactly as detections_from_msg
+            try:
+                check_box(box, name=f"detection {i} box")
+                raise ValueError(f"detection {i} score is {score}")
+            except ValueError as err:
+                log.warning("stamp %d: skipping detection: %s", stamp, err)
             continue
         out.append(Detection(box=box, label=label, score=score))
     return stamp, out
