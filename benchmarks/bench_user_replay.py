@@ -76,10 +76,12 @@ def floor(bag: str, max_frames: int = 0) -> None:
 
 
 def timed(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, float, subprocess.CompletedProcess]:
-    """(CPU s, wall s, result) of one child process."""
+    """(CPU s, wall s, result) of one child process; ``env`` with PYTHONPATH: run in that tree (``-m`` puts the
+    working directory first on sys.path)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False, env=env)
+    cwd = env["PYTHONPATH"] if env else ROOT
+    r = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False, env=env)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode not in (0, 4):
