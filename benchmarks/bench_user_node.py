@@ -96,7 +96,7 @@ def main() -> None:
             runs, floors = [], []
             for _ in range(a.runs):
                 floors.append(floor_ms(bag))
-                d = tmp / f"run{len(runs)}"
+                d = tmp / f"{name}_run{len(runs)}"
                 d.mkdir()
                 runs.append(one_run(bag, d))
             fl = min(floors)
