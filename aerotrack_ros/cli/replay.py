@@ -34,6 +34,7 @@ from typing import Any, Self
 
 from aerotrack_ros.backends.detections import matched_stamps
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
+from aerotrack_ros.bag.convert import detections_from_cdr
 from aerotrack_ros.bag.names import CAMERA_INFO_TYPE, IMAGE_TYPES
 from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs, output_topics, select_topics
 from aerotrack_ros.core.recognizer import parse_query
@@ -280,8 +281,8 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                     continue
                 if m.topic == det_topic:
                     try:
-                        msg = m.msg if m.msg is not None else factory.store.deserialize_cdr(m.data, m.msgtype)
-                        stamp, dets = detections_from_msg(msg)
+                        stamp, dets = (detections_from_msg(m.msg) if m.msg is not None  # the bag's own type
+                                       else detections_from_cdr(m.data, m.msgtype, factory.store))
                     except Exception as exc:  # noqa: BLE001 - one bad message is skipped, not fatal
                         counters.skip_input("bad_detections")
                         proc.first_skip = proc.first_skip or f"detections message skipped: {exc}"
