@@ -64,6 +64,7 @@ def test_ytvis_only_writes_the_same_results_and_no_bag(tmp_path: Path, default_r
     (["-o", "{d}/o.mcap", "--topics", "/aerotrack/nope"], "--topics: unknown output topic(s) '/aerotrack/nope'"),
     (["-o", "{d}/o.mcap", "--topics", "camera_info"], "needs CameraInfo in the bag"),
     (["-o", "{d}/o.mcap", "--topics", "overlay", "-p", "publish_overlay:=false"], "need publish_overlay:=true"),
+    (["-o", "{d}/o.mcap", "--topics", "/aerotrack/tracks/geo"], "/aerotrack/tracks/geo need geo.fix_topic"),
 ])
 def test_bad_selection_is_one_line_and_writes_nothing(tmp_path: Path, argv: list[str], message: str) -> None:
     r = subprocess.run([sys.executable, "-m", "aerotrack_ros.cli.replay", str(BAG), "--no-progress",

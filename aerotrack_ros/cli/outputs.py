@@ -13,12 +13,14 @@ from pathlib import Path
 
 from aerotrack_ros.bag import BagWriter
 from aerotrack_ros.frames import OUTPUTS, OVERLAYS, FrameOutput, InputFrame
+from aerotrack_ros.geo_frames import GEO_OUTPUTS
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.outputs import AtomicPath, OutputError, check_outputs
 from aerotrack_ros.overlay import VideoSink
 from aerotrack_ros.results import YtvisResults
 
-__all__ = ["AtomicPath", "BagSink", "OutputError", "check_outputs", "output_topics", "select_topics"]
+__all__ = ["AtomicPath", "BagSink", "OutputError", "check_outputs", "check_producible", "output_topics",
+           "select_topics"]
 log = logging.getLogger("aerotrack_ros.replay")
 MCAP_COMPRESSION, MCAP_CHUNK = "lz4", 1 << 20  # replay's output chunks
 
@@ -43,6 +45,18 @@ def select_topics(wanted: Sequence[str] | None, node_name: str = "aerotrack",
                           f"(replay writes {', '.join(topics.values())})")
     chosen = {by_name[w] for w in wanted}
     return [k for k in topics if k in chosen]  # in the node's order, as the default
+
+
+def check_producible(keys: Sequence[str], camera_info: bool, publish_overlay: bool, geo: bool) -> None:
+    """``--topics`` naming an output this run cannot produce: one line, before anything is written."""
+    topics = output_topics(extra_outputs=GEO_OUTPUTS)
+    if "camera_info" in keys and not camera_info:
+        raise ValueError(f"--topics: {topics['camera_info']} needs CameraInfo in the bag (camera_info_topic)")
+    if not publish_overlay and any(k in keys for k in OVERLAYS):
+        raise ValueError("--topics: the overlays need publish_overlay:=true")
+    if not geo and any(k in keys for k in GEO_OUTPUTS):
+        raise ValueError(f"--topics: {', '.join(topics[k] for k in GEO_OUTPUTS if k in keys)} need geo.fix_topic "
+                         "(docs/geo.md)")
 
 
 class BagSink:

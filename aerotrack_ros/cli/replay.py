@@ -36,9 +36,9 @@ from aerotrack_ros.backends.detections import matched_stamps
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
 from aerotrack_ros.bag.convert import detections_from_cdr
 from aerotrack_ros.bag.names import CAMERA_INFO_TYPE, IMAGE_TYPES
-from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs, output_topics, select_topics
+from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs, check_producible, select_topics
 from aerotrack_ros.core.recognizer import parse_query
-from aerotrack_ros.frames import OVERLAYS, FrameProcessor, InputFrame
+from aerotrack_ros.frames import FrameProcessor, InputFrame
 from aerotrack_ros.geo_frames import GEO_OUTPUTS, ReplayGeo
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
@@ -178,7 +178,7 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     first_logs = [m.log_time_ns for _, m in zip(range(2), reader.messages([image_topic], decode=False))]
     fps = 1e9 / (first_logs[1] - first_logs[0]) if len(first_logs) == 2 and first_logs[1] > first_logs[0] else 30.0
     if args.topics:
-        _check_producible(keys, cam_topic, bool(settings.node["publish_overlay"]), geo is not None)
+        check_producible(keys, cam_topic is not None, bool(settings.node["publish_overlay"]), geo is not None)
     elif geo is None:
         keys = [k for k in keys if k not in GEO_OUTPUTS]
     sink = BagSink(outputs.get("--output"), outputs.get("--ytvis"), results, factory, fmt=args.format,
@@ -195,18 +195,6 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     sink.close(commit=commit)
     _print_summary(args, summary, results, pipe.engine, list(sink.topics.values()), commit)
     return code, summary
-
-
-def _check_producible(keys: list[str], cam_topic: str | None, publish_overlay: bool, geo: bool) -> None:
-    """``--topics`` naming an output this run cannot produce: one line, before anything is written."""
-    topics = output_topics(extra_outputs=GEO_OUTPUTS)
-    if "camera_info" in keys and cam_topic is None:
-        raise ValueError(f"--topics: {topics['camera_info']} needs CameraInfo in the bag (camera_info_topic)")
-    if not publish_overlay and any(k in keys for k in OVERLAYS):
-        raise ValueError("--topics: the overlays need publish_overlay:=true")
-    if not geo and any(k in keys for k in GEO_OUTPUTS):
-        raise ValueError(f"--topics: {', '.join(topics[k] for k in GEO_OUTPUTS if k in keys)} need geo.fix_topic "
-                         "(docs/geo.md)")
 
 
 def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factory: MessageFactory,
