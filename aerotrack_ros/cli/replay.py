@@ -1,11 +1,12 @@
 """``aerotrack-replay``: run the node's frame path over a recorded bag, frame by frame.
 
-    aerotrack-replay IN.mcap --output OUT.mcap --ytvis RESULTS.json [--params-file F.yaml] [-p name:=value ...]
-                     [--overlay FILE.mp4]
+    aerotrack-replay IN.mcap [--output OUT.mcap] [--topics TOPIC ...] [--ytvis RESULTS.json]
+                     [--params-file F.yaml] [-p name:=value ...] [--overlay FILE.mp4]
 
 Writes the node's topics (/aerotrack/instances, /aerotrack/detections, /aerotrack/tracks,
 /aerotrack/label_image, /aerotrack/overlay[/compressed], /aerotrack/annotations, /aerotrack/camera_info
-when the bag has camera_info_topic, /diagnostics) to OUT.mcap and the tracks as YouTube-VIS results,
+when the bag has camera_info_topic, /diagnostics; ``--topics`` narrows them, as ``ros2 bag record``) to
+OUT.mcap and/or the tracks as YouTube-VIS results (at least one of the two),
 through the same FrameProcessor as the live node (same messages, counters and bad-input policy). Every input frame yields an output or
 a counted skip. Outputs are written under temporary names and renamed when complete; an output that
 is, contains or lies inside the input is refused before anything is written.
@@ -33,10 +34,11 @@ from typing import Any, Self
 
 from aerotrack_ros.backends.detections import matched_stamps
 from aerotrack_ros.bag import BagError, detections_from_msg, open_bag
+from aerotrack_ros.bag.convert import detections_from_cdr
 from aerotrack_ros.bag.names import CAMERA_INFO_TYPE, IMAGE_TYPES
-from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs
+from aerotrack_ros.cli.outputs import BagSink, OutputError, check_outputs, check_producible, select_topics
 from aerotrack_ros.core.recognizer import parse_query
-from aerotrack_ros.frames import FrameProcessor, InputFrame, frame_runner
+from aerotrack_ros.frames import FrameProcessor, InputFrame
 from aerotrack_ros.geo_frames import GEO_OUTPUTS, ReplayGeo
 from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
@@ -75,8 +77,11 @@ def build_parser() -> argparse.ArgumentParser:
                                         "5 detections match no image, 6 recognizer failed on every keyframe, "
                                         "130/143 interrupted")
     ap.add_argument("input", help="bare .mcap file or rosbag2 directory")
-    ap.add_argument("--output", "-o", required=True, help="output MCAP with the node's topics")
-    ap.add_argument("--ytvis", required=True, help="YouTube-VIS results JSON to write")
+    ap.add_argument("--output", "-o", help="output MCAP with the node's topics")
+    ap.add_argument("--topics", nargs="+", metavar="TOPIC",
+                    help="write only these output topics to --output (e.g. /aerotrack/instances /aerotrack/tracks; "
+                         "the key alone works too: instances tracks); default every output topic")
+    ap.add_argument("--ytvis", help="YouTube-VIS results JSON to write")
     ap.add_argument("--params-file", action="append", default=[],
                     help="ROS 2 params YAML (e.g. config/aerotrack.yaml); repeat: later files win, as the node")
     ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
@@ -136,9 +141,14 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
         raise ValueError(f"--max-frames must be >= 0 (0 = all), got {args.max_frames}")
     summary = ReplaySummary()
     explicit_query = bool(settings.engine.query.strip(" ,"))
-    check_outputs([Path(args.input)], {"--output": Path(args.output), "--ytvis": Path(args.ytvis),
-                                       **({"--overlay": Path(args.overlay)} if args.overlay else {})},
-                  dir_outputs=("--output",) if args.format == "rosbag2" else ())
+    if not args.output and not args.ytvis:
+        raise ValueError("nothing to write: pass --output OUT.mcap and/or --ytvis RESULTS.json")
+    if args.topics and not args.output:
+        raise ValueError("--topics selects what --output holds: pass --output OUT.mcap")
+    keys = select_topics(args.topics, extra_outputs=GEO_OUTPUTS)
+    outputs = {opt: Path(p) for opt, p in (("--output", args.output), ("--ytvis", args.ytvis),
+                                           ("--overlay", args.overlay)) if p}
+    check_outputs([Path(args.input)], outputs, dir_outputs=("--output",) if args.format == "rosbag2" else ())
     reader = open_bag(args.input)
     topics = reader.list_topics()
     image_topic = _pick_image_topic(topics, settings.node["image_topic"])
@@ -170,10 +180,14 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     results = YtvisResults(pipe.engine.phrases)
     first_logs = [m.log_time_ns for _, m in zip(range(2), reader.messages([image_topic], decode=False))]
     fps = 1e9 / (first_logs[1] - first_logs[0]) if len(first_logs) == 2 and first_logs[1] > first_logs[0] else 30.0
-    sink = BagSink(Path(args.output), Path(args.ytvis), results, factory, fmt=args.format,
-                   overlay_video=Path(args.overlay) if args.overlay else None,
-                   publish_overlay=bool(settings.node["publish_overlay"]), video_fps=fps,
-                   camera_info=cam_topic is not None, extra_outputs=GEO_OUTPUTS if geo else None)
+    if args.topics:
+        check_producible(keys, cam_topic is not None, bool(settings.node["publish_overlay"]), geo is not None)
+    elif geo is None:
+        keys = [k for k in keys if k not in GEO_OUTPUTS]
+    sink = BagSink(outputs.get("--output"), outputs.get("--ytvis"), results, factory, fmt=args.format,
+                   overlay_video=outputs.get("--overlay"), publish_overlay=bool(settings.node["publish_overlay"]),
+                   video_fps=fps, camera_info=cam_topic is not None, extra_outputs=GEO_OUTPUTS if geo else None,
+                   keys=keys)
     try:
         code = _run(args, reader, pipe, sink, factory, summary, image_topic, det_topic,
                     query_topic if not explicit_query else None, cam_topic, geo)
@@ -210,9 +224,11 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     last_out: list[Any] = []  # the last emitted frame (final diagnostics)
 
     def diagnostics(out: Any | None, frame: InputFrame, stamp: int) -> None:
-        """As of ``out`` (its engine-stage snapshot: the same bytes however many threads), or live (the end)."""
+        """As of ``out`` (frames_in: the frames up to it, not those read ahead), or live (the end)."""
         nonlocal last_diag, diag_problems
         last_diag = stamp
+        if not sink.wants("diagnostics"):
+            return
         vals = proc.diagnostic_values(out)
         problems = int(vals["dropped_frames"]) + int(vals["skipped_inputs"])
         data = proc.diagnostics_message(stamp, f"{NODE_NAME}: pipeline", NODE_NAME, vals, problems - diag_problems,
@@ -220,13 +236,12 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
         diag_problems = problems
         sink.emit("diagnostics", data, frame, stamp)
 
-    def on_output(out: Any) -> None:  # stage 3, in frame order (its own thread when pipelined)
+    def on_output(out: Any) -> None:  # after each emitted frame, in frame order
         last_out[:] = [out]
         if last_diag is None or out.result.stamp - last_diag >= diag_period_ns:
             diagnostics(out, out.frame, out.result.stamp)
 
     proc.on_output = on_output
-    runner = frame_runner(proc)
 
     last_in: list[InputFrame] = []  # the last frame read (final diagnostics when every frame was skipped)
 
@@ -234,7 +249,7 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
         last_in[:] = [frame]
         if geo is not None:
             geo.resolve(frame)
-        runner.submit(frame)
+        proc.process(frame)
         if progress is not None:
             progress.update(1)
 
@@ -246,59 +261,56 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     # definition is needed
     decode = {t for t in (query_topic,) if t} | ({det_topic} if det_topic and reader.list_topics().get(det_topic)
                                                   not in factory.store.fielddefs else set())
-    try:
-        with _Stop() as stop:
-            try:
-                for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
-                    if stop.signum:
-                        break
-                    if geo is not None and geo.feed(m.topic, m.data):  # frames held for their poses may go
-                        while len(pending) > LOOKAHEAD and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
-                            process(pending.popleft())
+    with _Stop() as stop:
+        try:
+            for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
+                if stop.signum:
+                    break
+                if geo is not None and geo.feed(m.topic, m.data):  # frames held for their poses may go
+                    while len(pending) > LOOKAHEAD and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
+                        process(pending.popleft())
+                    continue
+                if m.topic == det_topic:
+                    try:
+                        stamp, dets = (detections_from_msg(m.msg) if m.msg is not None  # the bag's own type
+                                       else detections_from_cdr(m.data, m.msgtype, factory.store))
+                    except Exception as exc:  # noqa: BLE001 - one bad message is skipped, not fatal
+                        counters.skip_input("bad_detections")
+                        proc.first_skip = proc.first_skip or f"detections message skipped: {exc}"
+                        log.warning("detections message skipped: %s", exc)
                         continue
-                    if m.topic == det_topic:
-                        try:
-                            msg = m.msg if m.msg is not None else factory.store.deserialize_cdr(m.data, m.msgtype)
-                            stamp, dets = detections_from_msg(msg)
-                        except Exception as exc:  # noqa: BLE001 - one bad message is skipped, not fatal
-                            counters.skip_input("bad_detections")
-                            proc.first_skip = proc.first_skip or f"detections message skipped: {exc}"
-                            log.warning("detections message skipped: %s", exc)
-                            continue
-                        recognizer.add(stamp, dets)  # type: ignore[attr-defined]
-                        det_stamps.append(stamp)
-                        summary.detections_msgs += 1
-                    elif m.topic == cam_topic:  # re-published with the next image's header, as the node does
-                        next_settings["camera_info"] = m.data
-                    elif m.topic == query_topic and m.msgtype != STRING_TYPE:
+                    recognizer.add(stamp, dets)  # type: ignore[attr-defined]
+                    det_stamps.append(stamp)
+                    summary.detections_msgs += 1
+                elif m.topic == cam_topic:  # re-published with the next image's header, as the node does
+                    next_settings["camera_info"] = m.data
+                elif m.topic == query_topic and m.msgtype != STRING_TYPE:
+                    counters.skip_input("bad_query")
+                    log.warning("ignoring a %s message on the query topic %s (not std_msgs/msg/String)",
+                                m.msgtype, query_topic)
+                elif m.topic == query_topic:
+                    try:  # from the next recorded image on, whatever runs ahead in the pipeline
+                        sink.results.add_phrases(parse_query(str(m.msg.data)))
+                        next_settings["query"] = str(m.msg.data)
+                    except ValueError as exc:
                         counters.skip_input("bad_query")
-                        log.warning("ignoring a %s message on the query topic %s (not std_msgs/msg/String)",
-                                    m.msgtype, query_topic)
-                    elif m.topic == query_topic:
-                        try:  # from the next recorded image on, whatever runs ahead in the pipeline
-                            sink.results.add_phrases(parse_query(str(m.msg.data)))
-                            next_settings["query"] = str(m.msg.data)
-                        except ValueError as exc:
-                            counters.skip_input("bad_query")
-                            log.warning("ignoring query message: %s", exc)
-                    else:
-                        if args.max_frames and summary.frames_in >= args.max_frames:
-                            break
-                        counters.image_in()
-                        pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=summary.frames_in,
-                                                  settings=dict(next_settings) or None))
-                        next_settings.clear()
-                        summary.frames_in += 1
-                        while len(pending) > LOOKAHEAD and (geo is None or geo.ready(
-                                pending[0], m.log_time_ns, len(pending) - LOOKAHEAD)):
-                            process(pending.popleft())
-            except BagError as exc:
-                summary.error = str(exc)
-            while pending:  # also after a signal: the (at most LOOKAHEAD) frames already read are finished
-                process(pending.popleft())
-            summary.signal = stop.signum
-    finally:
-        runner.close()  # every submitted frame through all stages; re-raises a sink failure
+                        log.warning("ignoring query message: %s", exc)
+                else:
+                    if args.max_frames and summary.frames_in >= args.max_frames:
+                        break
+                    counters.image_in()
+                    pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=summary.frames_in,
+                                              settings=dict(next_settings) or None))
+                    next_settings.clear()
+                    summary.frames_in += 1
+                    while len(pending) > LOOKAHEAD and (geo is None or geo.ready(
+                            pending[0], m.log_time_ns, len(pending) - LOOKAHEAD)):
+                        process(pending.popleft())
+        except BagError as exc:
+            summary.error = str(exc)
+        while pending:  # also after a signal: the (at most LOOKAHEAD) frames already read are finished
+            process(pending.popleft())
+        summary.signal = stop.signum
     proc.finish()
     if last_out:  # the run's totals, at the stamp of the last processed frame
         diagnostics(None, last_out[0].frame, last_out[0].result.stamp)
@@ -362,8 +374,10 @@ def _print_summary(args: argparse.Namespace, s: ReplaySummary, results: YtvisRes
     if not wrote:
         print("nothing written: earlier outputs, if any, are as they were")
         return
-    print(f"wrote {args.output} (topics {', '.join(topics)})")
-    print(f"wrote {args.ytvis} (YouTube-VIS results, {len(lengths)} tracks)")
+    if args.output:
+        print(f"wrote {args.output} (topics {', '.join(topics) or 'none'})")
+    if args.ytvis:
+        print(f"wrote {args.ytvis} (YouTube-VIS results, {len(lengths)} tracks)")
     if args.overlay:
         print(f"wrote {args.overlay} (overlay video)")
 
