@@ -95,7 +95,7 @@ def test_schedule_reset_and_ids_across_segments() -> None:
     assert [r.keyframe for r in results] == [i % 5 == 0 for i in range(23)]
     assert [c[0] for c in rec.calls] == [1000, 1005, 1010, 1015, 1020]
     assert seg.calls.count("start") == 5 and seg.calls.count("reset") == 5
-    assert seg.max_held == 5  # never more than one segment of state
+    assert seg.max_held == 6  # one segment of state: k … k + Δ inclusive, as released
     assert [r.segment_index for r in results] == [i // 5 for i in range(23)]
     # boxes drift 1 px/frame and jump back at each keyframe (4 px); LIA keeps both ids
     ids = {tuple(sorted((inst.label, inst.global_id) for inst in r.instances)) for r in results}
@@ -131,7 +131,8 @@ def test_no_query_means_empty_segments_and_tracks_age() -> None:
         eng.push(frame(i))
     eng.set_query("bus")  # nothing matches: segments with no detections still end
     out = [eng.push(frame(i)) for i in range(3, 12)]
-    assert all(not r.instances for r in out)
+    # keyframe 3: the old segment ran on it and the empty new one writes nothing, so its output stands (as released)
+    assert [x.label for x in out[0].instances] == ["car"] and all(not r.instances for r in out[1:])
     assert out[0].lost_tracks == 0 and out[3].lost_tracks == 1  # lost after one empty segment
     assert out[6].lost_tracks == 0 and eng.lia.active_ids == []  # expired after T_lost = 1
 
@@ -267,7 +268,8 @@ def test_reconfigure_swaps_thresholds_and_refuses_structural_changes() -> None:
     assert len(eng.push(frame(2)).instances) == 1  # the budget applies from the next keyframe
     eng.push(frame(3))
     eng.push(frame(4))
-    assert eng.push(frame(5)).instances == []
+    assert len(eng.push(frame(5)).instances) == 1  # boundary: the empty new segment leaves the old one's output
+    assert eng.push(frame(6)).instances == []
     with pytest.raises(ValueError, match="lia.enabled"):
         eng.reconfigure(lia_config=LIAConfig(enabled=False))
 
@@ -283,8 +285,8 @@ def test_bad_stamp_leaves_state_untouched() -> None:
 
 
 def test_failed_keyframe_ends_the_segment_and_ages_tracks_as_released() -> None:
-    """A Recognizer error on a keyframe: the live segment ends (tracks age), no instances until the next
-    keyframe that succeeds (the released code skips the segment)."""
+    """A Recognizer error on a keyframe: the live segment ends on it (tracks age), no instances after it
+    until the next keyframe that succeeds (the released code skips the segment)."""
 
     class FailsOnce(ScriptedRecognizer):
         def detect(self, image, phrases, stamp):
@@ -295,7 +297,8 @@ def test_failed_keyframe_ends_the_segment_and_ages_tracks_as_released() -> None:
 
     eng = AeroTrackEngine(FailsOnce(DETS), BoxSegmenter(), EngineConfig(query="car", keyframe_interval=3))
     out = [eng.push(frame(i)) for i in range(9)]
-    assert [len(r.instances) for r in out] == [1, 1, 1, 0, 0, 0, 1, 1, 1]
+    # keyframe 3: the old segment ran on it (as released, the skipped segment writes nothing there)
+    assert [len(r.instances) for r in out] == [1, 1, 1, 1, 0, 0, 1, 1, 1]
     assert out[3].lost_tracks == 0 and out[5].lost_tracks == 0  # aged at the segment boundary: active → lost
     assert eng.stats.recognizer_errors == 1 and eng.stats.segments == 3
     assert out[3].segment_index == 1 and out[6].segment_index == 2

@@ -49,13 +49,15 @@ def _oracle_data(gt: dict, results: list, vid: int, cat: int) -> dict:
 
 
 def _oracle(gt: dict, results: list) -> dict[int, tuple[dict, dict]]:
-    hota, ident = trackeval.metrics.HOTA(), trackeval.metrics.Identity()
+    hota, ident, clear = trackeval.metrics.HOTA(), trackeval.metrics.Identity(), trackeval.metrics.CLEAR()
     out = {}
     for c in [c["id"] for c in gt["categories"]]:
         seqs = {v["id"]: _oracle_data(gt, results, v["id"], c) for v in gt["videos"]}
         h = {k: hota.eval_sequence(d) for k, d in seqs.items()}
         i = {k: ident.eval_sequence(d) for k, d in seqs.items()}
-        out[c] = (hota.combine_sequences(h), ident.combine_sequences(i))
+        i_comb = ident.combine_sequences(i)
+        i_comb["IDSW"] = sum(int(clear.eval_sequence(d)["IDSW"]) for d in seqs.values())
+        out[c] = (hota.combine_sequences(h), i_comb)
     return out
 
 
@@ -70,6 +72,8 @@ def _check(gt: dict, results: list) -> dict:
         for f in FIELDS:
             assert row[f] == pytest.approx(100.0 * float(np.mean(h[f])), abs=1e-6), (names[c], f)
         assert row["IDF1"] == pytest.approx(100.0 * float(i["IDF1"]), abs=1e-6), names[c]
+        assert row["IDSW"] == i["IDSW"], names[c]  # TrackEval CLEAR's ID switches
+        assert row["tracks_per_gt"] == (row["pred_tracks"] / row["gt_tracks"] if row["gt_tracks"] else None)
     return mine
 
 

@@ -69,7 +69,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nevaluation against {gt}:")
         eval_cli.main(["--gt", str(gt), "--results", str(ytvis), "--json", str(out / "METRICS.json")])
         metrics = json.loads((out / "METRICS.json").read_text())["overall"]
-        print("overall: " + ", ".join(f"{k} {v:.1f}" for k, v in metrics.items() if isinstance(v, float)))
+        print("overall: " + ", ".join(f"{k} {v:.1f}" for k, v in metrics.items()
+                                      if isinstance(v, float) and k != "tracks_per_gt"))
+        if metrics.get("tracks_per_gt") is not None:
+            print(f"identity persistence: {metrics['pred_tracks']} predicted tracks for {metrics['gt_tracks']} "
+                  f"GT objects ({metrics['tracks_per_gt']:.2f} per object), {metrics['IDSW']} ID switches, "
+                  f"IDF1 {metrics['IDF1']:.1f} (per category: pred/GT and IDSW columns above)")
     print(f"\nlook at: {video} (overlay video), {out / 'overlay_strip.png'} ({n} overlay frames), "
           f"{ytvis}, {mcap}")
     return code

@@ -10,13 +10,24 @@ model). The keyframe and every frame since are kept in a bounded buffer; when th
 frame j, the new segment starts on the keyframe image with the prompts, the Segmenter catches up
 over the buffered frames k+1 … j−1 (state only) and frame j is the new segment's first output, so
 the LIA segment boundary falls at j. With the inline runner j = k, which is exactly the paper's
-schedule. A result later than ``max_latency_frames`` is discarded (``late_results_discarded``); a
+schedule.
+
+Segment hand-over, as the released loop: its ``propagate_in_video(start_frame_idx=k,
+max_frame_num_to_track=k'-k)`` covers k … k' inclusive, so every segment also runs on the next
+keyframe k'. Here, causally: on the boundary frame j the live segment propagates one more frame, its
+boxes go through LIA (``assign``, i.e. Observe) and it ends (``end_segment``); then the new segment
+starts and its boxes are associated against the bank on the same frame (LIA is called twice on j; the
+second call is ``same_frame``: no second motion prediction, ``frames_seen`` counted once). The
+published frame is the new segment's, except when the new segment carries nothing (no prompt and no
+mask, or a failed Recognizer): the released code writes no output for a skipped segment, so the old
+segment's output of the boundary frame stands. A result later than ``max_latency_frames`` is discarded (``late_results_discarded``); a
 keyframe that finds the worker still busy is skipped (``keyframes_skipped_busy``). A new query
 takes effect at the next keyframe.
 
 A keyframe whose Recognizer failed (raised, or ran past ``recognizer.timeout_s``) is treated as the
-released code treats a keyframe without detections: the live segment ends (every LIA track ages),
-and the new segment carries no instances until the next keyframe.
+released code treats a keyframe without detections: the live segment ends on that frame (its boxes of
+the frame observed, every other LIA track ages), and the new segment carries no instances until the
+next keyframe.
 """
 
 from __future__ import annotations
@@ -135,6 +146,8 @@ class AeroTrackEngine:
         # lia.camera_motion: called per frame, its transform warps the LIA bank (aerotrack_ros.camera_motion)
         self.motion_estimator = motion_estimator if self.lia_config.camera_motion else None
         self._prev_image: np.ndarray | None = None
+        self._compensated = False  # this frame's camera motion was applied (before its first assign)
+        self._assigned_frame = -1  # stats.frames at the last assign (a second assign on one frame: same_frame)
         self._next_gid = 1  # first global id of the next associator (reset_stream keeps ids unique)
         # lifecycle report (FrameResult.tracks): per id its last instance (label, score, box, frames_seen,
         # frame) and what the previous frame reported (state, segments since seen); ids leave when ENDED
@@ -218,10 +231,13 @@ class AeroTrackEngine:
                             self._pending.keyframe_index, self.config.max_latency_frames)
                 self.stats.late_results_discarded += 1
                 self._pending = None
-        masks = self._masks(self._advance(image, i))
-        if self.motion_estimator is not None:
+        self._compensated = False
+        masks, handed_over = self._advance(image, i)
+        if self.motion_estimator is not None and not self._compensated:
             self._compensate(image, masks)
-        return self._associate(masks, i, stamp, frame_id, keyframe)
+        if handed_over is not None:  # the new segment carries nothing: the old segment's output of this frame stands
+            return self._result(handed_over, i, stamp, frame_id, keyframe)
+        return self._result(self._assign(masks), i, stamp, frame_id, keyframe)
 
     def _masks(self, raw: dict[int, object]) -> dict[int, CropMask]:
         """Segmenter output (CropMask or full-frame arrays) as CropMasks; a malformed one fails the segment."""
@@ -232,6 +248,9 @@ class AeroTrackEngine:
             return self._segmenter_failed(exc)  # type: ignore[return-value]
 
     def _compensate(self, image: np.ndarray, masks: dict[int, CropMask]) -> None:
+        """Warp the LIA bank by the camera motion since the previous frame (once per frame, before its
+        first ``assign``)."""
+        self._compensated = True
         prev, self._prev_image = self._prev_image, image
         if prev is None or self.lia is None:
             return
@@ -270,9 +289,29 @@ class AeroTrackEngine:
         elif self.runner.busy is False:
             self.runner.poll()  # drop the result of a discarded (too late) job
         if result is None:
-            return self._track(image)
+            return self._masks(self._track(image)), None
         self._pending = None
-        return self._start_segment(result, pending, i)
+        handed_over = self._end_live_segment(image)
+        masks = self._masks(self._start_segment(result, pending, i))
+        if result.error is None and (masks or self._prompts):
+            handed_over = None
+        return masks, handed_over
+
+    def _end_live_segment(self, image: np.ndarray) -> list[Instance]:
+        """The segment hand-over as released: the live segment propagates onto this frame (the released
+        ``propagate_in_video(start_frame_idx=k, max_frame_num_to_track=next_k - k)`` covers ``next_k``), its
+        boxes go through LIA (Observe) and the segment ends; the new segment's first frame is then associated
+        against the bank on the same frame. Returns the live segment's instances of this frame."""
+        assert self.lia is not None
+        instances: list[Instance] = []
+        if self._segment >= 0 and self._tracking:
+            masks = self._masks(self._track(image))
+            if self.motion_estimator is not None:
+                self._compensate(image, masks)
+            instances = self._assign(masks)
+        if self._segment >= 0:
+            self.lia.end_segment(self._segment)
+        return instances
 
     def _start_segment(self, result: RecognizerResult, pending: _Pending, i: int) -> dict[int, object]:
         assert self.lia is not None and self._size is not None
@@ -289,8 +328,6 @@ class AeroTrackEngine:
                 self.stats.recognizer_ok += 1
             prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
             self.stats.invalid_detections += rejected
-        if self._segment >= 0:
-            self.lia.end_segment(self._segment)
         self._segment += 1
         self.stats.segments += 1
         self._prompts = prompts
@@ -330,17 +367,19 @@ class AeroTrackEngine:
         self.segmenter.reset()
         return {}
 
-    def _associate(
-        self, masks: dict[int, CropMask], i: int, stamp: int, frame_id: str, keyframe: bool
-    ) -> FrameResult:
-        assert self.lia is not None and self._size is not None
+    def _assign(self, masks: dict[int, CropMask]) -> list[Instance]:
+        """LIA on one frame's masks of the live segment; the instances that got a global id."""
+        assert self.lia is not None
         ratio = self.lia_config.max_mask_area_ratio
         # local id j + 1 is prompts[j]; ids above are objects the segmenter found itself (its
         # ``extra_prompts``: label, score), e.g. SAM3's own detections or a native session's live objects
         extra = getattr(self.segmenter, "extra_prompts", None) or {}
         described = {lo: self._prompts[lo - 1] if 1 <= lo <= len(self._prompts) else extra.get(lo) for lo in masks}
         boxes = {lo: valid_bbox(m, ratio) for lo, m in masks.items() if described[lo] is not None}
-        gids = self.lia.assign(max(self._segment, 0), boxes)
+        segment = max(self._segment, 0)
+        same_frame = self._assigned_frame == self.stats.frames  # the boundary frame's second call (new segment)
+        self._assigned_frame = self.stats.frames
+        gids = self.lia.assign(segment, boxes, same_frame=same_frame)
         instances: list[Instance] = []
         for lo, gid in gids.items():
             if gid < 0:
@@ -350,6 +389,10 @@ class AeroTrackEngine:
             instances.append(
                 Instance(gid, lo, p.label, p.score, masks[lo], boxes[lo], state, self.lia.frames_seen(gid))  # type: ignore[arg-type]
             )
+        return instances
+
+    def _result(self, instances: list[Instance], i: int, stamp: int, frame_id: str, keyframe: bool) -> FrameResult:
+        assert self.lia is not None and self._size is not None
         return FrameResult(
             frame_index=i,
             stamp=int(stamp),

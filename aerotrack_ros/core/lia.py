@@ -133,6 +133,7 @@ class LIA:
         self._phi: dict[int, int] = {}  # local id → global id, current segment
         self._holder: dict[int, int] = {}  # global id → local id holding it, current segment
         self._observed: set[int] = set()
+        self._frame_gids: set[int] = set()  # ids counted in frames_seen by the last assign()
         self.new_ids: set[int] = set()  # global ids issued by the last assign()
         cfg = self.config
         self._kf = KalmanBank(cfg.motion_process_noise, cfg.motion_measurement_noise) if cfg.motion_model else None
@@ -266,8 +267,12 @@ class LIA:
         self.new_ids.add(g)
         return g
 
-    def assign(self, segment: int, boxes: Mapping[int, Box | None]) -> dict[int, int]:
+    def assign(self, segment: int, boxes: Mapping[int, Box | None], same_frame: bool = False) -> dict[int, int]:
         """Associate one frame's local ids; returns local id → global id (-1 where no valid box).
+
+        ``same_frame``: a second call on the frame of the previous call (the segment hand-over: the old
+        segment's last frame is the new segment's first): the motion model does not predict again and
+        ``frames_seen`` counts an id once per frame.
 
         ``ValueError`` (state untouched) for non-integer local ids, boxes that are not 4 numbers, or a
         segment older than the current one. A refresh frame (every valid local id already has its
@@ -278,7 +283,7 @@ class LIA:
         if segment != self._segment or self._ended:
             self._begin(segment)
         self.new_ids = set()
-        if self._kf is not None:
+        if self._kf is not None and not same_frame:
             self._kf.predict()
         out: dict[int, int] = dict.fromkeys(invalid, -1)
         phi = self._phi
@@ -302,7 +307,9 @@ class LIA:
                 self._add_tracks([phi[lo] for _, lo in fresh], arr[[i for i, _ in fresh]])
             gids = list(map(phi.__getitem__, locals_ok))
         out.update(zip(locals_ok, gids))
-        self._frames_seen.update(gids)
+        counted = self._frame_gids
+        self._frame_gids = set(gids) | (counted if same_frame else set())
+        self._frames_seen.update(gids if not same_frame else [g for g in gids if g not in counted])
         if not self._row:
             return out
         rows = list(map(self._row.get, gids))

@@ -126,3 +126,25 @@ def idf1(counts: np.ndarray) -> float:
     """IDF1 = 2 IDTP / (2 IDTP + IDFN + IDFP), TrackEval's denominator guard."""
     idtp, idfn, idfp = counts
     return float(idtp / np.maximum(1.0, idtp + 0.5 * idfn + 0.5 * idfp))
+
+
+def id_switches(d: SeqData, threshold: float = 0.5) -> int:
+    """TrackEval ``CLEAR`` IDSW: per frame a Hungarian match at IoU >= threshold that prefers each GT id's
+    match of the previous frame; a switch is a GT id matched to another tracker id than its last match."""
+    prev_id = np.full(d.num_gt_ids, np.nan)  # last tracker id matched to each GT id
+    prev_step = np.full(d.num_gt_ids, np.nan)  # tracker id matched on the previous frame with a match
+    switches = 0
+    for g, p, sim in zip(d.gt_ids, d.tracker_ids, d.similarity):
+        if len(g) == 0 or len(p) == 0:
+            continue
+        score = 1000.0 * (p[np.newaxis, :] == prev_step[g[:, np.newaxis]]) + sim
+        score[sim < threshold - EPS] = 0
+        rows, cols = linear_sum_assignment(-score)
+        ok = score[rows, cols] > 0 + EPS
+        mg, mt = g[rows[ok]], p[cols[ok]]
+        before = prev_id[mg]
+        switches += int(np.sum(~np.isnan(before) & (mt != before)))
+        prev_step[:] = np.nan
+        prev_step[mg] = mt
+        prev_id[mg] = mt
+    return switches

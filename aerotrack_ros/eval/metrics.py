@@ -6,7 +6,15 @@ import logging
 
 import numpy as np
 
-from aerotrack_ros.eval.hota import HOTA_FIELDS, SeqData, hota_combine, hota_sequence, identity_counts, idf1
+from aerotrack_ros.eval.hota import (
+    HOTA_FIELDS,
+    SeqData,
+    hota_combine,
+    hota_sequence,
+    id_switches,
+    identity_counts,
+    idf1,
+)
 from aerotrack_ros.eval.io import EvalData
 from aerotrack_ros.eval.mask_j import category_j, matched_j
 from aerotrack_ros.eval.similarity import VideoSim, video_similarity
@@ -46,6 +54,7 @@ def compute(data: EvalData) -> dict:
     cats = list(data.categories)
     hota_res: dict[int, list] = {c: [] for c in cats}
     id_counts = {c: np.zeros(3) for c in cats}
+    idsw = dict.fromkeys(cats, 0)
     map_evals: dict[int, list] = {c: [] for c in cats}
     j_vals: dict[int, list] = {c: [] for c in cats}
     for vid in sorted(data.videos):
@@ -57,6 +66,7 @@ def compute(data: EvalData) -> dict:
             sd = seq_data(vs, c)
             hota_res[c].append(hota_sequence(sd))
             id_counts[c] += identity_counts(sd)
+            idsw[c] += id_switches(sd)
             gi, pi = np.flatnonzero(vs.gt_cat == c), np.flatnonzero(vs.pr_cat == c)
             inter = vs.inter[np.ix_(gi, pi)]
             ious = video_ious(inter.T, vs.pr_area[pi], vs.gt_area[gi])
@@ -79,6 +89,9 @@ def compute(data: EvalData) -> dict:
             row["MaskJ"] = category_j(j_vals[c])
             row["IDF1"] = 100.0 * idf1(id_counts[c])
         row["gt_tracks"], row["pred_tracks"] = n_gt, n_pr
+        # identity persistence: predicted tracks per GT track, and TrackEval CLEAR's ID switches
+        row["tracks_per_gt"] = n_pr / n_gt if n_gt else None
+        row["IDSW"] = idsw[c]
         row["crowd_gt_tracks"] = sum(tr.category_id == c and tr.iscrowd for v in data.videos for tr in data.gt[v])
         row["mask_j_pairs"] = len(j_vals[c])
         name = data.categories[c]
@@ -90,6 +103,8 @@ def compute(data: EvalData) -> dict:
     overall["pred_tracks"] = sum(v["pred_tracks"] for v in per_cat.values())
     overall["crowd_gt_tracks"] = sum(v["crowd_gt_tracks"] for v in per_cat.values())
     overall["mask_j_pairs"] = sum(v["mask_j_pairs"] for v in per_cat.values())
+    overall["tracks_per_gt"] = overall["pred_tracks"] / overall["gt_tracks"] if overall["gt_tracks"] else None
+    overall["IDSW"] = sum(v["IDSW"] for v in per_cat.values())
     if overall["gt_tracks"] == 0:
         LOG.warning("GT has no annotations: overall metrics are undefined (null)")
     return {"per_category": per_cat, "overall": overall}

@@ -12,10 +12,12 @@ def _cell(value: float | None) -> str:
 
 
 def format_table(metrics: dict) -> str:
-    """Per-category rows then the GT-track-weighted overall row, fixed-width columns."""
+    """Per-category rows then the GT-track-weighted overall row, fixed-width columns; identity persistence
+    beside IDF1: predicted tracks per GT track (``pred/GT``, 1.00 = one track per object) and ID switches."""
     names = list(metrics["per_category"]) + ["overall"]
     width = max(12, *(len(n) for n in names)) + 2
-    head = f"{'category':<{width}}" + "".join(f"{k:>8}" for k in TABLE_KEYS) + f"{'GT':>7}{'pred':>7}"
+    head = (f"{'category':<{width}}" + "".join(f"{k:>8}" for k in TABLE_KEYS)
+            + f"{'GT':>7}{'pred':>7}{'pred/GT':>9}{'IDSW':>7}")
     lines = [head, "-" * len(head)]
     rows = list(metrics["per_category"].items()) + [("overall", metrics["overall"])]
     for i, (name, row) in enumerate(rows):
@@ -23,7 +25,9 @@ def format_table(metrics: dict) -> str:
             lines.append("-" * len(head))
         empty = row["gt_tracks"] == 0 and row["pred_tracks"] == 0  # nothing to score: show "-" not 0
         cells = "".join(f"{_cell(None if empty else row.get(k)):>8}" for k in TABLE_KEYS)
-        lines.append(f"{name:<{width}}{cells}{row['gt_tracks']:>7}{row['pred_tracks']:>7}")
+        per_gt = row.get("tracks_per_gt")
+        persist = f"{'-' if per_gt is None else f'{per_gt:.2f}':>9}{row.get('IDSW', '-'):>7}"
+        lines.append(f"{name:<{width}}{cells}{row['gt_tracks']:>7}{row['pred_tracks']:>7}{persist}")
     return "\n".join(lines)
 
 
