@@ -234,6 +234,9 @@ def test_postprocess_order_filter_nms_max_budget() -> None:
     kept, _ = postprocess(cands, RecognizerConfig(score_threshold=0.3, nms_iou=0.5, max_detections=10, budget=10), (H, W))
     assert kept[-1].box == (150.0, 110.0, 160.0, 120.0)
     assert postprocess(cands, RecognizerConfig(budget=0))[0] == []
+    # a score equal to the threshold is dropped: strictly above, as the released Grounding DINO / YOLO-World
+    at = [Detection((0, 0, 10, 10), "car", 0.3), Detection((20, 0, 30, 10), "car", 0.30001)]
+    assert [d.score for d in postprocess(at, RecognizerConfig(score_threshold=0.3), (H, W))[0]] == [0.30001]
 
 
 @pytest.mark.parametrize(("kwargs", "word"), [

@@ -341,3 +341,31 @@ def test_the_old_segment_runs_on_the_boundary_frame_and_lia_is_called_twice() ->
         eng.push(image(t))
     at = [c for c in calls if c[0] in (9, 10, 11, 20)]
     assert at == [(9, 0, False), (10, 0, False), (10, 1, True), (11, 1, False), (20, 1, False), (20, 2, True)]
+
+
+def test_a_one_session_segmenter_sees_each_frame_once() -> None:
+    """Native mode (``segmenter.reset_per_segment: false``, one session for the stream): the old segment does
+    not propagate onto the boundary frame again, the new segment's start processes it."""
+
+    class OneSession(Segmenter):
+        class config:  # noqa: N801 - the back-ends' config object, as the engine reads it
+            reset_per_segment = False
+
+        def __init__(self, world: World) -> None:
+            super().__init__(world)
+            self.seen: list[int] = []
+
+        def start(self, img, prompts):
+            self.seen.append(index_of(img))
+            return super().start(img, prompts)
+
+        def track(self, img):
+            self.seen.append(index_of(img))
+            return super().track(img)
+
+    world = World(3, 25)
+    seg = OneSession(world)
+    eng = AeroTrackEngine(Recognizer(world, 0.0), seg, EngineConfig(query="car", keyframe_interval=5), RCFG)
+    for t in range(25):
+        eng.push(image(t))
+    assert seg.seen == list(range(25))

@@ -139,19 +139,20 @@ def test_active_bonus_ranks_active_over_lost() -> None:
     assert lia.assign(3, {1: target})[1] == gb
 
 
-def test_tie_order_lower_local_then_lower_global() -> None:
+def test_tie_order_higher_local_then_higher_global_as_released() -> None:
+    # the released code sorts (rank, local id, global id, source) tuples with reverse=True
     cfg = LIAConfig(tau_life=0.0)
     lia = LIA(cfg, SIZE)
     g = lia.assign(0, {1: box(100, 100, 20)})[1]
     lia.end_segment(0)
-    # two new local ids at equal score for the same track: the lower local id wins
+    # two new local ids at equal score for the same track: the higher local id wins
     out = lia.assign(1, {5: box(105, 100, 20), 3: box(95, 100, 20)})
-    assert out[3] == g and out[5] not in (g, -1)
-    # one new local id at equal score from two tracks: the lower global id wins
+    assert out[5] == g and out[3] not in (g, -1)
+    # one new local id at equal score from two tracks: the higher global id wins
     lia = LIA(cfg, SIZE)
     ids = lia.assign(0, {1: box(95, 100, 20), 2: box(105, 100, 20)})
     lia.end_segment(0)
-    assert lia.assign(1, {9: box(100, 100, 20)})[9] == min(ids.values())
+    assert lia.assign(1, {9: box(100, 100, 20)})[9] == max(ids.values())
 
 
 def test_greedy_one_to_one_by_descending_score() -> None:
@@ -302,9 +303,10 @@ class ReferenceLIA:
                 if t["lost"]:
                     s -= c.lost_decay * max(1, t["missed"])
                 if s >= c.tau_life:
-                    cands.append((-(s + (0 if t["lost"] else c.active_bonus)), lo, g))
+                    cands.append((-(s + (0 if t["lost"] else c.active_bonus)), -lo, -g))
         used_l, used_g = set(), set()
-        for _, lo, g in sorted(cands):
+        for _, mlo, mg in sorted(cands):  # released: sort(reverse=True) — ties to the higher local, global id
+            lo, g = -mlo, -mg
             if lo in used_l or g in used_g:
                 continue
             used_l.add(lo)

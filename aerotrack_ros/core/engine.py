@@ -304,7 +304,11 @@ class AeroTrackEngine:
         against the bank on the same frame. Returns the live segment's instances of this frame."""
         assert self.lia is not None
         instances: list[Instance] = []
-        if self._segment >= 0 and self._tracking:
+        # a segmenter that keeps one session across segments (native mode, ``reset_per_segment: false``)
+        # must not see the frame twice: its new segment's start processes it
+        cfg = getattr(self.segmenter, "config", None)
+        one_session = getattr(cfg, "reset_per_segment", True) is False
+        if self._segment >= 0 and self._tracking and not one_session:
             masks = self._masks(self._track(image))
             if self.motion_estimator is not None:
                 self._compensate(image, masks)

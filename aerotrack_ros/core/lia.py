@@ -374,8 +374,9 @@ class LIA:
         rank = score + np.where(lost, 0.0, cfg.active_bonus)
         locals_arr = np.asarray(unassigned, dtype=np.int64)[ui]
         gids = self._gid[rows[ti]]
-        # Descending ranking score; ties by ascending local id, then ascending global id.
-        order = np.lexsort((gids, locals_arr, -rank))
+        # Descending ranking score; ties to the higher local id, then the higher global id: the released
+        # code's ``candidates.sort(reverse=True)`` on (rank, local id, global id, source) tuples.
+        order = np.lexsort((-gids, -locals_arr, -rank))
         used_l: set[int] = set()
         used_g: set[int] = set()
         pairs: list[tuple[int, int]] = []

@@ -1,6 +1,6 @@
 """Open-Vocabulary Recognizer (paper Fig. 1a, Eq. 1): query parsing and prompt post-processing.
 
-Candidates from any detector go through: confidence filter → spatial de-duplication (box NMS)
+Candidates from any detector go through: confidence filter (score strictly above the threshold) → spatial de-duplication (box NMS)
 → keep the top ``max_detections`` by score → the first ``budget`` (target budget N).
 """
 
@@ -111,7 +111,9 @@ def postprocess(
     rejected = int(np.count_nonzero(~ok))
     if rejected:
         log.debug("dropped %d candidate(s) with invalid boxes", rejected)
-    idx = np.flatnonzero(ok & (scores >= config.score_threshold))
+    # strictly above, as the released back-ends: Grounding DINO ``logits.max > box_threshold``, YOLO-World
+    # ``scores > score_thr`` (docs/paper_fidelity.md)
+    idx = np.flatnonzero(ok & (scores > config.score_threshold))
     if idx.size == 0:
         return [], rejected
     # NMS, then the top max_detections, then the budget (as the released code); only that many are kept
