@@ -30,9 +30,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from bench_quality import uavdt_bag  # noqa: E402  (renders and caches UAVDT bags with the user's CLI)
+from bench_quality import uavdt_bag
 
-from aerotrack_ros.eval import evaluate_files  # noqa: E402
+from aerotrack_ros.eval import evaluate_files
 
 DEFAULT_DATA = os.environ.get("AEROTRACK_UAVDT_DIR", os.environ.get("UAVDT_GT_DIR", "data/uavdt"))
 BUNDLED = {"light_pan": "light_pan.mcap", "occlusion": "occlusion", "dense": "dense.mcap"}

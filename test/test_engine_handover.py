@@ -348,7 +348,7 @@ def test_a_one_session_segmenter_sees_each_frame_once() -> None:
     not propagate onto the boundary frame again, the new segment's start processes it."""
 
     class OneSession(Segmenter):
-        class config:  # noqa: N801 - the back-ends' config object, as the engine reads it
+        class config:  # the back-ends' config object, as the engine reads it
             reset_per_segment = False
 
         def __init__(self, world: World) -> None:
