@@ -85,6 +85,16 @@ _LIA_DOC = {
 CORE_PARAMS.update({
     f"lia.{f.name}": Param(f.default, _LIA_DOC.get(f.name, "LIA")) for f in dataclasses.fields(LIAConfig)
 })
+# lia.profile: a named default for the beyond-the-paper switches; parameters set explicitly win over it.
+# "paper" = the paper's exact LIA (≡ the released code); "uav" = robust camera motion + motion model with the
+# paper's gate radius around the prediction (gate_growth 0: a widened gate cost HOTA on UAVDT M0101, docs/lia_study.md).
+LIA_PROFILES: dict[str, dict[str, Any]] = {
+    "paper": {"lia.camera_motion": False, "lia.motion_model": False},
+    "uav": {"lia.camera_motion": True, "lia.motion_model": True, "lia.gate_growth": 0.0},
+}
+CORE_PARAMS["lia.profile"] = Param("paper", "paper (the paper's exact LIA) | uav (+ robust camera motion and motion "
+                                   "model); lia.camera_motion / lia.motion_model set explicitly win",
+                                   choices=tuple(LIA_PROFILES))
 
 NODE_PARAMS: dict[str, Param] = {
     "image_topic": Param("camera/image_raw", "input images (Image, or CompressedImage on a .../compressed topic); "
@@ -431,6 +441,9 @@ def resolve(params: Mapping[str, Any] | None = None) -> Settings:
     sources: dict[str, str] = {k: "set" for k in given if is_set(k)}
     if values["recognizer.preset"]:
         _apply_preset(values, is_set, kinds, rec_cls, seg_cls, sources)
+    for name, value in LIA_PROFILES[values["lia.profile"]].items():  # the profile fills what is not set
+        if not is_set(name):
+            values[name] = value
     _one_threshold(values, is_set, rec_cls, sources)
     _follow_engine(values, is_set, kinds, seg_cls, sources)
     engine = EngineConfig(query=values["query"], keyframe_interval=values["keyframe_interval"],

@@ -2,7 +2,8 @@
 
 Sets: the bundled bags (light_pan, occlusion, dense), freshly generated synthetic bags (other seeds), and
 renders of real UAVDT trajectories (``aerotrack-generate-bag --uavdt``; bench_quality's scenes, plus a
-static, a fast-panning and a zooming camera on M0101 — the camera-motion robustness set). Every bag goes
+static, a fast-panning and a zooming camera on M0101 — the camera-motion robustness set — and fast pans
+with 30 % keyframe misses, where tracks are lost for whole segments while the camera moves on). Every bag goes
 through ``python -m aerotrack_ros.cli.replay BAG --ytvis R -p ...`` (the replay's defaults, the bag's
 query) and ``aerotrack_ros.eval.evaluate``; overall numbers (GT-track weighted over categories) per bag.
 
@@ -10,7 +11,7 @@ query) and ``aerotrack_ros.eval.evaluate``; overall numbers (GT-track weighted o
 before/after pair is measured with the same bags and the same evaluator in one session.
 
 Run: .venv/bin/python benchmarks/bench_association.py [--data UAVDT_GT_DIR] [--frames 150] [--jobs 2]
-     [--sets bundled,generated,uavdt,camera] [-p NAME:=VALUE ...] [--tree DIR] [--label NAME]
+     [--sets bundled,generated,uavdt,camera,pan] [-p NAME:=VALUE ...] [--tree DIR] [--label NAME]
 → prints one line per bag and JSON; writes benchmarks/results/association_LABEL.json
 """
 
@@ -46,6 +47,10 @@ CAMERA = {  # M0101's real trajectories under a static, a fast-panning and a zoo
     "cam_static": ["--camera", "static"],
     "cam_pan_fast": ["--camera", "static", "--pan", "12,4"],
     "cam_zoom": ["--camera", "static", "--zoom", "1.0,1.6"],
+}
+PAN = {  # fast pans with lost segments (30 % keyframe misses): where a motion-blind LIA breaks ids
+    "pan8_miss30": ["--camera", "static", "--pan", "8,2", "--miss-rate", "0.3"],
+    "pan12_miss30": ["--camera", "static", "--pan", "12,0", "--miss-rate", "0.3"],
 }
 KEYS = ("HOTA", "DetA", "AssA", "IDF1", "IDSW", "tracks_per_gt", "gt_tracks", "pred_tracks")
 
@@ -88,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=DEFAULT_DATA, help="UAVDT M####_gt_whole.txt folder (renders skipped without)")
     ap.add_argument("--frames", type=int, default=150, help="frames per UAVDT render")
-    ap.add_argument("--sets", default="bundled,generated,uavdt,camera")
+    ap.add_argument("--sets", default="bundled,generated,uavdt,camera,pan")
+    ap.add_argument("--only", default="", help="comma-separated bag names (default: every bag of --sets)")
     ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE")
     ap.add_argument("--tree", type=Path, default=ROOT, help="checkout whose replay runs (default: this one)")
     ap.add_argument("--jobs", type=int, default=2)
@@ -110,6 +116,11 @@ def main(argv: list[str] | None = None) -> int:
     if have_data and "camera" in sets:
         bags += [(n, generated_bag(n, a + ["--frames", str(args.frames), "--seed", "1"], args.workdir, data))
                  for n, a in CAMERA.items()]
+    if have_data and "pan" in sets:
+        bags += [(n, generated_bag(n, a + ["--frames", str(args.frames), "--seed", "1"], args.workdir, data))
+                 for n, a in PAN.items()]
+    if args.only:
+        bags = [(n, b) for n, b in bags if n in args.only.split(",")]
     jobs = [(n, b, args.params, args.tree.resolve(), args.workdir) for n, b in bags]
     with Pool(max(1, args.jobs)) as pool:
         rows = pool.map(run_one, jobs)

@@ -60,6 +60,7 @@
       motion_process_noise: 0.5               # motion model: acceleration std, px/frame^2
       motion_measurement_noise: 2.0           # motion model: box-centre measurement std, px
       gate_growth: 0.5                        # motion model: centre gate x (1 + gate_growth * missed segments) for lost tracks
+      profile: paper                          # paper (the paper's exact LIA) | uav (+ robust camera motion and motion model); lia.camera_motion / lia.motion_model set explicitly win
     image_qos:
       reliability: best_effort                # best_effort (sensor data) | reliable
       depth: 5                                # image subscription queue depth

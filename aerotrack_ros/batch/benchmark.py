@@ -9,6 +9,12 @@ the videos that contain it. ``--protocol joint``: one replay per video with all 
 in one query (what the streaming node does), scored on every video. The replays run through
 ``aerotrack_ros.batch`` (Ray, resumable); results are merged with the dataset's video and category
 ids, evaluated, and written as METRICS.json and a Table 1 row (Markdown, JSON, PNG).
+
+Per-category protocol: each category's run applies that category's own row of the paper's settings
+(``recognizer.preset:=CATEGORY``: N, max detections, the back-ends' thresholds), so the paper's Table 1
+row is one command; ``--no-category-presets`` (or an explicit ``-p recognizer.preset:=...``) turns it
+off. The paper's reported numbers (``aerotrack_ros.eval.paper_tables``) are printed beside ours for the
+matching back-end pair.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from aerotrack_ros.backends.presets import CATEGORY_PRESETS
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, completed, input_key
 from aerotrack_ros.batch.options import (
     add_run_arguments,
@@ -34,6 +41,7 @@ from aerotrack_ros.batch.options import (
 from aerotrack_ros.batch.runner import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.eval.dataset import Dataset, DatasetVideo, is_bag, load_dataset
 from aerotrack_ros.eval.frames_bag import images_to_bag
+from aerotrack_ros.eval.paper_tables import paper_row
 from aerotrack_ros.eval.runs import RunOutput, evaluate_runs
 from aerotrack_ros.eval.table import to_markdown
 
@@ -94,9 +102,34 @@ def plan(ds: Dataset, args: argparse.Namespace, out: Path) -> list[tuple[ReplayJ
             groups = [(f"{slug(v.name)}__{slug(names[c])}", names[c], c) for c in ds.video_categories(v.id)]
         for name, query, cid in groups:
             extra = [f"query:={json.dumps(query)}"]  # an explicit query beats one recorded in the bag
+            if cid is not None and category_presets(args) and query.lower() in CATEGORY_PRESETS:
+                extra.append(f"recognizer.preset:={query.lower()}")  # the category's own row of the paper
             job = ReplayJob(name, str(Path(bag).resolve()), str(runs_dir.resolve()), replay_args(args, extra), key)
             plans.append((job, RunOutput(job.json, v.id, cid), v))
     return plans
+
+
+def category_presets(args: argparse.Namespace) -> bool:
+    """Whether per-category runs take their category's preset row (not with an explicit preset)."""
+    explicit = any(p.partition(":=")[0].strip() == "recognizer.preset" for p in args.params)
+    return not getattr(args, "no_category_presets", False) and not explicit
+
+
+def paper_beside_ours(metrics: dict, recognizer: str, segmenter: str) -> str:
+    """Lines comparing our per-category and overall HOTA (and overall DetA, AssA, mAP, Mask J) with the
+    paper's Table 1 row of the same back-end pair; '' when the pair has no row."""
+    row = paper_row(recognizer, segmenter)
+    if row is None:
+        return ""
+    name, paper = row
+    lines = [f"paper (Table 1, {name}) beside ours:", f"{'':<16}{'paper':>8}{'ours':>8}"]
+    for cat, ours in metrics["per_category"].items():
+        if cat in paper and ours.get("HOTA") is not None:
+            lines.append(f"{cat + ' HOTA':<16}{paper[cat]:>8.2f}{ours['HOTA']:>8.2f}")
+    for key in ("HOTA", "DetA", "AssA", "mAP", "MaskJ"):
+        if metrics["overall"].get(key) is not None:
+            lines.append(f"{'overall ' + key:<16}{paper[key]:>8.2f}{metrics['overall'][key]:>8.2f}")
+    return "\n".join(lines)
 
 
 def _prepare_frames(plans: list, args: argparse.Namespace, topic: str) -> list[Path]:
@@ -128,6 +161,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--name", help="model name in the table (default: RECOGNIZER + SEGMENTER back-ends)")
     ap.add_argument("--fps", type=float, default=30.0, help="frame rate given to image folders (stamps)")
     ap.add_argument("--keep-frames", action="store_true", help="keep the bags made from image folders")
+    ap.add_argument("--no-category-presets", action="store_true",
+                    help="per-category: do not apply each category's recognizer.preset row (the paper does)")
     add_run_arguments(ap)
     return ap
 
@@ -203,6 +238,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aerotrack-benchmark: error: {exc}", file=sys.stderr)
         return 1
     print(to_markdown(json.loads((out / "table.json").read_text(encoding="utf-8"))))
+    beside = paper_beside_ours(json.loads((out / "METRICS.json").read_text(encoding="utf-8")),
+                               settings.recognizer_backend, settings.segmenter_backend)
+    if beside:
+        print(beside)
     print(f"wrote {out / 'METRICS.json'}, {out / 'table.md'}, {out / 'table.json'}, {out / 'table.png'}")
     return 0
 

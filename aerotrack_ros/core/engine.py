@@ -255,9 +255,7 @@ class AeroTrackEngine:
         if prev is None or self.lia is None:
             return
         try:
-            h = self.motion_estimator(prev, image, masks)  # type: ignore[misc]
-            if h is not None:
-                self.lia.apply_motion(h)
+            self.lia.apply_motion(self.motion_estimator(prev, image, masks))  # type: ignore[misc]
         except Exception as exc:  # noqa: BLE001 - a failed estimate costs this frame's compensation only
             log.warning("camera motion estimate failed: %s; frame not compensated", exc)
 

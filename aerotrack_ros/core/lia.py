@@ -18,10 +18,10 @@ from operator import is_, is_not
 import numpy as np
 
 from aerotrack_ros.core.boxes import Box, areas, as_boxes, valid_rows
-from aerotrack_ros.core.motion import KalmanBank, as_homography, warp_boxes
+from aerotrack_ros.core.lia_score import best_of, pair_scores
+from aerotrack_ros.core.motion import MIN_HISTORY, CameraGate, KalmanBank, as_homography, warp_boxes
 from aerotrack_ros.core.types import CropMask
 
-_EPS = 1e-9
 ASSOCIATORS = ("lia", "iou_first", "greedy_iou")  # lia.method: the paper's LIA or a baseline (core/baselines.py)
 
 
@@ -137,6 +137,10 @@ class LIA:
         self.new_ids: set[int] = set()  # global ids issued by the last assign()
         cfg = self.config
         self._kf = KalmanBank(cfg.motion_process_noise, cfg.motion_measurement_noise) if cfg.motion_model else None
+        # beyond the paper (camera motion / motion model): the paper's reference boxes (last observed, never
+        # warped) are kept beside the moved ones; a pair scores its better of the two (never tighter than the paper)
+        self._paper: np.ndarray | None = np.empty((0, 4)) if cfg.camera_motion or cfg.motion_model else None
+        self._camera = CameraGate(image_size) if cfg.camera_motion else None
 
     STRUCTURAL = ("enabled", "method", "camera_motion", "motion_model")
 
@@ -196,9 +200,19 @@ class LIA:
 
     # -- beyond the paper: camera motion and motion prediction ----------------------------------
     def apply_motion(self, transform: object) -> None:
-        """Warp the bank (boxes and Kalman states) by the previous → current frame camera motion
-        (3x3 homography or 2x3 affine); call before this frame's ``assign``."""
+        """Offer the previous → current frame camera motion (3x3 homography or 2x3 affine, or ``None``: no
+        estimate this frame); call before this frame's ``assign``. With ``lia.camera_motion`` the bank (boxes
+        and Kalman states) is warped only by consistent estimates, once their accumulated motion is
+        significant (``motion.CameraGate``); without it (a direct call) every transform is applied."""
+        if transform is None:
+            if self._camera is not None:
+                self._camera.offer(None)
+            return
         h = as_homography(transform)
+        if self._camera is not None:
+            h = self._camera.offer(h)
+            if h is None:
+                return
         if self._gid.size:
             self._box = warp_boxes(h, self._box)
             if self._kf is not None:
@@ -209,7 +223,8 @@ class LIA:
         if self._kf is None or not self._gid.size:
             return self._box
         half = 0.5 * (self._box[:, 2:] - self._box[:, :2])
-        c = self._kf.x[:, :2]
+        # only tracks with enough history are predicted; the others keep their (camera-moved) last box
+        c = np.where(self._kf.seen[:, None] >= MIN_HISTORY, self._kf.x[:, :2], 0.5 * (self._box[:, :2] + self._box[:, 2:]))
         return np.concatenate([c - half, c + half], axis=1)
 
     def _gate_scale(self, rows: np.ndarray) -> np.ndarray | None:
@@ -319,6 +334,8 @@ class LIA:
         if rows:  # Observe: refresh the boxes inside the segment, no ageing
             idx = np.asarray(rows, dtype=np.int64)
             self._box[idx] = arr
+            if self._paper is not None:
+                self._paper[idx] = arr
             self._observed.update(gids)
             if self._kf is not None:
                 if self.new_ids:
@@ -332,6 +349,8 @@ class LIA:
         self._row.update(zip(gids, range(n, n + len(gids))))
         self._gid = np.concatenate([self._gid, np.asarray(gids, dtype=np.int64)])
         self._box = np.concatenate([self._box, np.asarray(boxes, dtype=np.float64).reshape(-1, 4)])
+        if self._paper is not None:
+            self._paper = np.concatenate([self._paper, self._box[n:]])
         self._missed = np.concatenate([self._missed, np.zeros(len(gids), dtype=np.int64)])
         self._lost = np.concatenate([self._lost, np.zeros(len(gids), dtype=bool)])
         if self._kf is not None:
@@ -346,27 +365,11 @@ class LIA:
             rows = rows[~np.isin(self._gid[rows], np.fromiter(blocked, dtype=np.int64))]
         if rows.size == 0:
             return []
-        r = self._reference()[rows]
-        scale = self._gate_scale(rows)
-        ui, ti = self._gated_pairs(b, r, scale)
+        ui, ti, score = pair_scores(b, self._box[rows] if self._paper is None else self._paper[rows], cfg)
+        if self._paper is not None:  # beyond the paper: also against the motion reference, the better score counts
+            ui, ti, score = best_of((ui, ti, score), pair_scores(b, self._reference()[rows], cfg, self._gate_scale(rows)))
         if ui.size == 0:
             return []
-        bu, rt = b[ui], r[ti]
-        area_b = (bu[:, 2] - bu[:, 0]) * (bu[:, 3] - bu[:, 1])
-        area_r = (rt[:, 2] - rt[:, 0]) * (rt[:, 3] - rt[:, 1])
-        amax = np.maximum(area_b, area_r)
-        gate = np.maximum(1.0, cfg.gamma * np.sqrt(amax))
-        if scale is not None:
-            gate = gate * scale[ti]
-        dist = 0.5 * np.hypot(bu[:, 0] + bu[:, 2] - rt[:, 0] - rt[:, 2], bu[:, 1] + bu[:, 3] - rt[:, 1] - rt[:, 3])
-        iw = np.clip(np.minimum(bu[:, 2], rt[:, 2]) - np.maximum(bu[:, 0], rt[:, 0]), 0.0, None)
-        ih = np.clip(np.minimum(bu[:, 3], rt[:, 3]) - np.maximum(bu[:, 1], rt[:, 1]), 0.0, None)
-        inter = iw * ih
-        score = (
-            0.45 * inter / (area_b + area_r - inter)
-            + 0.30 * np.maximum(0.0, 1.0 - dist / gate)
-            + 0.25 * np.minimum(area_b, area_r) / amax
-        )
         lost = self._lost[rows[ti]]
         score = score - np.where(lost, cfg.lost_decay * np.maximum(1, self._missed[rows[ti]]), 0.0)
         keep = score >= cfg.tau_life
@@ -388,55 +391,6 @@ class LIA:
             pairs.append((lo, g))
         return pairs
 
-    def _gated_pairs(self, b: np.ndarray, r: np.ndarray, scale: np.ndarray | None = None
-                     ) -> tuple[np.ndarray, np.ndarray]:
-        """(local row, track row) pairs that pass the area-ratio and centre-distance gates.
-
-        Locals are processed in chunks sorted by centre x; each chunk is only compared with the
-        tracks whose centre x lies within the chunk's largest possible gate radius (the ratio gate
-        bounds the track area by area(b) / rho_min), so the work stays near-linear for spread-out
-        scenes instead of local × bank. ``scale`` (motion model) widens each track's centre gate.
-        """
-        cfg = self.config
-        area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-        area_r = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
-        cbx, cby = (b[:, 0] + b[:, 2]) * 0.5, (b[:, 1] + b[:, 3]) * 0.5
-        crx, cry = (r[:, 0] + r[:, 2]) * 0.5, (r[:, 1] + r[:, 3]) * 0.5
-        radius = np.maximum(1.0, cfg.gamma * np.sqrt(area_b * max(1.0, 1.0 / cfg.rho_min))) * (1 + _EPS)
-        if scale is not None:
-            radius = radius * float(scale.max())
-        t_order = np.argsort(crx, kind="stable")
-        crx_sorted = crx[t_order]
-        l_order = np.argsort(cbx, kind="stable")
-        out_u, out_t = [], []
-        for c in range(0, len(l_order), 64):
-            lc = l_order[c : c + 64]
-            lo = np.searchsorted(crx_sorted, (cbx[lc] - radius[lc]).min(), "left")
-            hi = np.searchsorted(crx_sorted, (cbx[lc] + radius[lc]).max(), "right")
-            if hi <= lo:
-                continue
-            tc = t_order[lo:hi]
-            ab, ar = area_b[lc][:, None], area_r[tc][None, :]
-            # slightly loose here; the exact gates run on the survivors below
-            ok = (ab >= (cfg.rho_min - _EPS) * ar) & (ab <= (cfg.rho_max + _EPS) * ar)
-            d2 = (cbx[lc][:, None] - crx[tc][None, :]) ** 2 + (cby[lc][:, None] - cry[tc][None, :]) ** 2
-            lim = np.maximum(1.0, cfg.gamma**2 * np.maximum(ab, ar)) * (1 + _EPS)
-            ok &= d2 <= (lim if scale is None else lim * scale[tc][None, :] ** 2)
-            iu, it = np.nonzero(ok)
-            out_u.append(lc[iu])
-            out_t.append(tc[it])
-        if not out_u:
-            return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
-        ui, ti = np.concatenate(out_u), np.concatenate(out_t)
-        # the released code's exact gates on the survivors
-        ab, ar = area_b[ui], area_r[ti]
-        ratio = ab / ar
-        dist = np.hypot(cbx[ui] - crx[ti], cby[ui] - cry[ti])
-        keep = (ratio >= cfg.rho_min) & (ratio <= cfg.rho_max)
-        lim = np.maximum(1.0, cfg.gamma * np.sqrt(np.maximum(ab, ar)))
-        keep &= dist <= (lim if scale is None else lim * scale[ti])
-        return ui[keep], ti[keep]
-
     def end_segment(self, segment: int) -> None:
         """Segment end: observed → active (missed 0); unobserved → missed += 1, lost or expired."""
         self._check_segment(segment)
@@ -453,6 +407,8 @@ class LIA:
                 for g in self._gid[~keep].tolist():
                     self._frames_seen.pop(g, None)
                 self._gid, self._box = self._gid[keep], self._box[keep]
+                if self._paper is not None:
+                    self._paper = self._paper[keep]
                 self._missed, self._lost = self._missed[keep], self._lost[keep]
                 if self._kf is not None:
                     self._kf.keep(keep)

@@ -11,6 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+MIN_HISTORY = 5  # motion model: a track's Kalman prediction is used once it has this many observed frames
+CAMERA_MIN_PX = 1.0  # camera motion: the bank is warped once the accumulated motion moves the frame this far
+CAMERA_AGREE = (0.5, 1.0)  # a frame's estimate must agree with the previous one within 50 % + 1 px (mean)
+
 
 def as_homography(transform: object) -> np.ndarray:
     """A 3x3 float64 homography from a 3x3 or 2x3 (affine) matrix; ``ValueError`` otherwise."""
@@ -51,6 +55,44 @@ def warp_boxes(h: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return np.concatenate([c2 - half * s, c2 + half * s], axis=1)
 
 
+class CameraGate:
+    """Which camera-motion estimates move the LIA bank: only *consistent* ones (each frame's displacement
+    field over the image corners and centre agrees with the previous frame's within ``CAMERA_AGREE``; a
+    missing estimate breaks the chain), accumulated until they are *significant* (mean displacement
+    >= ``CAMERA_MIN_PX``). A static camera's noise and a one-frame outlier (e.g. the estimate locked onto a
+    moving convoy) leave the bank alone; a pan is applied from its second frame on."""
+
+    def __init__(self, image_size: tuple[int, int] = (0, 0)) -> None:
+        h, w = image_size
+        h, w = (h or 512), (w or 640)
+        self.points = np.array([[0, 0], [w, 0], [0, h], [w, h], [w / 2, h / 2]], dtype=np.float64)
+        self.acc = np.eye(3)
+        self.prev: np.ndarray | None = None
+        self.applied = self.rejected = 0
+
+    def _disp(self, h: np.ndarray) -> np.ndarray:
+        return warp_points(h, self.points)[0] - self.points
+
+    def offer(self, h: np.ndarray | None) -> np.ndarray | None:
+        """The transform to apply to the bank now (the accumulated one), or ``None``."""
+        if h is None:
+            self.prev = None
+            return None
+        d = self._disp(h)
+        prev, self.prev = self.prev, d
+        mag = float(np.linalg.norm(d, axis=1).mean())
+        if prev is None or float(np.linalg.norm(d - prev, axis=1).mean()) > (
+                CAMERA_AGREE[0] * max(mag, float(np.linalg.norm(prev, axis=1).mean())) + CAMERA_AGREE[1]):
+            self.rejected += 1
+            return None
+        self.acc = h @ self.acc
+        if float(np.linalg.norm(self._disp(self.acc), axis=1).mean()) < CAMERA_MIN_PX:
+            return None
+        out, self.acc = self.acc, np.eye(3)
+        self.applied += 1
+        return out
+
+
 class KalmanBank:
     """Constant-velocity Kalman filters, one per bank row: state (cx, cy, vx, vy) in pixels, pixels/frame.
 
@@ -63,6 +105,7 @@ class KalmanBank:
         self.v0 = float(initial_velocity_std) ** 2
         self.x = np.empty((0, 4), dtype=np.float64)
         self.p = np.empty((0, 4, 4), dtype=np.float64)
+        self.seen = np.empty(0, dtype=np.int64)  # observed frames per filter (its history)
         f = np.eye(4)
         f[0, 2] = f[1, 3] = 1.0
         self._f = f
@@ -88,9 +131,10 @@ class KalmanBank:
         p[:, 2, 2] = p[:, 3, 3] = self.v0
         self.x = np.concatenate([self.x, x])
         self.p = np.concatenate([self.p, p])
+        self.seen = np.concatenate([self.seen, np.ones(n, dtype=np.int64)])
 
     def keep(self, mask: np.ndarray) -> None:
-        self.x, self.p = self.x[mask], self.p[mask]
+        self.x, self.p, self.seen = self.x[mask], self.p[mask], self.seen[mask]
 
     def predict(self) -> None:
         """Advance every filter by one frame."""
@@ -107,6 +151,7 @@ class KalmanBank:
         x = x + np.einsum("nij,nj->ni", k, centres - x[:, :2])
         p = p - np.einsum("nij,njk->nik", k, p[:, :2, :])
         self.x[rows], self.p[rows] = x, p
+        self.seen[rows] += 1
 
     def warp(self, h: np.ndarray) -> None:
         """Map every state into the next frame's coordinates (camera motion): position by ``h``,
