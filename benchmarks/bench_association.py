@@ -51,6 +51,8 @@ CAMERA = {  # M0101's real trajectories under a static, a fast-panning and a zoo
 PAN = {  # fast pans with lost segments (30 % keyframe misses): where a motion-blind LIA breaks ids
     "pan8_miss30": ["--camera", "static", "--pan", "8,2", "--miss-rate", "0.3"],
     "pan12_miss30": ["--camera", "static", "--pan", "12,0", "--miss-rate", "0.3"],
+    "yaw180_miss30": ["--camera", "static", "--yaw", "180", "--miss-rate", "0.3"],  # fast rotation, stays in view
+    "yaw360_miss30": ["--camera", "static", "--yaw", "360", "--miss-rate", "0.3"],
 }
 KEYS = ("HOTA", "DetA", "AssA", "IDF1", "IDSW", "tracks_per_gt", "gt_tracks", "pred_tracks")
 

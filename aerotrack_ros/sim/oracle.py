@@ -184,11 +184,13 @@ class OracleSegmenter:
 
 
 class ScriptedSegmenter:
-    """Returns ``script[frame]`` (local id → mask) for whatever frame the harness says it is."""
+    """Returns ``script[(segment start, frame)]`` (local id → mask) for whatever frame the harness says it
+    is; the segment is the one ``start`` opened last (a segment also runs on the next keyframe)."""
 
-    def __init__(self, script: dict[int, dict[int, CropMask]]) -> None:
+    def __init__(self, script: dict[tuple[int, int], dict[int, CropMask]]) -> None:
         self.script = script
         self.frame = 0
+        self.segment_start = 0
 
     @property
     def state_frames(self) -> int:
@@ -198,10 +200,11 @@ class ScriptedSegmenter:
         pass
 
     def start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, CropMask]:
-        return dict(self.script.get(self.frame, {}))
+        self.segment_start = self.frame
+        return dict(self.script.get((self.frame, self.frame), {}))
 
     def track(self, image: np.ndarray) -> dict[int, CropMask]:
-        return dict(self.script.get(self.frame, {}))
+        return dict(self.script.get((self.segment_start, self.frame), {}))
 
 
 @dataclass

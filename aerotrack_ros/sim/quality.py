@@ -313,15 +313,16 @@ def _gt_motion(gt: GtVideo, tid: int, f_from: int, f_to: int) -> np.ndarray | No
     return None if a is None or b is None else box_centre(b) - box_centre(a)
 
 
-def ladder_scripts(rec: RecordingSegmenter, gt: GtVideo) -> dict[str, dict[int, dict[int, CropMask]]]:
+def ladder_scripts(rec: RecordingSegmenter, gt: GtVideo) -> dict[str, dict[tuple[int, int], dict[int, CropMask]]]:
     """Per-frame masks of the mixed rungs (see the module doc); ``ours`` replays the recording itself."""
-    rungs: dict[str, dict[int, dict[int, CropMask]]] = {k: {} for k in LADDER[1:]}
+    rungs: dict[str, dict[tuple[int, int], dict[int, CropMask]]] = {k: {} for k in LADDER[1:]}
     for seg in rec.segments:
         _ladder_segment(seg, gt, rungs)
     return rungs
 
 
-def _ladder_segment(seg: SegmentRecord, gt: GtVideo, rungs: dict[str, dict[int, dict[int, CropMask]]]) -> None:
+def _ladder_segment(seg: SegmentRecord, gt: GtVideo,
+                    rungs: dict[str, dict[tuple[int, int], dict[int, CropMask]]]) -> None:
     match = match_prompts(seg.prompts, gt.masks[seg.start], gt.category)
     key = seg.outputs.get(seg.start, {})
     alive_once: set[int] = set()  # locals ours has had a mask for in this segment
@@ -349,7 +350,8 @@ def _ladder_segment(seg: SegmentRecord, gt: GtVideo, rungs: dict[str, dict[int, 
             elif lo in alive_once and lo in out["keyframe"]:  # dropped: continue at keyframe quality
                 out["no_loss"][lo] = out["keyframe"][lo]
         for name, script in rungs.items():
-            script[f] = {lo: m for lo, m in out[name].items() if m.area}
+            # by (segment start, frame): a segment also runs on the next keyframe (the released hand-over)
+            script[(seg.start, f)] = {lo: m for lo, m in out[name].items() if m.area}
 
 
 # ---------------------------------------------------------------------- metrics
