@@ -168,7 +168,9 @@ def test_too_late_results_are_discarded_and_busy_keyframes_skipped() -> None:
     assert not eng.push(frame(6)).instances  # the stale result of keyframe 0 is not applied
     assert eng.stats.segments == 0
     eng.push(frame(7))
+    gate.clear()  # keyframe 8's job waits for the gate: its result cannot land within push(8) (it did, 1 in 6)
     eng.push(frame(8))  # keyframe 8 is served normally, its result lands at frame 9
+    gate.set()
     assert eng.runner.wait(5)
     out = eng.push(frame(9))
     assert eng.stats.segments == 1 and out.instances and eng.stats.late_results == 1

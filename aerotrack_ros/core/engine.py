@@ -42,6 +42,7 @@ import numpy as np
 from aerotrack_ros.core.baselines import make_associator
 from aerotrack_ros.core.errors import BadStamp, SizeChanged
 from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
+from aerotrack_ros.core.lifecycle import lifecycle_report
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
 from aerotrack_ros.core.scheduler import RecognizerJob, RecognizerResult, SyncRunner, ThreadedRunner
@@ -409,40 +410,8 @@ class AeroTrackEngine:
         )
 
     def _lifecycle(self, instances: list[Instance], i: int) -> list[TrackStatus]:
-        """The bank's tracks (and the ids of the current segment, LIA disabled) with their lifecycle
-        state, plus ENDED once for every id reported on the previous frame that is gone (read-only
-        views of LIA: its association is untouched)."""
         assert self.lia is not None
-        last = self._track_last
-        for inst in instances:
-            last[inst.global_id] = (inst.label, inst.score, inst.box, inst.frames_seen, i)
-        bank = self.lia.bank()
-        in_segment = self.lia.segment_ids
-        new_ids = self.lia.new_ids
-        visible = {inst.global_id for inst in instances}
-        prev, reported = self._reported, {}
-        out: list[TrackStatus] = []
-        for gid in sorted(bank.keys() | in_segment):
-            if gid not in last:  # defensive: every id had an instance when it was issued
-                continue
-            if gid in new_ids:
-                state, since = TrackState.NEW, 0
-            elif gid in in_segment:
-                was = prev.get(gid)
-                state, since = (TrackState.RECOVERED if was and was[0] == TrackState.LOST else TrackState.ACTIVE), 0
-            else:
-                state, since = TrackState.LOST, bank[gid][1] + 1 if gid in bank else 1
-            label, score, box, seen, frame = last[gid]
-            out.append(TrackStatus(gid, state, label, score, bank[gid][0] if gid in bank else box, seen, since,
-                                   frame, gid in visible))
-            reported[gid] = (state, since)
-        ended = sorted(prev.keys() - reported.keys())
-        for gid in ended:
-            label, score, box, seen, frame = last.pop(gid)
-            out.append(TrackStatus(gid, TrackState.ENDED, label, score, box, seen, prev[gid][1] + 1, frame, False))
-        if ended:
-            out.sort(key=lambda t: t.global_id)
-        self._reported = reported
+        out, self._reported = lifecycle_report(self.lia, instances, i, self._track_last, self._reported)
         return out
 
     @property
