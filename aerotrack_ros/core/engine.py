@@ -10,13 +10,24 @@ model). The keyframe and every frame since are kept in a bounded buffer; when th
 frame j, the new segment starts on the keyframe image with the prompts, the Segmenter catches up
 over the buffered frames k+1 … j−1 (state only) and frame j is the new segment's first output, so
 the LIA segment boundary falls at j. With the inline runner j = k, which is exactly the paper's
-schedule. A result later than ``max_latency_frames`` is discarded (``late_results_discarded``); a
+schedule.
+
+Segment hand-over, as the released loop: its ``propagate_in_video(start_frame_idx=k,
+max_frame_num_to_track=k'-k)`` covers k … k' inclusive, so every segment also runs on the next
+keyframe k'. Here, causally: on the boundary frame j the live segment propagates one more frame, its
+boxes go through LIA (``assign``, i.e. Observe) and it ends (``end_segment``); then the new segment
+starts and its boxes are associated against the bank on the same frame (LIA is called twice on j; the
+second call is ``same_frame``: no second motion prediction, ``frames_seen`` counted once). The
+published frame is the new segment's, except when the new segment carries nothing (no prompt and no
+mask, or a failed Recognizer): the released code writes no output for a skipped segment, so the old
+segment's output of the boundary frame stands. A result later than ``max_latency_frames`` is discarded (``late_results_discarded``); a
 keyframe that finds the worker still busy is skipped (``keyframes_skipped_busy``). A new query
 takes effect at the next keyframe.
 
 A keyframe whose Recognizer failed (raised, or ran past ``recognizer.timeout_s``) is treated as the
-released code treats a keyframe without detections: the live segment ends (every LIA track ages),
-and the new segment carries no instances until the next keyframe.
+released code treats a keyframe without detections: the live segment ends on that frame (its boxes of
+the frame observed, every other LIA track ages), and the new segment carries no instances until the
+next keyframe.
 """
 
 from __future__ import annotations
@@ -31,6 +42,7 @@ import numpy as np
 from aerotrack_ros.core.baselines import make_associator
 from aerotrack_ros.core.errors import BadStamp, SizeChanged
 from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
+from aerotrack_ros.core.lifecycle import lifecycle_report
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
 from aerotrack_ros.core.scheduler import RecognizerJob, RecognizerResult, SyncRunner, ThreadedRunner
@@ -135,6 +147,8 @@ class AeroTrackEngine:
         # lia.camera_motion: called per frame, its transform warps the LIA bank (aerotrack_ros.camera_motion)
         self.motion_estimator = motion_estimator if self.lia_config.camera_motion else None
         self._prev_image: np.ndarray | None = None
+        self._compensated = False  # this frame's camera motion was applied (before its first assign)
+        self._assigned_frame = -1  # stats.frames at the last assign (a second assign on one frame: same_frame)
         self._next_gid = 1  # first global id of the next associator (reset_stream keeps ids unique)
         # lifecycle report (FrameResult.tracks): per id its last instance (label, score, box, frames_seen,
         # frame) and what the previous frame reported (state, segments since seen); ids leave when ENDED
@@ -218,10 +232,13 @@ class AeroTrackEngine:
                             self._pending.keyframe_index, self.config.max_latency_frames)
                 self.stats.late_results_discarded += 1
                 self._pending = None
-        masks = self._masks(self._advance(image, i))
-        if self.motion_estimator is not None:
+        self._compensated = False
+        masks, handed_over = self._advance(image, i)
+        if self.motion_estimator is not None and not self._compensated:
             self._compensate(image, masks)
-        return self._associate(masks, i, stamp, frame_id, keyframe)
+        if handed_over is not None:  # the new segment carries nothing: the old segment's output of this frame stands
+            return self._result(handed_over, i, stamp, frame_id, keyframe)
+        return self._result(self._assign(masks), i, stamp, frame_id, keyframe)
 
     def _masks(self, raw: dict[int, object]) -> dict[int, CropMask]:
         """Segmenter output (CropMask or full-frame arrays) as CropMasks; a malformed one fails the segment."""
@@ -232,13 +249,14 @@ class AeroTrackEngine:
             return self._segmenter_failed(exc)  # type: ignore[return-value]
 
     def _compensate(self, image: np.ndarray, masks: dict[int, CropMask]) -> None:
+        """Warp the LIA bank by the camera motion since the previous frame (once per frame, before its
+        first ``assign``)."""
+        self._compensated = True
         prev, self._prev_image = self._prev_image, image
         if prev is None or self.lia is None:
             return
         try:
-            h = self.motion_estimator(prev, image, masks)  # type: ignore[misc]
-            if h is not None:
-                self.lia.apply_motion(h)
+            self.lia.apply_motion(self.motion_estimator(prev, image, masks))  # type: ignore[misc]
         except Exception as exc:  # noqa: BLE001 - a failed estimate costs this frame's compensation only
             log.warning("camera motion estimate failed: %s; frame not compensated", exc)
 
@@ -270,9 +288,33 @@ class AeroTrackEngine:
         elif self.runner.busy is False:
             self.runner.poll()  # drop the result of a discarded (too late) job
         if result is None:
-            return self._track(image)
+            return self._masks(self._track(image)), None
         self._pending = None
-        return self._start_segment(result, pending, i)
+        handed_over = self._end_live_segment(image)
+        masks = self._masks(self._start_segment(result, pending, i))
+        if result.error is None and (masks or self._prompts):
+            handed_over = None
+        return masks, handed_over
+
+    def _end_live_segment(self, image: np.ndarray) -> list[Instance]:
+        """The segment hand-over as released: the live segment propagates onto this frame (the released
+        ``propagate_in_video(start_frame_idx=k, max_frame_num_to_track=next_k - k)`` covers ``next_k``), its
+        boxes go through LIA (Observe) and the segment ends; the new segment's first frame is then associated
+        against the bank on the same frame. Returns the live segment's instances of this frame."""
+        assert self.lia is not None
+        instances: list[Instance] = []
+        # a segmenter that keeps one session across segments (native mode, ``reset_per_segment: false``)
+        # must not see the frame twice: its new segment's start processes it
+        cfg = getattr(self.segmenter, "config", None)
+        one_session = getattr(cfg, "reset_per_segment", True) is False
+        if self._segment >= 0 and self._tracking and not one_session:
+            masks = self._masks(self._track(image))
+            if self.motion_estimator is not None:
+                self._compensate(image, masks)
+            instances = self._assign(masks)
+        if self._segment >= 0:
+            self.lia.end_segment(self._segment)
+        return instances
 
     def _start_segment(self, result: RecognizerResult, pending: _Pending, i: int) -> dict[int, object]:
         assert self.lia is not None and self._size is not None
@@ -289,8 +331,6 @@ class AeroTrackEngine:
                 self.stats.recognizer_ok += 1
             prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
             self.stats.invalid_detections += rejected
-        if self._segment >= 0:
-            self.lia.end_segment(self._segment)
         self._segment += 1
         self.stats.segments += 1
         self._prompts = prompts
@@ -330,17 +370,19 @@ class AeroTrackEngine:
         self.segmenter.reset()
         return {}
 
-    def _associate(
-        self, masks: dict[int, CropMask], i: int, stamp: int, frame_id: str, keyframe: bool
-    ) -> FrameResult:
-        assert self.lia is not None and self._size is not None
+    def _assign(self, masks: dict[int, CropMask]) -> list[Instance]:
+        """LIA on one frame's masks of the live segment; the instances that got a global id."""
+        assert self.lia is not None
         ratio = self.lia_config.max_mask_area_ratio
         # local id j + 1 is prompts[j]; ids above are objects the segmenter found itself (its
         # ``extra_prompts``: label, score), e.g. SAM3's own detections or a native session's live objects
         extra = getattr(self.segmenter, "extra_prompts", None) or {}
         described = {lo: self._prompts[lo - 1] if 1 <= lo <= len(self._prompts) else extra.get(lo) for lo in masks}
         boxes = {lo: valid_bbox(m, ratio) for lo, m in masks.items() if described[lo] is not None}
-        gids = self.lia.assign(max(self._segment, 0), boxes)
+        segment = max(self._segment, 0)
+        same_frame = self._assigned_frame == self.stats.frames  # the boundary frame's second call (new segment)
+        self._assigned_frame = self.stats.frames
+        gids = self.lia.assign(segment, boxes, same_frame=same_frame)
         instances: list[Instance] = []
         for lo, gid in gids.items():
             if gid < 0:
@@ -350,6 +392,10 @@ class AeroTrackEngine:
             instances.append(
                 Instance(gid, lo, p.label, p.score, masks[lo], boxes[lo], state, self.lia.frames_seen(gid))  # type: ignore[arg-type]
             )
+        return instances
+
+    def _result(self, instances: list[Instance], i: int, stamp: int, frame_id: str, keyframe: bool) -> FrameResult:
+        assert self.lia is not None and self._size is not None
         return FrameResult(
             frame_index=i,
             stamp=int(stamp),
@@ -364,40 +410,8 @@ class AeroTrackEngine:
         )
 
     def _lifecycle(self, instances: list[Instance], i: int) -> list[TrackStatus]:
-        """The bank's tracks (and the ids of the current segment, LIA disabled) with their lifecycle
-        state, plus ENDED once for every id reported on the previous frame that is gone (read-only
-        views of LIA: its association is untouched)."""
         assert self.lia is not None
-        last = self._track_last
-        for inst in instances:
-            last[inst.global_id] = (inst.label, inst.score, inst.box, inst.frames_seen, i)
-        bank = self.lia.bank()
-        in_segment = self.lia.segment_ids
-        new_ids = self.lia.new_ids
-        visible = {inst.global_id for inst in instances}
-        prev, reported = self._reported, {}
-        out: list[TrackStatus] = []
-        for gid in sorted(bank.keys() | in_segment):
-            if gid not in last:  # defensive: every id had an instance when it was issued
-                continue
-            if gid in new_ids:
-                state, since = TrackState.NEW, 0
-            elif gid in in_segment:
-                was = prev.get(gid)
-                state, since = (TrackState.RECOVERED if was and was[0] == TrackState.LOST else TrackState.ACTIVE), 0
-            else:
-                state, since = TrackState.LOST, bank[gid][1] + 1 if gid in bank else 1
-            label, score, box, seen, frame = last[gid]
-            out.append(TrackStatus(gid, state, label, score, bank[gid][0] if gid in bank else box, seen, since,
-                                   frame, gid in visible))
-            reported[gid] = (state, since)
-        ended = sorted(prev.keys() - reported.keys())
-        for gid in ended:
-            label, score, box, seen, frame = last.pop(gid)
-            out.append(TrackStatus(gid, TrackState.ENDED, label, score, box, seen, prev[gid][1] + 1, frame, False))
-        if ended:
-            out.sort(key=lambda t: t.global_id)
-        self._reported = reported
+        out, self._reported = lifecycle_report(self.lia, instances, i, self._track_last, self._reported)
         return out
 
     @property
