@@ -460,3 +460,65 @@ def test_returned_masks_are_read_only_and_survive_later_frames() -> None:
         with pytest.raises(ValueError):
             m.crop[0, 0] = not m.crop[0, 0]
     assert all(not m.crop.flags.writeable for m in later.values())
+
+
+# ---------------------------------------------------------------------- occlusion: withheld, coasting, shown again
+def _under_canopy_clip() -> Clip:
+    """A red 20 x 12 car driving 3 px/frame under a static green 26 x 28 canopy and out again (36 frames)."""
+    rng = np.random.default_rng(11)
+    car = make_sprite(rng, (20, 100), size=(14, 14))
+    car.shape = np.ones((12, 20), bool)
+    car.texture = np.clip(rng.normal((200, 60, 50), 14, (12, 20, 3)), 0, 255).astype(np.uint8)
+    canopy = make_sprite(rng, (80, 92), size=(24, 24))
+    canopy.shape = np.ones((28, 26), bool)
+    canopy.texture = np.clip(rng.normal((60, 110, 50), 20, (28, 26, 3)), 0, 255).astype(np.uint8)
+    car.vel, canopy.vel = np.array([3.0, 0.0]), np.array([0.0, 0.0])
+    return render(240, 320, [car, canopy], 36, (0.0, 0.0), seed=12)
+
+
+def test_occluded_object_is_withheld_then_shown_again_on_itself() -> None:
+    """Under the canopy the car's mask is withheld (no mask on the canopy: no ghost), it coasts on its own
+    motion and is shown again, on the car, once the colour under it is the car's; ``hide_frames: 0`` is the
+    earlier behaviour (the object ends for the rest of the segment)."""
+    clip = _under_canopy_clip()
+    dets = prompts(clip)[:1]  # the car only
+    vis = [m[0].sum() / clip.masks[0][0].sum() for m in clip.masks]
+    seg = make_segmenter("flow", {})
+    outs = run(seg, clip, dets)
+    assert all(1 in outs[t] for t in range(14))  # visible: tracked
+    assert all(1 not in outs[t] for t in range(len(vis)) if vis[t] < 0.4)  # mostly hidden: withheld
+    back = [t for t in range(20, 36) if 1 in outs[t]]
+    assert back and back[0] <= 29 and back == list(range(back[0], 36))
+    assert all(iou(outs[t][1], clip.masks[t][0]) >= 0.85 for t in back)
+    assert seg.counts == {"hidden": 1, "reappeared": 1, "ended_hidden": 0}
+    old = run(make_segmenter("flow", {"hide_frames": 0}), clip, dets)
+    assert all(1 not in o for o in old[20:])
+
+
+def test_hidden_object_ends_after_hide_frames() -> None:
+    clip = _under_canopy_clip()
+    seg = make_segmenter("flow", {"hide_frames": 3})
+    outs = run(seg, clip, prompts(clip)[:1])
+    assert all(1 not in o for o in outs[20:]) and seg.counts["ended_hidden"] == 1
+
+
+def test_camera_similarity_recovers_rotation_and_scale() -> None:
+    from aerotrack_ros.backends.flow_segmenter import camera_similarity
+
+    h, w = 240, 320
+    ys, xs = np.mgrid[0:h, 0:w]
+    p = np.stack([xs, ys], -1).astype(float)
+    s, a, c = 1.02, 0.015, np.array([w / 2, h / 2])
+    fwd = s * np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    prev = (p - c) @ np.linalg.inv(fwd).T + c + (1.5, -0.7)  # backward flow: where each pixel was
+    flow = (prev - p).astype(np.float32)
+    flow[100:130, 100:140] += (4.0, 1.0)  # a moving object: the refit drops it
+    got_s, got_a = camera_similarity(flow)
+    assert abs(got_s - s) < 1e-3 and abs(got_a - a) < 1e-3
+    assert camera_similarity(np.zeros((h, w, 2), np.float32)) == (1.0, 0.0)
+
+
+@pytest.mark.parametrize("bad", [{"hide_frames": -1}, {"warp_min": -0.1}])
+def test_bad_hiding_and_warp_params_raise(bad: dict) -> None:
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        FlowSegmenterConfig(**bad)

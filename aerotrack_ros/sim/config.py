@@ -93,3 +93,24 @@ scenario_presets: dict[str, ScenarioConfig] = {
 for _name, _cam in GEO_PRESETS.items():
     scenario_presets[f"geo_{_name}"] = scenario_presets["light_pan"].with_(
         name=f"geo_{_name}", frames=150, world_scale=2.4, tilt_deg=_cam.pitch_deg, geo=_cam)
+
+# Scenes that isolate one failure mechanism of a propagating segmenter each (benchmarks/bench_drift.py):
+# road vehicles only, no trees, a slow camera, except for the one thing each scene is about.
+_MECH = ScenarioConfig(frames=125, lanes_per_direction=2, lane_density=2.2, people_density=0.0, boats=0, water=False,
+                       trees=0, roadside_trees=0, pan_px=(0.5, 0.15), rotation_deg=0.0, zoom=(1.0, 1.0), stop_prob=0.0)
+mechanism_presets: dict[str, ScenarioConfig] = {
+    # objects pass under tree canopies and an overpass (occlusion, re-appearance)
+    "mech_occluders": _MECH.with_(name="mech_occluders", trees=10, roadside_trees=30, bridge=True),
+    # every vehicle stops once for 1.5-5 s and starts again (the flow under a mask goes to the ground's and back)
+    "mech_stopgo": _MECH.with_(name="mech_stopgo", stop_prob=1.0),
+    # the image rotates under the objects (camera yaw 90 degrees over the clip) on the town's curved roads
+    "mech_turning": _MECH.with_(name="mech_turning", rotation_deg=90.0),
+    # altitude change: everything grows by 1.7x over the clip
+    "mech_zoom": _MECH.with_(name="mech_zoom", zoom=(1.0, 1.7)),
+    # fast camera pan: ~6 px per frame of global motion
+    "mech_fastpan": _MECH.with_(name="mech_fastpan", world_scale=2.6, pan_px=(5.5, 1.8)),
+    # dense traffic: three lanes per direction, jams, touching vehicles
+    "mech_dense": _MECH.with_(name="mech_dense", layout="highway", lanes_per_direction=3, lane_density=7.0,
+                              stop_prob=0.5, ppm=4.0),
+}
+scenario_presets.update(mechanism_presets)

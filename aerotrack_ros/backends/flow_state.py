@@ -1,0 +1,177 @@
+"""State of the flow segmenter: its parameters, one live object, and the small mask helpers both halves use."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from aerotrack_ros.backends.flow_kernels import ncc_template
+
+_PRESETS = {
+    "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+    "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+    "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+}
+_MASK_METHODS = ("grabcut", "color", "box")
+_REFINE = ("grabcut", "none")
+
+@dataclass
+class FlowSegmenterConfig:
+    """Parameters (ROS params ``segmenter.<name>``)."""
+
+    flow_preset: str = "ultrafast"  # DIS preset: ultrafast | fast | medium
+    flow_scale: float = 1.0  # flow computed on the image resized by this factor (0 < s <= 1)
+    mask_method: str = "color"  # keyframe box → mask: color | grabcut | box (color: best on the bundled bags)
+    color_ratio: float = 3.0  # colour mask: in-box / ring colour frequency needed for foreground
+    grabcut_iters: int = 2  # GrabCut iterations (on the padded ROI only)
+    refine: str = "grabcut"  # colour mask → GrabCut seeded by it (grabcut) or kept as it is (none)
+    refine_pad: float = 0.25  # GrabCut refinement ROI: the box padded by this fraction of its size (>= 3 px)
+    roi_pad: float = 0.5  # keyframe ROI padding around the box, fraction of the box size
+    tiny_px: int = 10  # boxes with a side below this get the inscribed ellipse, no colour model
+    min_fill: float = 0.3  # model mask must cover at least this fraction of the box, else ellipse
+    mask_nms_iou: float = 1.0  # greedy mask-NMS by prompt score on the keyframe (1.0 = off)
+    min_area_px: int = 4  # mask area below this → the object ends
+    max_growth: float = 2.0  # area changing by more than this factor in one frame → the object ends
+    min_inside: float = 0.5  # fraction of the (unclipped) object box inside the image, else it ends
+    rigid_area_px: int = 1600  # masks smaller than this move rigidly (shape kept), larger are warped
+    search_px: int = 4  # template-match search radius around the flow prediction (0 = flow only)
+    match_min: float = 0.5  # template-match peak (normalised correlation) below this → median flow
+    match_core: float = 0.1  # match weights: the mask eroded by this fraction of its smaller side
+    match_prior: float = 0.25  # NCC penalty at search_px from the prediction (quadratic; 0 = none)
+    max_accel_px: float = 1.0  # own-motion change accepted from one match (px/frame²)
+    rel_decay: float = 0.95  # own-motion factor per frame without a confident match
+    rel_gain: float = 0.5  # own-motion smoothing: share of a confident match's correction taken
+    template_rate: float = 0.2  # confident match: blend the appearance patch this far to the new one
+    template_min: float = 0.7  # ... when its peak is at least this
+    template_min_area: int = 0  # ... and the object has at least this many pixels
+    color_tol: float = 0.5  # max colour drift as a fraction of the keyframe object/background contrast
+    color_tol_min: float = 12.0  # colour drift bounds (RGB L2, 0..255 units)
+    color_tol_max: float = 45.0
+    color_locked: float = 1.3  # drift tolerance factor while the appearance match is confident
+    color_strikes: int = 2  # consecutive frames over the tolerance that end the object ...
+    color_hard: float = 1.5  # ... or one frame over this many times the tolerance
+    camera_warp: bool = False  # rigid masks follow the image's rotation and scale (similarity fitted to the flow)
+    warp_min: float = 0.02  # ... once the accumulated scale change or rotation (rad) exceeds this
+    hide_frames: int = 12  # colour over the tolerance: the mask is withheld (hidden, coasting on the object's own
+    # motion) and comes back where the colour matches again; ends after this many hidden frames (0: ends by strikes)
+
+    def __post_init__(self) -> None:
+        if self.flow_preset not in _PRESETS:
+            raise ValueError(f"flow_preset {self.flow_preset!r} not in {sorted(_PRESETS)}")
+        if self.mask_method not in _MASK_METHODS:
+            raise ValueError(f"mask_method {self.mask_method!r} not in {list(_MASK_METHODS)}")
+        if self.refine not in _REFINE:
+            raise ValueError(f"refine {self.refine!r} not in {list(_REFINE)}")
+        if not 0.0 < self.flow_scale <= 1.0:
+            raise ValueError(f"flow_scale must be in (0, 1], got {self.flow_scale!r}")
+        if self.color_ratio <= 0:
+            raise ValueError(f"color_ratio must be > 0, got {self.color_ratio!r}")
+        if self.max_growth <= 1.0:
+            raise ValueError(f"max_growth must be > 1, got {self.max_growth!r}")
+        for name in ("grabcut_iters", "refine_pad", "roi_pad", "tiny_px", "min_area_px", "rigid_area_px",
+                     "search_px", "max_accel_px", "match_prior", "template_min_area", "hide_frames", "warp_min"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("min_fill", "min_inside", "mask_nms_iou", "rel_decay", "match_core", "rel_gain", "template_rate",
+                     "template_min"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        if self.color_strikes < 1 or self.color_locked < 1.0 or self.color_hard < 1.0:
+            raise ValueError(f"need color_strikes >= 1, color_locked >= 1, color_hard >= 1, got "
+                             f"{self.color_strikes!r}, {self.color_locked!r}, {self.color_hard!r}")
+        if not 0.0 <= self.color_tol_min <= self.color_tol_max:
+            raise ValueError(f"need 0 <= color_tol_min <= color_tol_max, got "
+                             f"{self.color_tol_min!r}, {self.color_tol_max!r}")
+
+
+@dataclass(eq=False)
+class _Object:
+    """One live object: tight ROI mask at integer origin (x0, y0) plus its motion/appearance state."""
+
+    local_id: int
+    x0: int
+    y0: int
+    mask: np.ndarray  # bool, tight crop, read-only (handed out in CropMasks)
+    area: int
+    ext: np.ndarray  # float [x1, y1, x2, y2]: unclipped box estimate (may leave the image)
+    color: np.ndarray  # keyframe mean RGB under the mask
+    tol: float  # allowed colour drift
+    vel: np.ndarray  # last displacement (dx, dy)
+    rel: np.ndarray  # last displacement relative to the median flow under the object (own motion)
+    rigid: bool
+    pos: np.ndarray  # float origin of the rigid template (rigid objects)
+    template: np.ndarray  # bool, keyframe mask (rigid objects)
+    patch: np.ndarray  # float32 gray keyframe patch: template box + 1 px (appearance anchor)
+    weights: np.ndarray  # float32 {0, 1}: template mask (dilated by 1 px for flat objects: outline)
+    strikes: int = 0  # consecutive frames with the colour over the tolerance
+    hidden: int = 0  # consecutive frames withheld (the colour under the mask is no longer the object's)
+    scale: float = 1.0  # image scale change since the keyframe (camera similarity, rigid objects)
+    angle: float = 0.0  # image rotation since the keyframe, radians
+    # caches: pixel rows/cols of `mask` and of `template`, the matching template of `patch`
+    ys: np.ndarray = field(init=False, repr=False)
+    xs: np.ndarray = field(init=False, repr=False)
+    t_ys: np.ndarray = field(init=False, repr=False)
+    t_xs: np.ndarray = field(init=False, repr=False)
+    ncc: tuple[np.ndarray, float, float] | None = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.mask.flags.writeable = False
+        self.t_ys, self.t_xs = np.nonzero(self.template)
+        self.ys, self.xs = self.t_ys, self.t_xs
+        self.ncc = ncc_template(self.patch, self.weights)
+
+    def set_patch(self, patch: np.ndarray) -> None:
+        self.patch = patch
+        self.ncc = ncc_template(patch, self.weights)
+
+
+def _ellipse(h: int, w: int) -> np.ndarray:
+    yy, xx = np.mgrid[0:h, 0:w]
+    cy, cx = (h - 1) / 2.0, (w - 1) / 2.0
+    ry, rx = max(h / 2.0, 0.5), max(w / 2.0, 0.5)
+    return ((yy - cy) / ry) ** 2 + ((xx - cx) / rx) ** 2 <= 1.0
+
+
+def _largest_filled(fg: np.ndarray) -> np.ndarray:
+    """Largest external contour of ``fg``, filled (drops specks, fills holes)."""
+    contours, _ = cv2.findContours(fg.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = np.zeros(fg.shape, np.uint8)
+    if contours:
+        best = max(contours, key=cv2.contourArea)
+        cv2.drawContours(out, [best], -1, 1, thickness=cv2.FILLED)
+    return out.astype(bool)
+
+
+def _tight(mask: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | None:
+    """Crop ``mask`` to its bounding box; None when empty."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    return mask[r0:r1, c0:c1], x0 + int(c0), y0 + int(r0)
+
+
+def _mask_iou(a: _Object, b: _Object) -> float:
+    x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
+    x1 = min(a.x0 + a.mask.shape[1], b.x0 + b.mask.shape[1])
+    y1 = min(a.y0 + a.mask.shape[0], b.y0 + b.mask.shape[0])
+    if x1 <= x0 or y1 <= y0:
+        return 0.0
+    ia = a.mask[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
+    ib = b.mask[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]
+    inter = int(np.count_nonzero(ia & ib))
+    return inter / float(a.area + b.area - inter)
+
+
+def _with_pixels(tight: tuple[np.ndarray, int, int] | None) -> tuple | None:
+    """(mask, x0, y0) → (own read-only mask, x0, y0, area, rows, cols); None stays None."""
+    if tight is None:
+        return None
+    m, x0, y0 = tight
+    m = m.copy()
+    m.flags.writeable = False
+    ys, xs = np.nonzero(m)
+    return m, x0, y0, int(ys.size), ys, xs
