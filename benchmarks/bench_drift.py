@@ -305,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
         params = [p for p in ps.split(",") if p.strip()]
         parse_overrides(params)  # a bad -p fails here
         variants.append((name, params))
-    sets = set(args.sets.split(","))
+    sets = {x for x in args.sets.split(",") if x}  # '' with --cost: the timing only
     args.workdir.mkdir(parents=True, exist_ok=True)
     scenes: list[tuple[str, str, object]] = []
     skipped = []
@@ -344,7 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     report["seconds"] = round(time.perf_counter() - t0, 1)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(report, indent=1))
-    plot(report, args.out.with_suffix(".png"))
+    if any(report["summary"].values()):
+        plot(report, args.out.with_suffix(".png"))
     keys = ("keyframe_iou", "last_iou", "last_over_keyframe", "ghost_share", "fp_mask_share", "unmasked_share",
             "detached_share", "hota_ratio_mean")
     for v, _ in variants:

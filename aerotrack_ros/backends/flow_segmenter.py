@@ -4,9 +4,16 @@ The keyframe turns each box prompt into a mask with a colour model or GrabCut on
 (tiny boxes become the inscribed ellipse). Every later frame computes ONE dense DIS flow field
 (current → previous, grayscale, optionally downscaled) and moves each object's mask with it:
 small objects move rigidly by their median flow (so their shape never erodes), larger ones are
-warped with ``cv2.remap`` on their ROI. An object ends when its mask vanishes or explodes, when it
-leaves the image, or when the colour under its mask no longer matches its keyframe colour
-(occluded / gone). State is the previous grayscale frame plus the current ROI masks only.
+warped with ``cv2.remap`` on their ROI. An object ends when its mask vanishes or explodes or when it
+leaves the image. When the colour under its mask no longer matches its keyframe colour (occluded by a
+tree or a bridge, or gone) its mask is withheld: the object is hidden, coasts on its own recent motion
+and is shown again where the colour under it and the template match are the object's again; it ends
+after ``hide_frames`` hidden frames (``counts`` tallies hidden / shown again / ended hidden). With
+``camera_warp`` rigid masks also follow the image's rotation and scale (a similarity fitted to the
+flow field). State is the previous grayscale frame plus the current ROI masks only.
+
+Files: flow_state.py (parameters, object state), flow_keyframe.py (box → mask), flow_propagation.py
+(moving the masks), flow_kernels.py (batched numeric kernels); this module is the Segmenter itself.
 
 Propagation is batched: the median flow, the appearance match's normalisation and peak search,
 the motion update and the colour check run once per frame over all objects (flow_kernels.py),
