@@ -121,7 +121,8 @@ def test_a_zero_budget_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture,
 def test_the_node_raises_error_diagnostics_on_sustained_skips(tmp_path: Path) -> None:
     """60 frames in a row that cannot be used (an unsupported encoding): /diagnostics goes to ERROR once 30 in a
     row were skipped, and the counters add up (frames_in = frames_out + dropped_frames + skipped_frames). (The
-    first few may be lost before DDS matching completes on the publisher's side: counted from what arrived.)"""
+    first few may be lost before DDS matching completes on the publisher's side: counted from what arrived; the
+    queue holds all 60, so a slow host drops none of them as queue_full before they are skipped.)"""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Image
     from test_ros_common import Client, diag_values, domain_env, image_bytes, spawn, stop, wait_until
@@ -129,7 +130,8 @@ def test_the_node_raises_error_diagnostics_on_sustained_skips(tmp_path: Path) ->
     frames, _ = make_clip()
     domain, env = domain_env()
     node = spawn("aerotrack_ros.ros.node", ["--ros-args", "-p", "query:=car", "-p", "image_qos.reliability:=reliable",
-                                            "-p", "image_qos.depth:=100", "-p", "diagnostics_period:=0.2"],
+                                            "-p", "image_qos.depth:=100", "-p", "queue_size:=100",
+                                            "-p", "diagnostics_period:=0.2"],
                  env, tmp_path / "node.log")
     client = Client(domain)
     try:
