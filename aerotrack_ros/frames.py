@@ -466,6 +466,8 @@ class FrameProcessor:
         rec = self.pipeline.recognizer
         if hasattr(rec, "missing_stamps"):
             vals["keyframes_without_detections"] = rec.missing_stamps
+        if hasattr(rec, "unmatched_detections"):  # detections whose label matched no query phrase
+            vals["unmatched_detections"] = rec.unmatched_detections
         return vals
 
     def _health_state(self) -> tuple[bool, int, int, str]:

@@ -215,14 +215,13 @@ def spin_node(node: AeroTrackNode, context) -> tuple[SingleThreadedExecutor, thr
 def test_lifecycle_and_runtime_parameters(clip: tuple[list, list]) -> None:
     domain, _ = domain_env()
     client = Client(domain)
-    node = AeroTrackNode({**BASE, "auto_start": False, "keyframe_interval": 3}, context=client.context)
+    node = AeroTrackNode({**BASE, "auto_start": False, "keyframe_interval": 5}, context=client.context)
     ex, spin, t = spin_node(node, client.context)
     try:
         got = client.listen("/aerotrack/instances", InstanceArray)
         assert node.pipeline is None and client.node.count_publishers("/aerotrack/instances") == 0
-        # structural parameters are read-only (set at start-up); bad runtime values are refused with a reason
-        r = node.set_parameters([Parameter("keyframe_interval", value=7)])[0]
-        assert not r.successful and "read-only" in r.reason
+        # structural parameters are settable while unconfigured (applied at configure); bad values are refused
+        assert node.set_parameters([Parameter("keyframe_interval", value=3)])[0].successful
         r = node.set_parameters([Parameter("recognizer.score_threshold", value=2.0)])[0]
         assert not r.successful and "score_threshold" in r.reason
         r = node.set_parameters([Parameter("queue_size", value=0)])[0]
@@ -233,6 +232,8 @@ def test_lifecycle_and_runtime_parameters(clip: tuple[list, list]) -> None:
         assert node.pipeline is not None and node.pipeline.engine.config.keyframe_interval == 3
         assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
         assert node.worker is not None
+        r = node.set_parameters([Parameter("keyframe_interval", value=7)])[0]  # active: refused, naming the cycle
+        assert not r.successful and "Reconfigure cycle" in r.reason and "cleanup" in r.reason
         assert node.set_parameters([Parameter("lia.gamma", value=3.0),
                                     Parameter("recognizer.budget", value=2)])[0].successful
         cam = Camera(client, clip)

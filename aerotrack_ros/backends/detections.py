@@ -1,7 +1,10 @@
 """Recognizer ``detections``: boxes from an external detector the drone already runs (CONTRACTS §1).
 
 Detections arrive per image stamp (a topic, or a bag); ``detect`` returns those of the keyframe's
-stamp whose label equals a query phrase (case-insensitive), labelled with the phrase as given.
+stamp whose label matches a query phrase (case-insensitive), labelled with the phrase as given. A
+numeric class id is first turned into a name (a received ``vision_msgs/LabelInfo``, else
+``class_names``), and ``label_aliases`` maps other labels to a phrase (``backends/labels.py``); the
+detections matching no phrase are counted (``unmatched_detections``).
 A detector that re-stamps its output (its own clock, a resampled camera) is matched with
 ``stamp_tolerance_s``: the stored stamp nearest the image's, if within the tolerance (0 = exact).
 Detections are expected in stamp order (one detector): once detections stamped beyond the
@@ -16,10 +19,12 @@ import math
 import threading
 from collections import OrderedDict
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from aerotrack_ros.backends.labels import LabelMatcher, label_info_map, parse_aliases, parse_class_names
 from aerotrack_ros.core.types import Detection
 
 log = logging.getLogger(__name__)
@@ -33,8 +38,13 @@ class DetectionsRecognizerConfig:
     wait_s: float = 0.5  # how long detect() waits for the keyframe's detections to arrive (live node)
     max_stamps: int = 512  # stamps kept; older ones are evicted (memory stays bounded)
     stamp_tolerance_s: float = 0.0  # detections stamped within this of the image match it (0 = exact)
+    class_names: list[str] = field(default_factory=list)  # class id i (0-based) → class_names[i]
+    label_info_topic: str = ""  # vision_msgs/LabelInfo (transient-local; wins over class_names); '' = none
+    label_aliases: str = ""  # "car:vehicle, truck:vehicle": detector label → query phrase
 
     def __post_init__(self) -> None:
+        self.class_names = parse_class_names(self.class_names)
+        parse_aliases(self.label_aliases)  # a bad entry is refused here, naming the parameter
         if not (self.wait_s >= 0):
             raise ValueError(f"recognizer.wait_s must be >= 0, got {self.wait_s!r}")
         if self.max_stamps < 1:
@@ -82,6 +92,16 @@ class DetectionsRecognizer:
         self._looked_up: int | None = None  # the image stamp detect() was asked for last
         self._cond = threading.Condition()
         self.missing_stamps = 0  # keyframes for which no detections arrived
+        self.labels = LabelMatcher(self.config.class_names, parse_aliases(self.config.label_aliases))
+
+    @property
+    def unmatched_detections(self) -> int:
+        """Detections of the keyframes so far whose label matched no query phrase (/diagnostics)."""
+        return self.labels.unmatched
+
+    def set_label_info(self, msg: Any) -> None:
+        """A ``vision_msgs/LabelInfo`` message (or a {class id: name} mapping): its names win over class_names."""
+        self.labels.set_label_info(msg if isinstance(msg, dict) else label_info_map(msg))
 
     def add(self, stamp: int, detections: Sequence[Detection]) -> None:
         """Store the detections computed on the image stamped ``stamp`` (ns); thread-safe."""
@@ -148,10 +168,13 @@ class DetectionsRecognizer:
             self.missing_stamps += 1
             log.debug("no detections for stamp %d", stamp)
             return []
-        by_label = {p.lower(): p for p in phrases}
-        out = []
+        by_phrase = {p.lower(): p for p in phrases}
+        out, unmatched = [], []
         for d in dets:
-            phrase = by_label.get(d.label.strip().lower())
+            phrase = self.labels.phrase(d.label, by_phrase)
             if phrase is not None:
                 out.append(Detection(d.box, phrase, d.score))
+            else:
+                unmatched.append(self.labels.name(d.label))
+        self.labels.count_unmatched(unmatched, phrases)
         return out

@@ -8,6 +8,8 @@ import struct
 from aerotrack_ros.bag import VISION_MSGS
 from aerotrack_ros.bag.names import AEROTRACK_DETECTIONS, VISION_DETECTIONS
 
+LABEL_INFO_TYPE = "vision_msgs/msg/LabelInfo"
+
 
 def rclpy_class(msgtype: str) -> type | None:
     """``pkg/msg/Name`` → the rclpy class, or None when that interface package is not installed.
@@ -38,5 +40,5 @@ def cdr_stamp_ns(data: bytes) -> int | None:
     return sec * 1_000_000_000 + nsec
 
 
-__all__ = ["AEROTRACK_DETECTIONS", "VISION_DETECTIONS", "VISION_MSGS", "cdr_stamp_ns", "rclpy_class",
+__all__ = ["AEROTRACK_DETECTIONS", "LABEL_INFO_TYPE", "VISION_DETECTIONS", "VISION_MSGS", "cdr_stamp_ns", "rclpy_class",
            "vision_msgs_installed"]

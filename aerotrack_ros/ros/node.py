@@ -21,7 +21,6 @@ Structural parameters are read-only (set them at start-up); runtime ones apply f
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import signal
 import sys
@@ -34,25 +33,26 @@ from typing import Any
 import rclpy
 from aerotrack_msgs.srv import SetQuery
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
 
 from aerotrack_ros.backends.detections import nearest_stamp
+from aerotrack_ros.backends.labels import label_info_map
 from aerotrack_ros.bag import detections_from_msg
 from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE
-from aerotrack_ros.core.lia import LIA, LIAConfig
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
-from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
+from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.frames import OUTPUTS, WARN_PERIOD_S, FrameCounters, FrameOptions, FrameProcessor
 from aerotrack_ros.messages import DIAGNOSTICS_TYPE, MessageFactory
-from aerotrack_ros.params import CORE_PARAMS, NODE_NAME, NODE_PARAMS, Param, known_params, resolve
+from aerotrack_ros.params import CORE_PARAMS, NODE_NAME, known_params, resolve
 from aerotrack_ros.pipeline import Pipeline, build_pipeline
 from aerotrack_ros.ros.cli_args import (
     ArgsError,
@@ -66,51 +66,32 @@ from aerotrack_ros.ros.cli_args import (
 )
 from aerotrack_ros.ros.diagnostics import rss_bytes
 from aerotrack_ros.ros.geo_node import attach_geo, geo_config, geo_publishers
-from aerotrack_ros.ros.msgtypes import AEROTRACK_DETECTIONS, VISION_DETECTIONS, cdr_stamp_ns, rclpy_class
+from aerotrack_ros.ros.msgtypes import (
+    AEROTRACK_DETECTIONS,
+    LABEL_INFO_TYPE,
+    VISION_DETECTIONS,
+    cdr_stamp_ns,
+    rclpy_class,
+)
+from aerotrack_ros.ros.node_params import (
+    NodeParams,
+    bad_reason,
+    override,
+    with_node_defaults,
+)
 from aerotrack_ros.ros.qos import profile, silent_topic_hint
 from aerotrack_ros.ros.runner import PromptRunner, install_runner
 from aerotrack_ros.ros.worker import FrameWorker, RclpySink
+from aerotrack_ros.transport import image_input
 
 log = logging.getLogger("aerotrack_ros.node")
 
-# Node defaults that differ from the offline ones: detections may arrive just after their image.
-NODE_DEFAULTS: dict[str, Any] = {"recognizer.wait_s": 0.5}
-# Parameters that may change while running; they apply from the next frame / keyframe. All others are
-# read-only (structural: topics, back-ends, models, keyframe interval, QoS, ...).
-RUNTIME_PARAMS = ({"query", "publish_overlay", "overlay_max_rate", "no_image_warn_s",
-                   "recognizer.score_threshold", "recognizer.nms_iou", "recognizer.max_detections",
-                   "recognizer.budget"}
-                  | {f"lia.{f.name}" for f in dataclasses.fields(LIAConfig) if f.name not in LIA.STRUCTURAL})
-_TABLE: dict[str, Param] = {**CORE_PARAMS, **NODE_PARAMS}
+_bad_reason = bad_reason
+# rclpy's standard QoS parameters (qos_overrides.<topic>.<publisher|subscription>.<policy>), start-up only
+QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
 
-def with_node_defaults(params: Mapping[str, Any]) -> dict[str, Any]:
-    """``params`` plus the node defaults that apply to its back-ends (``recognizer.wait_s`` is the
-    ``detections`` back-end's own field)."""
-    known = known_params(str(params.get("recognizer.backend", CORE_PARAMS["recognizer.backend"].default)),
-                         str(params.get("segmenter.backend", CORE_PARAMS["segmenter.backend"].default)))
-    return {**{k: v for k, v in NODE_DEFAULTS.items() if k in known}, **params}
-
-
-def _bad_reason(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) if str(exc) else type(exc).__name__
-
-
-def _descriptor(name: str, default: Any) -> ParameterDescriptor:
-    p = _TABLE.get(name)
-    d = ParameterDescriptor(description=p.doc if p else f"{name.split('.')[0]} back-end field",
-                            dynamic_typing=True, read_only=name not in RUNTIME_PARAMS)
-    if p is not None and (p.lo is not None or p.hi is not None) and not isinstance(default, bool):
-        if isinstance(default, int):
-            d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=0)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi), step=0.0)]
-    if p is not None and p.choices:
-        d.additional_constraints = "one of: " + ", ".join(p.choices)
-    return d
-
-
-class AeroTrackNode(LifecycleNode):
+class AeroTrackNode(NodeParams, LifecycleNode):
     """The AeroTrack pipeline as a managed ROS 2 node.
 
     ``params``: parameter overrides on top of the command line's; ``explicit``: names given on the
@@ -124,23 +105,19 @@ class AeroTrackNode(LifecycleNode):
                  **kwargs: Any) -> None:
         params = dict(params or {})
         check_params(with_node_defaults(params))  # accepts use_sim_time & co., which rclpy declares
-        super().__init__(node_name, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
-                         **kwargs)
+        super().__init__(node_name, parameter_overrides=[override(k, v) for k, v in params.items()], **kwargs)
         self._recognizer_override = recognizer
         self._segmenter_override = segmenter
         # the standard ROS parameters (use_sim_time, ...) are rclpy's own: declared and handled by it
         self._explicit = {n for n in set(explicit) | set(params) if not is_ros_param(n)}
         # the back-end names first: their fields are the rest of the parameters
-        rec = self._declare("recognizer.backend", CORE_PARAMS["recognizer.backend"].default)
-        seg = self._declare("segmenter.backend", CORE_PARAMS["segmenter.backend"].default)
-        self._known = known_params(str(rec), str(seg))
-        self._known.update({k: v for k, v in NODE_DEFAULTS.items() if k in self._known})
-        unknown = sorted(self._explicit - set(self._known))
+        for name in ("recognizer.backend", "segmenter.backend"):
+            self._declare(name, CORE_PARAMS[name].default)
+        known = list(known_params(*(str(self.value(n)) for n in ("recognizer.backend", "segmenter.backend"))))
+        unknown = sorted(self._explicit - set(known))
         if unknown:
-            raise ValueError(f"unknown parameter {unknown[0]!r}{unknown_hint(unknown[0], list(self._known))}")
-        for name, default in self._known.items():
-            if not self.has_parameter(name):
-                self._declare(name, default)
+            raise ValueError(f"unknown parameter {unknown[0]!r}{unknown_hint(unknown[0], known)}")
+        self.declare_pipeline_params()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.factory = MessageFactory()
         self.counters = FrameCounters()
@@ -173,9 +150,6 @@ class AeroTrackNode(LifecycleNode):
         if self.value("auto_start"):
             self.start()
 
-    def _declare(self, name: str, default: Any) -> Any:
-        return self.declare_parameter(name, default, _descriptor(name, default)).value
-
     # -- helpers ----------------------------------------------------------------------------------
     def warn_throttled(self, key: str, text: str, error: bool = False) -> None:
         now = time.monotonic()
@@ -185,16 +159,6 @@ class AeroTrackNode(LifecycleNode):
                 self.get_logger().error(text)
             else:
                 self.get_logger().warn(text)
-
-    def value(self, name: str) -> Any:
-        return self.get_parameter(name).value
-
-    def settings_params(self, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """The explicitly set parameters (command line, params file, runtime changes) and node defaults."""
-        out = {k: v for k, v in NODE_DEFAULTS.items() if k in self._known and k not in self._explicit}
-        out.update({k: self.value(k) for k in self._explicit if k in self._known})
-        out.update(extra or {})
-        return out
 
     def start(self) -> bool:
         """Configure and activate (auto_start); a failure leaves the node unconfigured / inactive, logged."""
@@ -229,9 +193,13 @@ class AeroTrackNode(LifecycleNode):
         return pipeline
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Apply the structural parameters as they are now: a back-end changed while unconfigured gets its
+        fields declared (those of the back-end it replaces go), then the pipeline is built."""
         try:
+            self.declare_pipeline_params()
             self.pipeline = self._build()
             geo_config(self.pipeline.settings.values)  # a bad geo.* set fails here, with its reason
+            # the base profiles; rclpy's qos_overrides.<topic>.* parameters override them per topic
             out_qos = profile(self.value("output_qos.reliability"), self.value("output_qos.depth"))
             self._image_qos = profile(self.value("image_qos.reliability"), self.value("image_qos.depth"))
         except (ValueError, RuntimeError, OSError, ImportError) as exc:
@@ -240,6 +208,11 @@ class AeroTrackNode(LifecycleNode):
             self.pipeline = None
             return TransitionCallbackReturn.FAILURE
         self.last_error = ""
+        for text in self.deprecated_warnings():
+            self.get_logger().warn(text)
+        period = float(self.value("diagnostics_period"))
+        if self._diag_timer.timer_period_ns != round(period * 1e9):
+            self._diag_timer.timer_period_ns = round(period * 1e9)
         self._create_output_publishers(out_qos)
         self._pubs.update(geo_publishers(self, self.pipeline.settings.values, out_qos))
         s = self.pipeline.settings
@@ -262,7 +235,8 @@ class AeroTrackNode(LifecycleNode):
                 self.get_logger().warn(f"~/{key} not published: {msgtype} is not installed for rclpy "
                                        "(scripts/build_vision_msgs.sh builds it)")
                 continue
-            self._pubs[key] = self.create_lifecycle_publisher(cls, f"~/{key}", qos)
+            self._pubs[key] = self.create_lifecycle_publisher(cls, f"~/{key}", qos,
+                                                              qos_overriding_options=QOS_OVERRIDES)
         topic = str(self.value("camera_info_topic"))
         if topic and not getattr(self, "_camera_info_sub", None):
             # the image QoS (best effort by default) also matches reliable publishers
@@ -275,14 +249,16 @@ class AeroTrackNode(LifecycleNode):
         if self.processor is not None:
             self.processor.stage(camera_info=raw)
 
-    def _image_type(self) -> tuple[type, str]:
+    def _image_input(self) -> tuple[str, type, str]:
+        """(topic, class, type) of the image subscription by image_transport's rule (``transport.py``):
+        ``compressed`` reads ``<image_topic>/compressed``."""
         # resolve_topic_name applies the namespace and the -r from:=to remaps (as the subscription will)
-        topic = self.resolve_topic_name(self.value("image_topic"))
-        transport = str(self.value("image_transport")).lower()
-        advertised = dict(self.get_topic_names_and_types()).get(topic, [])
-        compressed = (transport == "compressed" or (transport == "auto" and (
-            topic.endswith("/compressed") or COMPRESSED_TYPE in advertised)))
-        return (CompressedImage, COMPRESSED_TYPE) if compressed else (Image, IMAGE_TYPE)
+        base = self.resolve_topic_name(self.value("image_topic"))
+        advertised = dict(self.get_topic_names_and_types()).get(base, [])
+        topic, msgtype = image_input(base, str(self.value("image_transport")), advertised)
+        if topic == base:  # by the parameter's own name, so that rcl applies remaps once, as before
+            topic = str(self.value("image_topic"))
+        return topic, (CompressedImage if msgtype == COMPRESSED_TYPE else Image), msgtype
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.pipeline is not None
@@ -290,7 +266,7 @@ class AeroTrackNode(LifecycleNode):
             # a fresh stream per activation, from the parameters as they are now (runtime changes kept);
             # the loaded models are reused
             self.pipeline = self._build(self.pipeline.recognizer, self.pipeline.segmenter)
-        msg_cls, msgtype = self._image_type()
+        image_topic, msg_cls, msgtype = self._image_input()
         self.processor = FrameProcessor(self.pipeline, RclpySink(self._pubs), FrameOptions.from_settings(
             self.pipeline.settings.node), self.factory, self.counters)
         if getattr(self, "_camera_info_raw", None):  # a one-shot / latched CameraInfo outlives re-activation
@@ -308,8 +284,10 @@ class AeroTrackNode(LifecycleNode):
             # detections waiting beside the next image are stored before that image can end the
             # keyframe's wait for them (ros/runner.py)
             self._subscribe_detections()
+            self._subscribe_label_info()
         self._subs[0:0] = [  # _subs[0] is the image subscription
-            self.create_subscription(msg_cls, self.value("image_topic"), self._on_image, self._image_qos, raw=True),
+            self.create_subscription(msg_cls, image_topic, self._on_image, self._image_qos, raw=True,
+                                     qos_overriding_options=QOS_OVERRIDES),
             self.create_subscription(String, self.value("query_topic"), self._on_query, 10),
         ]
         self._subs += attach_geo(self, self.processor, self.pipeline.settings.values, self._detections_qos())
@@ -338,6 +316,31 @@ class AeroTrackNode(LifecycleNode):
         self._det_tol_ns = round(float(tol) * 1e9)
         self._subs.append(self._det_sub)
 
+    def _subscribe_label_info(self) -> None:
+        """``recognizer.label_info_topic``: the detector's vision_msgs/LabelInfo (class id → name), transient-local
+        as vision_msgs asks pipelines to publish it, so a map published once before this node started arrives."""
+        rec = self.pipeline.recognizer  # type: ignore[union-attr]
+        if hasattr(rec, "labels"):  # unmatched detections WARN through this node's logger (and /rosout)
+            rec.labels.warn = lambda text: self.get_logger().warn(text)
+        name = str(self.pipeline.settings.recognizer_params.get("label_info_topic", ""))  # type: ignore[union-attr]
+        if not name or not hasattr(rec, "set_label_info"):
+            return
+        cls = rclpy_class(LABEL_INFO_TYPE)
+        if cls is None:
+            self.get_logger().warn(f"recognizer.label_info_topic {name!r} not subscribed: {LABEL_INFO_TYPE} is not "
+                                   "installed for rclpy (scripts/build_vision_msgs.sh builds it); use "
+                                   "recognizer.class_names instead")
+            return
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+        def on_label_info(msg: Any) -> None:
+            names = label_info_map(msg)
+            rec.set_label_info(names)
+            self.get_logger().info(f"class map from {sub.topic_name}: {len(names)} classes")
+
+        sub = self.create_subscription(cls, name, on_label_info, qos, qos_overriding_options=QOS_OVERRIDES)
+        self._subs.append(sub)
+
     def _follow_image_type(self) -> None:
         """``image_transport: auto``: re-subscribe when the image topic is published only with the other
         image type (a camera that came up after this node activated, so the type was not known yet)."""
@@ -353,7 +356,8 @@ class AeroTrackNode(LifecycleNode):
         self.get_logger().info(f"{sub.topic_name} is published as {other}: subscribing with that type")
         self.destroy_subscription(sub)
         self._subs[0] = self.create_subscription(CompressedImage if other == COMPRESSED_TYPE else Image,
-                                                 self.value("image_topic"), self._on_image, self._image_qos, raw=True)
+                                                 self.value("image_topic"), self._on_image, self._image_qos, raw=True,
+                                                 qos_overriding_options=QOS_OVERRIDES)
         self._image_msgtype = self.worker.msgtype = other
 
     def _follow_detections_type(self) -> None:
@@ -388,6 +392,9 @@ class AeroTrackNode(LifecycleNode):
         for p in self._pubs.values():
             self.destroy_lifecycle_publisher(p)
         self._pubs = {}
+        if getattr(self, "_camera_info_sub", None) is not None:  # camera_info_topic may change before configure
+            self.destroy_subscription(self._camera_info_sub)
+            self._camera_info_sub = None
         self.pipeline = self.processor = None  # the models go with it
         return TransitionCallbackReturn.SUCCESS
 
@@ -466,42 +473,6 @@ class AeroTrackNode(LifecycleNode):
         names = [p.name for p in parameter_list if p.name not in self._parameters]
         if names and not self._allow_undeclared_parameters:
             raise ParameterNotDeclaredException([n + unknown_hint(n, list(self._known)) for n in names])
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes = {}
-        params = [p for p in params if not is_ros_param(p.name)]  # rclpy's own (use_sim_time, ...)
-        for p in params:
-            if p.name not in self._known:
-                return SetParametersResult(successful=False, reason=f"unknown parameter {p.name!r}"
-                                           + unknown_hint(p.name, list(self._known)))
-            if p.type_ == Parameter.Type.NOT_SET:
-                return SetParametersResult(successful=False, reason=f"parameter {p.name} cannot be unset "
-                                           f"(set it to a value; default {self._known[p.name]!r})")
-            if isinstance(self._known[p.name], str) and p.type_ != Parameter.Type.STRING:
-                return SetParametersResult(successful=False, reason=f"parameter {p.name} must be a string, got "
-                                           f"{p.type_.name.lower()} {p.value!r}")
-            changes[p.name] = p.value
-        try:
-            if "query" in changes and self.pipeline is not None:
-                parse_query(str(changes["query"]))
-            settings = resolve(self.settings_params(changes))
-        except (ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=_bad_reason(exc))
-        self._explicit.update(changes)
-        staged: dict[str, Any] = {}
-        if "query" in changes:
-            staged["query"] = str(changes["query"])
-        if any(n.startswith("recognizer.") for n in changes):
-            staged["recognizer"] = RecognizerConfig(**dataclasses.asdict(settings.recognizer))
-            staged["recognizer_fields"] = dict(settings.recognizer_params)  # the back-end's threshold follows
-        if any(n.startswith("lia.") for n in changes):
-            staged["lia"] = settings.lia
-        for key in ("overlay_max_rate", "publish_overlay"):
-            if key in changes:
-                staged[key] = changes[key]
-        if self.processor is not None:  # inactive / unconfigured: the next activation builds from the parameters
-            self.processor.stage(**staged)
-        return SetParametersResult(successful=True)
 
     # -- timers -----------------------------------------------------------------------------------
     def _on_watchdog(self) -> None:

@@ -1,0 +1,204 @@
+"""The node's ROS parameters: declaration, descriptors, the set-parameters rules and the reconfigure cycle.
+
+Runtime parameters (``RUNTIME_PARAMS``) apply from the next frame / keyframe in any state. Every other
+parameter is *structural* (topics, back-ends, models, keyframe interval, ...): settable while the node
+is unconfigured and applied at ``configure``; while inactive or active a change is refused with a
+reason naming the cycle (deactivate, cleanup, set, configure). None is ``read_only``: rclpy refuses a
+read-only parameter in every state, which would make the cycle impossible. rclpy's own
+``qos_overrides.*`` parameters (QoSOverridingOptions) are start-up only by rclpy's design.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.parameter import Parameter
+
+from aerotrack_ros.core.lia import LIA, LIAConfig
+from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
+from aerotrack_ros.params import CORE_PARAMS, NODE_PARAMS, Param, known_params, resolve
+from aerotrack_ros.ros.cli_args import is_ros_param, unknown_hint
+
+# Node defaults that differ from the offline ones: detections may arrive just after their image.
+NODE_DEFAULTS: dict[str, Any] = {"recognizer.wait_s": 0.5}
+# Parameters that may change in any state; they apply from the next frame / keyframe.
+RUNTIME_PARAMS = ({"query", "publish_overlay", "overlay_max_rate", "no_image_warn_s",
+                   "recognizer.score_threshold", "recognizer.nms_iou", "recognizer.max_detections",
+                   "recognizer.budget"}
+                  | {f"lia.{f.name}" for f in dataclasses.fields(LIAConfig) if f.name not in LIA.STRUCTURAL})
+# Parameters that go: still accepted (a WARN names the replacement at configure) for one release.
+DEPRECATED: dict[str, str] = {
+    "image_qos.reliability": "qos_overrides.<image topic>.subscription.reliability",
+    "image_qos.depth": "qos_overrides.<image topic>.subscription.depth",
+    "output_qos.reliability": "qos_overrides.<output topic>.publisher.reliability",
+    "output_qos.depth": "qos_overrides.<output topic>.publisher.depth",
+}
+STRUCTURAL_NOTE = "structural: settable while unconfigured, applies at configure"
+RUNTIME_NOTE = "runtime: settable in any state, applies from the next frame"
+BACKENDS = ("recognizer.backend", "segmenter.backend")
+_TABLE: dict[str, Param] = {**CORE_PARAMS, **NODE_PARAMS}
+
+
+def with_node_defaults(params: Mapping[str, Any]) -> dict[str, Any]:
+    """``params`` plus the node defaults that apply to its back-ends (``recognizer.wait_s`` is the
+    ``detections`` back-end's own field)."""
+    return {**{k: v for k, v in NODE_DEFAULTS.items() if k in _known_for(params)}, **params}
+
+
+def _known_for(params: Mapping[str, Any]) -> dict[str, Any]:
+    return known_params(*(str(params.get(n, CORE_PARAMS[n].default)) for n in BACKENDS))
+
+
+def bad_reason(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) if str(exc) else type(exc).__name__
+
+
+def descriptor(name: str, default: Any) -> ParameterDescriptor:
+    """Description (with when the parameter applies), ranges and choices; never ``read_only``."""
+    p = _TABLE.get(name)
+    doc = p.doc if p else f"{name.split('.')[0]} back-end field"
+    if name in DEPRECATED:
+        doc += f" (deprecated: use {DEPRECATED[name]})"
+    note = RUNTIME_NOTE if name in RUNTIME_PARAMS else STRUCTURAL_NOTE
+    string_list = isinstance(default, list)  # recognizer.class_names: a typed (string array) parameter
+    d = ParameterDescriptor(description=f"{doc} [{note}]", dynamic_typing=not string_list)
+    if string_list:
+        d.type = Parameter.Type.STRING_ARRAY.value
+    if p is not None and (p.lo is not None or p.hi is not None) and not isinstance(default, bool):
+        if isinstance(default, int):
+            d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi), step=0.0)]
+    if p is not None and p.choices:
+        d.additional_constraints = "one of: " + ", ".join(p.choices)
+    return d
+
+
+def override(name: str, value: Any) -> Parameter:
+    """A Python value as a parameter override (a list of strings, empty too, is a string array)."""
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return Parameter(name, Parameter.Type.STRING_ARRAY, list(value))
+    return Parameter(name, value=value)
+
+
+class NodeParams:
+    """Mixin of ``AeroTrackNode``: its parameters. Needs ``self._known`` (name → default of the declared
+    pipeline parameters), ``self._explicit`` (names set on the command line or later), ``self.processor``."""
+
+    _known: dict[str, Any]
+    _explicit: set[str]
+    _declaring = False
+
+    def value(self, name: str) -> Any:
+        return self.get_parameter(name).value  # type: ignore[attr-defined]
+
+    def lifecycle_state(self) -> str:
+        return str(self._state_machine.current_state[1])  # type: ignore[attr-defined]
+
+    def _declare(self, name: str, default: Any) -> Any:
+        self._declaring = True
+        try:
+            if isinstance(default, list):  # typed string array: an empty default has no type of its own
+                value = self.declare_parameter(name, Parameter.Type.STRING_ARRAY,  # type: ignore[attr-defined]
+                                               descriptor(name, default)).value
+                if value is None:
+                    self.set_parameters([Parameter(name, Parameter.Type.STRING_ARRAY, list(default))])  # type: ignore[attr-defined]
+                    value = list(default)
+                return value
+            return self.declare_parameter(name, default, descriptor(name, default)).value  # type: ignore[attr-defined]
+        finally:
+            self._declaring = False
+
+    def declare_pipeline_params(self) -> None:
+        """Declare the parameters of the back-ends named by ``recognizer.backend`` / ``segmenter.backend``
+        (their fields); at configure, the fields of back-ends no longer chosen are undeclared."""
+        known = known_params(*(str(self.value(n)) for n in BACKENDS))
+        known.update({k: v for k, v in NODE_DEFAULTS.items() if k in known})
+        for gone in set(getattr(self, "_known", {})) - set(known):
+            self.undeclare_parameter(gone)  # type: ignore[attr-defined]
+        self._known = known
+        self._explicit &= set(known)
+        for name, default in known.items():
+            if not self.has_parameter(name):  # type: ignore[attr-defined]
+                self._declare(name, default)
+
+    def settings_params(self, extra: Mapping[str, Any] | None = None,
+                        known: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The explicitly set parameters (command line, params file, runtime changes) and node defaults
+        (``known``: the names in force, default the declared ones)."""
+        known = self._known if known is None else known
+        out = {k: v for k, v in NODE_DEFAULTS.items() if k in known and k not in self._explicit}
+        out.update({k: self.value(k) for k in self._explicit if k in known})
+        out.update(extra or {})
+        return out
+
+    def deprecated_warnings(self) -> list[str]:
+        """One WARN text per deprecated parameter that is set (to a value other than its default)."""
+        return [f"parameter {n} is deprecated (accepted for one release): use {DEPRECATED[n]} instead, e.g. "
+                f"-p qos_overrides.{self.resolve_topic_name(self.value('image_topic'))}"  # type: ignore[attr-defined]
+                f".subscription.reliability:=reliable"
+                for n in sorted(self._explicit & set(DEPRECATED)) if self.value(n) != self._known[n]]
+
+    def _refuse_structural(self, names: list[str]) -> SetParametersResult | None:
+        state = self.lifecycle_state()
+        structural = [n for n in names if n not in RUNTIME_PARAMS]
+        if not structural or state == "unconfigured" or self._declaring:
+            return None
+        fq = self.get_fully_qualified_name()  # type: ignore[attr-defined]
+        steps = "".join(f"ros2 lifecycle set {fq} {s}; "
+                        for s in (("deactivate", "cleanup") if state == "active" else ("cleanup",)))
+        return SetParametersResult(successful=False, reason=(
+            f"{structural[0]} is structural: settable while unconfigured, applied at configure; the node is "
+            f"{state}. Reconfigure cycle: {steps}ros2 param set {fq} {structural[0]} VALUE; "
+            f"ros2 lifecycle set {fq} configure (then activate)"))
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {}
+        params = [p for p in params if not is_ros_param(p.name)]  # rclpy's own (use_sim_time, ...)
+        for p in params:
+            if p.name not in self._known:
+                return SetParametersResult(successful=False, reason=f"unknown parameter {p.name!r}"
+                                           + unknown_hint(p.name, list(self._known)))
+            if p.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False, reason=f"parameter {p.name} cannot be unset "
+                                           f"(set it to a value; default {self._known[p.name]!r})")
+            if isinstance(self._known[p.name], str) and p.type_ != Parameter.Type.STRING:
+                return SetParametersResult(successful=False, reason=f"parameter {p.name} must be a string, got "
+                                           f"{p.type_.name.lower()} {p.value!r}")
+            changes[p.name] = p.value
+        refused = self._refuse_structural(list(changes))
+        if refused is not None:
+            return refused
+        known = self._known
+        if any(n in changes for n in BACKENDS):  # the new back-ends' fields are declared at configure
+            known = _known_for({**{n: self.value(n) for n in BACKENDS}, **changes})
+        try:
+            if "query" in changes and getattr(self, "pipeline", None) is not None:
+                parse_query(str(changes["query"]))
+            settings = resolve(self.settings_params(changes, known))
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=bad_reason(exc))
+        self._explicit.update(changes)
+        self._stage(changes, settings)
+        return SetParametersResult(successful=True)
+
+    def _stage(self, changes: Mapping[str, Any], settings: Any) -> None:
+        """Runtime changes to the running frame path (inactive / unconfigured: the next activation builds
+        from the parameters)."""
+        staged: dict[str, Any] = {}
+        if "query" in changes:
+            staged["query"] = str(changes["query"])
+        if any(n.startswith("recognizer.") for n in changes):
+            staged["recognizer"] = RecognizerConfig(**dataclasses.asdict(settings.recognizer))
+            staged["recognizer_fields"] = dict(settings.recognizer_params)  # the back-end's threshold follows
+        if any(n.startswith("lia.") for n in changes):
+            staged["lia"] = settings.lia
+        for key in ("overlay_max_rate", "publish_overlay"):
+            if key in changes:
+                staged[key] = changes[key]
+        processor = getattr(self, "processor", None)
+        if processor is not None:
+            processor.stage(**staged)
