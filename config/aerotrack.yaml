@@ -40,6 +40,9 @@
       wait_s: 0.5                             # backend detections: how long a keyframe waits for its detections (node; replay uses 0)
       max_stamps: 512                         # backend detections: detection stamps kept (bounded memory)
       stamp_tolerance_s: 0.0                  # backend detections: detections stamped within this of an image match it (0 = exact)
+      class_names: []                         # backend detections: class id i (0-based, e.g. isaac_ros "2") -> class_names[i]
+      label_info_topic: ""                    # backend detections: vision_msgs/LabelInfo class map, transient-local; wins ('' = none)
+      label_aliases: ""                       # backend detections: detector label -> query phrase, e.g. "car:vehicle, truck:vehicle"
     segmenter:
       backend: flow                           # flow (embedded CPU default) | sam2 | sam3
       model: ""                               # local path or hub id of the Segmenter model ('' = the backend's own)

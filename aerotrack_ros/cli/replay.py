@@ -44,6 +44,7 @@ from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import NODE_NAME, load_params_file, parse_overrides, resolve, resolve_topic
 from aerotrack_ros.pipeline import build_pipeline
 from aerotrack_ros.results import YtvisResults
+from aerotrack_ros.transport import recorded_image_topic
 
 log = logging.getLogger("aerotrack_ros.replay")
 
@@ -93,11 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _pick_image_topic(topics: dict[str, str], wanted: str) -> str:
+def _pick_image_topic(topics: dict[str, str], wanted: str, transport: str = "auto") -> str:
     name = resolve_topic(wanted)  # offline, relative names resolve at the root namespace
-    for candidate in (name, name + "/compressed"):
-        if candidate in topics:
-            return candidate
+    try:
+        found = recorded_image_topic(topics, name, transport)  # image_transport's rule, as the node
+    except ValueError as exc:
+        raise BagError(str(exc)) from None
+    if found is not None:
+        return found
     images = [t for t, ty in topics.items() if ty in IMAGE_TYPES]
     have = ", ".join(f"{t} [{ty}]" for t, ty in topics.items()) or "none"
     hint = f"; set -p image_topic:={images[0]}" if images else ""
@@ -151,7 +155,7 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
     check_outputs([Path(args.input)], outputs, dir_outputs=("--output",) if args.format == "rosbag2" else ())
     reader = open_bag(args.input)
     topics = reader.list_topics()
-    image_topic = _pick_image_topic(topics, settings.node["image_topic"])
+    image_topic = _pick_image_topic(topics, settings.node["image_topic"], settings.node["image_transport"])
     query_topic = resolve_topic(settings.node["query_topic"])
     det_topic = (resolve_topic(settings.recognizer_params["detections_topic"])
                  if settings.recognizer_backend == "detections" else None)
@@ -175,6 +179,7 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
         raise ValueError(f"no query: pass -p query:='car, person' (the bag has no {query_topic} message)")
 
     pipe = build_pipeline(settings, threaded=False)
+    _first_label_info(reader, topics, pipe, det_topic)
     factory = MessageFactory()
     geo = ReplayGeo.create(settings.values, topics, factory.store, resolve_topic)  # None unless geo.fix_topic
     results = YtvisResults(pipe.engine.phrases)
@@ -256,11 +261,13 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     t_start = time.perf_counter()
     pending: deque[InputFrame] = deque()
     next_settings: dict[str, Any] = {}
-    wanted = [t for t in (image_topic, det_topic, query_topic, cam_topic, *(geo.by_topic if geo else ())) if t]
+    label_topic = _label_info_topic(pipe, reader.list_topics(), det_topic)
+    wanted = [t for t in (image_topic, det_topic, query_topic, cam_topic, label_topic,
+                          *(geo.by_topic if geo else ())) if t]
     # detections decoded here (a malformed one is skipped and counted, as the node does), unless the bag's own
     # definition is needed
-    decode = {t for t in (query_topic,) if t} | ({det_topic} if det_topic and reader.list_topics().get(det_topic)
-                                                  not in factory.store.fielddefs else set())
+    decode = {t for t in (query_topic, label_topic) if t} | ({det_topic} if det_topic and reader.list_topics().get(
+        det_topic) not in factory.store.fielddefs else set())
     with _Stop() as stop:
         try:
             for m in reader.messages([t for t in wanted if t in reader.list_topics()], decode=decode):
@@ -270,7 +277,9 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
                     while len(pending) > LOOKAHEAD and geo.ready(pending[0], m.log_time_ns, len(pending) - LOOKAHEAD):
                         process(pending.popleft())
                     continue
-                if m.topic == det_topic:
+                if m.topic == label_topic:  # a later class map (the first was read up front)
+                    recognizer.set_label_info(m.msg)  # type: ignore[attr-defined]
+                elif m.topic == det_topic:
                     try:
                         stamp, dets = (detections_from_msg(m.msg) if m.msg is not None  # the bag's own type
                                        else detections_from_cdr(m.data, m.msgtype, factory.store))
@@ -328,6 +337,27 @@ def _run(args: argparse.Namespace, reader: Any, pipe: Any, sink: BagSink, factor
     summary.detections_unmatched = len(set(det_stamps) - matched)
     summary.seconds = time.perf_counter() - t_start
     return _exit_code(summary, proc, image_topic, det_topic, bool(matched))
+
+
+def _label_info_topic(pipe: Any, topics: dict[str, str], det_topic: str | None) -> str | None:
+    """``recognizer.label_info_topic`` (resolved) when the detections back-end reads it and the bag has it."""
+    name = str(pipe.settings.recognizer_params.get("label_info_topic", "")) if det_topic else ""
+    topic = resolve_topic(name) if name else None
+    return topic if topic in topics else None
+
+
+def _first_label_info(reader: Any, topics: dict[str, str], pipe: Any, det_topic: str | None) -> None:
+    """The bag's first LabelInfo applies from the start, as the live node receives a transient-local map
+    when it subscribes (before the detections); later ones apply in recorded order."""
+    topic = _label_info_topic(pipe, topics, det_topic)
+    if topic is None:
+        if det_topic and pipe.settings.recognizer_params.get("label_info_topic"):
+            log.warning("recognizer.label_info_topic %r is not in the bag: no class map from it",
+                        pipe.settings.recognizer_params["label_info_topic"])
+        return
+    first = next(iter(reader.messages([topic])), None)
+    if first is not None:
+        pipe.recognizer.set_label_info(first.msg)
 
 
 def _exit_code(s: ReplaySummary, proc: FrameProcessor, image_topic: str, det_topic: str | None,

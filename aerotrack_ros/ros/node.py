@@ -34,7 +34,7 @@ import rclpy
 from aerotrack_msgs.srv import SetQuery
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterNotDeclaredException
+from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -202,7 +202,7 @@ class AeroTrackNode(NodeParams, LifecycleNode):
             # the base profiles; rclpy's qos_overrides.<topic>.* parameters override them per topic
             out_qos = profile(self.value("output_qos.reliability"), self.value("output_qos.depth"))
             self._image_qos = profile(self.value("image_qos.reliability"), self.value("image_qos.depth"))
-        except (ValueError, RuntimeError, OSError, ImportError) as exc:
+        except (ValueError, RuntimeError, OSError, ImportError, ParameterException) as exc:
             self.last_error = _bad_reason(exc)
             self.get_logger().error(f"configure failed: {self.last_error}")
             self.pipeline = None

@@ -122,8 +122,9 @@ class NodeParams:
         self._known = known
         self._explicit &= set(known)
         for name, default in known.items():
-            if not self.has_parameter(name):  # type: ignore[attr-defined]
-                self._declare(name, default)
+            # a command-line override of a re-declared field counts as set
+            if not self.has_parameter(name) and self._declare(name, default) != default:  # type: ignore[attr-defined]
+                self._explicit.add(name)
 
     def settings_params(self, extra: Mapping[str, Any] | None = None,
                         known: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -156,6 +157,8 @@ class NodeParams:
             f"ros2 lifecycle set {fq} configure (then activate)"))
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        if self._declaring:  # this node declaring its own parameters (a back-end's fields at configure)
+            return SetParametersResult(successful=True)
         changes = {}
         params = [p for p in params if not is_ros_param(p.name)]  # rclpy's own (use_sim_time, ...)
         for p in params:
@@ -172,9 +175,8 @@ class NodeParams:
         refused = self._refuse_structural(list(changes))
         if refused is not None:
             return refused
-        known = self._known
-        if any(n in changes for n in BACKENDS):  # the new back-ends' fields are declared at configure
-            known = _known_for({**{n: self.value(n) for n in BACKENDS}, **changes})
+        # the back-ends set now (their fields are declared at configure): validate against their fields
+        known = _known_for({**{n: self.value(n) for n in BACKENDS}, **changes})
         try:
             if "query" in changes and getattr(self, "pipeline", None) is not None:
                 parse_query(str(changes["query"]))

@@ -31,7 +31,7 @@ from typing import Any
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from rclpy.validate_full_topic_name import InvalidTopicNameException, validate_full_topic_name
 from rclpy.validate_namespace import InvalidNamespaceException, validate_namespace
@@ -41,6 +41,7 @@ from aerotrack_ros.bag.names import IMAGE_TYPES
 from aerotrack_ros.messages import DETECTION_ARRAY_TYPE, DETECTION_TYPE, MessageFactory
 from aerotrack_ros.ros.msgtypes import (
     AEROTRACK_DETECTIONS,
+    LABEL_INFO_TYPE,
     VISION_DETECTIONS,
     rclpy_class,
     vision_msgs_installed,
@@ -220,6 +221,8 @@ def play(args: argparse.Namespace, node: Node, stop: list[bool]) -> PlaySummary:
     for t in plan:
         reliable = args.reliable or t.recorded_type not in IMAGE_TYPES
         qos: QoSProfile = profile("reliable" if reliable else "best_effort", args.depth)
+        if t.recorded_type == LABEL_INFO_TYPE:  # latched as vision_msgs asks (the node subscribes transient-local)
+            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
         t.out_name = names[t.name]
         t.publisher = node.create_publisher(rclpy_class(t.published_type), t.out_name, qos)
     by_name = {t.name: t for t in plan}
