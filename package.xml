@@ -48,6 +48,7 @@
   <exec_depend>python3-pymap3d-pip</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
 
+  <test_depend>ament_cmake_pytest</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <!-- it provides interfaces (aerotrack_msgs), like any rosidl interface package -->

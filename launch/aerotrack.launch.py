@@ -4,11 +4,16 @@
     ros2 launch aerotrack_ros aerotrack.launch.py namespace:=uav1 params_file:=/path/to/fleet.yaml
     ros2 launch aerotrack_ros aerotrack.launch.py use_sim_time:=true      # with `ros2 bag play --clock`
     ros2 launch aerotrack_ros aerotrack.launch.py managed:=true           # then `ros2 lifecycle set ...`
+    ros2 launch aerotrack_ros aerotrack.launch.py image:=/front/image_raw detections:=/yolo/detections \
+        camera_info:=/front/camera_info log_level:=debug                  # remap the inputs (as yolo_bringup)
 
 The params file is the base; an argument overrides the file's value only when it is given
 (``query:=...``); left out, the file's value (or the node's default) stays. Topics are relative
 (``camera/image_raw``, ``detections``, ``~/query``), so ``namespace:=uav1`` gives a drone's own
-``/uav1/camera/image_raw`` → ``/uav1/aerotrack/instances``.
+``/uav1/camera/image_raw`` → ``/uav1/aerotrack/instances``. ``image`` / ``detections`` / ``camera_info``
+remap the node's input names (``camera/image_raw``, ``detections``, ``camera/camera_info``) to a camera's
+or detector's own topics; ``image`` is the image_transport base topic (``image_transport:=compressed`` reads
+``<image>/compressed``). ``log_level`` is the node's ``--log-level``.
 
 Without launch_ros (pip set-up) run the same node directly:
     .venv/bin/aerotrack-node --ros-args --params-file config/aerotrack.yaml -r __ns:=/uav1 -p query:="car, person"
@@ -37,6 +42,13 @@ OVERRIDES: dict[str, tuple[str, str]] = {
     "use_sim_time": ("use_sim_time", "true: the node's clock follows /clock (ros2 bag play --clock)"),
 }
 NOT_GIVEN = ""
+# launch argument → the node's default input name it remaps (each applies only when given)
+REMAPS: dict[str, tuple[str, str]] = {
+    "image": ("camera/image_raw", "image topic (image_transport base) to read, e.g. /front/image_raw"),
+    "detections": ("detections", "detector output (vision_msgs/Detection2DArray) to read, e.g. /yolo/detections"),
+    "camera_info": ("camera/camera_info", "CameraInfo topic to read, e.g. /front/camera_info"),
+}
+LOG_LEVELS = ("debug", "info", "warn", "error", "fatal")
 
 
 def _default_params_file() -> str:
@@ -60,15 +72,28 @@ def node_parameters(given: dict[str, str]) -> dict[str, str]:
     return params
 
 
+def remappings(given: dict[str, str]) -> list[tuple[str, str]]:
+    """The remapping arguments that were given (not '') → (the node's input name, the topic it reads)."""
+    return [(REMAPS[k][0], v) for k, v in given.items() if k in REMAPS and v != NOT_GIVEN]
+
+
+def ros_arguments(given: dict[str, str]) -> list[str]:
+    level = given.get("log_level", "info").strip().lower()
+    if level not in LOG_LEVELS:
+        raise ValueError(f"launch argument log_level must be one of {', '.join(LOG_LEVELS)}, got {level!r}")
+    return ["--log-level", level]
+
+
 def _launch_node(context: Any, *args: Any, **kwargs: Any) -> list:  # OpaqueFunction signature
     def arg(name: str) -> str:
         return LaunchConfiguration(name).perform(context)
 
-    given = {name: arg(name) for name in (*OVERRIDES, "managed")}
+    given = {name: arg(name) for name in (*OVERRIDES, *REMAPS, "managed", "log_level")}
     overrides = node_parameters(given)
     params: list = [arg("params_file")] + ([overrides] if overrides else [])
     return [LifecycleNode(package="aerotrack_ros", executable="aerotrack-node", name="aerotrack",
-                          namespace=arg("namespace"), output="screen", emulate_tty=True, parameters=params)]
+                          namespace=arg("namespace"), output="screen", emulate_tty=True, parameters=params,
+                          remappings=remappings(given), ros_arguments=ros_arguments(given))]
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -78,7 +103,10 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("namespace", default_value="", description="node namespace, e.g. uav1 (a fleet)"),
         DeclareLaunchArgument("managed", default_value="false",
                               description="true: auto_start:=false, configure/activate with `ros2 lifecycle set`"),
+        DeclareLaunchArgument("log_level", default_value="info", description=" | ".join(LOG_LEVELS)),
         *[DeclareLaunchArgument(name, default_value=NOT_GIVEN, description=f"{param}: {doc} ('' = from the file)")
           for name, (param, doc) in OVERRIDES.items()],
+        *[DeclareLaunchArgument(name, default_value=NOT_GIVEN, description=f"remaps {frm}: {doc} ('' = no remap)")
+          for name, (frm, doc) in REMAPS.items()],
         OpaqueFunction(function=_launch_node),
     ])

@@ -18,14 +18,16 @@ source "$(dirname "${BASH_SOURCE[0]}")/interface_build.sh" "$@"
 VENV_REAL="$(cd "$VENV" && pwd -P)"
 
 build_subset() {  # NAME IMPORT_STMT
-    local name="$1" import_stmt="$2" src="$ROOT/build/$1_src" found hash
+    local name="$1" import_stmt="$2" src="$BUILD_ROOT/$1_src" found hash
     # A real package (not the one this script installs into the venv) wins.
     found="$(cd / && "$PY" -c "import $name.msg as m; print(m.__file__)" 2>/dev/null || true)"
     if [[ -n "$found" && "$(realpath "$found")" != "$VENV_REAL"/* ]]; then
         log "$name already importable from $found, not building"
         return 0
     fi
-    "$PY" "$ROOT/scripts/gen_vision_msgs.py" "$src" --package "$name" >/dev/null || die "could not generate $src"
+    # the definitions are this checkout's (aerotrack_ros.bag.msgdefs), also where aerotrack_ros is not installed
+    PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}" "$PY" "$ROOT/scripts/gen_vision_msgs.py" "$src" --package "$name" \
+        >/dev/null || die "could not generate $src"
     hash="$( (cd "$src" && find . -type f | LC_ALL=C sort | xargs sha256sum
               "$PY" -c 'import sys; print(sys.version)') | sha256sum | cut -d' ' -f1)"
     build_interface "$name" "$src" "$hash" "$import_stmt"

@@ -7,6 +7,7 @@
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${AEROTRACK_VENV:-$ROOT/.venv}"
+BUILD_ROOT="${AEROTRACK_BUILD_DIR:-$ROOT/build}"  # generated sources and CMake build trees
 PY="$VENV/bin/python"
 FORCE=0
 [[ "${1:-}" == "--force" ]] && FORCE=1
@@ -41,7 +42,7 @@ fix_wheel_cmake_paths() {
 
 build_interface() {
     local name="$1" src="$2" hash="$3" import_stmt="$4"
-    local build="$ROOT/build/$name" stamp="$VENV/share/$name/$name.build-stamp"
+    local build="$BUILD_ROOT/$name" stamp="$VENV/share/$name/$name.build-stamp"
     if [[ $FORCE -eq 0 && -f "$stamp" && "$(cat "$stamp")" == "$hash" ]] && interface_imports "$import_stmt"; then
         log "$name up to date (stamp $hash), skipping build"
         return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -263,6 +264,8 @@ def test_colcon_install_space(workspace: Workspace, tmp_path: Path) -> None:
             (p.name, p.read_text()) for p in sorted((msgs_share / kind).glob(f"*.{kind}"))]
     assert (ros_share / "config" / "aerotrack.yaml").read_text() == (ROOT / "config" / "aerotrack.yaml").read_text()
     assert (ros_share / "launch" / "aerotrack.launch.py").is_file()
+    layout = "foxglove_ground_station.json"  # the Foxglove layout docs/node.md points to
+    assert (ros_share / "config" / layout).read_text() == (ROOT / "config" / layout).read_text()
     installed = sorted(p.name for p in w.scripts.iterdir())
     cfg = (ROOT / "setup.cfg").read_text()
     assert installed and all(f"{name} = aerotrack_ros." in cfg for name in installed)
@@ -284,6 +287,27 @@ def test_colcon_install_space(workspace: Workspace, tmp_path: Path) -> None:
         client.close()
         code = stop(node)
     assert code == 0 and "Traceback" not in (tmp_path / "node.log").read_text(), _logs(tmp_path)
+    # the underlay provides vision_msgs and foxglove_msgs, as rosdep would: every output is published
+    assert "not published" not in (tmp_path / "node.log").read_text(), _logs(tmp_path)
+
+
+COLCON_TESTS = ("test_config", "test_lia", "test_msgs_build", "test_results")  # CMakeLists.txt's fast subset
+
+
+@pytest.mark.slow
+def test_colcon_test_runs_the_declared_subset(workspace: Workspace) -> None:
+    """``colcon test && colcon test-result --verbose`` in the workspace: the subset ran, against the
+    install space, and every test passed (colcon test-result exits non-zero on a failure)."""
+    r = workspace.run("colcon test --packages-select aerotrack_ros && colcon test-result --verbose --all",
+                      timeout=900)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out[-6000:]
+    m = re.search(r"Summary: (\d+) tests?, (\d+) errors?, (\d+) failures?, (\d+) skipped", out)
+    assert m, out[-3000:]
+    total, errors, failures, _ = map(int, m.groups())
+    assert total >= 50 and errors == failures == 0, out[-3000:]
+    results = workspace.ws / "build" / "aerotrack_ros" / "test_results" / "aerotrack_ros"
+    assert sorted(p.name for p in results.glob("*.xunit.xml")) == sorted(f"{t}.xunit.xml" for t in COLCON_TESTS)
 
 
 def _logs(d: Path) -> str:

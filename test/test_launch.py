@@ -24,6 +24,7 @@ from test_ros_common import Client, domain_env, spawn, stop, wait_until
 
 from aerotrack_ros.params import known_params
 from aerotrack_ros.ros.cli_args import check_params, is_ros_param, parse_ros_args
+from aerotrack_ros.ros.msgtypes import vision_msgs_installed
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / "launch" / "aerotrack.launch.py"
@@ -114,7 +115,9 @@ def node_command_line(node: Any, tmp_path: Path) -> list[str]:
             f.write_text(yaml.dump({fq: {"ros__parameters": {k: yaml.safe_load(v) for k, v in p.items()}}}))
             p = str(f)
         out += ["--params-file", str(p)]
-    return out
+    for frm, to in kw.get("remappings") or []:
+        out += ["-r", f"{frm}:={to}"]
+    return out + list(kw.get("ros_arguments") or [])
 
 
 def test_the_file_declares_a_lifecycle_node_with_known_parameters(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -191,3 +194,36 @@ def test_the_launched_command_line_starts_the_node(monkeypatch: pytest.MonkeyPat
     got = dict(zip(names, (parameter_value_to_python(v) for v in values), strict=True))
     assert got == {"query": "person", "keyframe_interval": 4, "use_sim_time": True, "image_topic": "camera/image_raw",
                    "hardware_id": "jetson-3", "auto_start": True}
+
+
+def test_remapping_arguments_and_log_level_reach_the_node(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """``image:= detections:= camera_info:=`` remap the inputs (as yolo_bringup's arguments do); the
+    node's graph shows the remapped subscriptions; ``log_level`` becomes ``--log-level``."""
+    node, _ = ros2_launch(monkeypatch, image="/front/image_raw", detections="/yolo/detections",
+                          camera_info="/front/camera_info", log_level="debug")
+    cmd = node_command_line(node, tmp_path)
+    assert cmd[-2:] == ["--log-level", "debug"]
+    with pytest.raises(ValueError, match="log_level must be one of"):
+        ros2_launch(monkeypatch, log_level="loud")
+    plain, _ = ros2_launch(monkeypatch)
+    assert plain.kwargs["remappings"] == [] and plain.kwargs["ros_arguments"] == ["--log-level", "info"]
+    domain, env = domain_env()
+    proc = spawn("aerotrack_ros.ros.node", cmd, env, tmp_path / "node.log")
+    client = Client(domain)
+    want = {"/front/image_raw": ["sensor_msgs/msg/Image"], "/yolo/detections": ["vision_msgs/msg/Detection2DArray"],
+            "/front/camera_info": ["sensor_msgs/msg/CameraInfo"]}
+
+    def subs() -> dict[str, list[str]]:
+        try:
+            return dict(client.node.get_subscriber_names_and_types_by_node("aerotrack", "/"))
+        except Exception:  # noqa: BLE001 - the node is not discovered yet
+            return {}
+    try:
+        if not vision_msgs_installed():
+            want["/yolo/detections"] = ["aerotrack_msgs/msg/DetectionArray"]
+        wait_until(lambda: all(subs().get(t) == ty for t, ty in want.items()), 30, "the remapped subscriptions")
+        assert "/camera/image_raw" not in subs() and "/detections" not in subs()
+    finally:
+        client.close()
+        code = stop(proc)
+    assert code == 0, (tmp_path / "node.log").read_text()
