@@ -146,3 +146,30 @@ def test_reconfigure_cycle_transport_and_qos(running: Any) -> None:
     n0 = len(got)
     send_frames(client, "/camera/image_raw/compressed", CompressedImage, 11, got, 5_000_000_000)
     assert [m.keyframe for m in got[n0:]] == [i % 10 == 0 for i in range(11)]  # keyframe_interval 10 applied
+
+
+def test_replay_applies_the_same_transport_rule(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A bag recorded from a compressed camera (``/camera/image_raw/compressed``): image_transport
+    compressed reads it from the base name; raw refuses it in one line; auto takes either name."""
+    from test_replay import N, write_bag
+
+    from aerotrack_ros.bag import open_bag
+    from aerotrack_ros.cli.replay import main as replay_main
+
+    bag = write_bag(tmp_path / "in.mcap", compressed=True)
+
+    def run(name: str, *params: str) -> int:
+        return replay_main([str(bag), "--output", str(tmp_path / f"{name}.mcap"), "--ytvis",
+                            str(tmp_path / f"{name}.json"), "--no-progress", *[a for p in params for a in ("-p", p)]])
+
+    assert run("compressed", "image_transport:=compressed") == 0
+    assert run("auto_base") == 0
+    assert run("auto_full", "image_topic:=/camera/image_raw/compressed") == 0
+    with open_bag(tmp_path / "compressed.mcap") as r:
+        assert r.message_count("/aerotrack/instances") == N
+    capsys.readouterr()
+    assert run("raw", "image_transport:=raw", "image_topic:=/camera/image_raw/compressed") != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "recorded as sensor_msgs/msg/CompressedImage" in err[0] and "image_transport" in err[0]
+    assert run("raw2", "image_transport:=compressed", "image_topic:=/camera/image_raw/compressed") != 0
+    assert "not in the bag" in capsys.readouterr().err

@@ -22,10 +22,13 @@ from aerotrack_ros.params import (
 
 TOPICS_HELP = """\
 topics (relative names resolve in the node's namespace; shown at the root namespace):
-  in   camera/image_raw         sensor_msgs/Image, or CompressedImage on .../compressed (image_topic)
+  in   camera/image_raw         sensor_msgs/Image, or CompressedImage on .../compressed (image_topic;
+                                image_transport:=compressed reads camera/image_raw/compressed)
   in   ~/query                  std_msgs/String, comma-separated phrases (query_topic)
   in   detections               vision_msgs/Detection2DArray or aerotrack_msgs/DetectionArray
                                 (recognizer.detections_topic, recognizer.backend detections)
+  in   (none by default)        vision_msgs/LabelInfo, transient-local: class ids -> names
+                                (recognizer.label_info_topic; or recognizer.class_names)
   out  ~/instances              aerotrack_msgs/InstanceArray, one per processed image
   out  ~/label_image            sensor_msgs/Image mono16 (built only while subscribed)
   out  ~/overlay                sensor_msgs/Image rgb8, rate-limited (built only while subscribed)

@@ -3,10 +3,12 @@
     aerotrack-node --ros-args --params-file config/aerotrack.yaml -p query:="car, person"
     aerotrack-node --help
 
-Subscribes to ``image_topic`` (Image, or CompressedImage on ``.../compressed`` or with
-``image_transport:=compressed``), ``query_topic`` (std_msgs/String) and, for
+Subscribes to ``image_topic``, the image_transport base topic (Image; CompressedImage on a name ending
+in ``/compressed`` or advertised as such; ``image_transport:=compressed``: CompressedImage on
+``<image_topic>/compressed``), ``query_topic`` (std_msgs/String) and, for
 ``recognizer.backend: detections``, ``recognizer.detections_topic`` (vision_msgs/Detection2DArray
-when the vision_msgs interface package is installed, else aerotrack_msgs/DetectionArray). Publishes
+when the vision_msgs interface package is installed, else aerotrack_msgs/DetectionArray) and
+``recognizer.label_info_topic`` (vision_msgs/LabelInfo, transient-local: class ids → names). Publishes
 ``~/instances`` (every frame), and while subscribed ``~/detections`` (vision_msgs/Detection2DArray),
 ``~/tracks`` (lifecycle events), ``~/annotations`` (foxglove_msgs/ImageAnnotations), ``~/label_image``
 (mono16), ``~/overlay`` and ``~/overlay/compressed`` (rate-limited), ``~/camera_info``; ``/diagnostics``;
@@ -16,7 +18,9 @@ serves ``~/set_query`` (docs/node.md has the topic table). Input names are relat
 Lifecycle: configure builds the pipeline (loads models), activate starts processing, deactivate
 stops it and ends the stream, cleanup frees the models; ``auto_start`` (default true) configures and
 activates at start-up (a failure leaves the node unconfigured, the reason logged and on /diagnostics).
-Structural parameters are read-only (set them at start-up); runtime ones apply from the next frame.
+Structural parameters are settable while unconfigured and apply at configure (the reconfigure cycle:
+deactivate, cleanup, set, configure); runtime ones apply from the next frame (``ros/node_params.py``).
+QoS: rclpy's ``qos_overrides.<topic>.<publisher|subscription>.<policy>`` parameters (start-up only).
 """
 
 from __future__ import annotations
