@@ -99,7 +99,9 @@ CORE_PARAMS["lia.profile"] = Param("paper", "paper (the paper's exact LIA) | uav
 NODE_PARAMS: dict[str, Param] = {
     "image_topic": Param("camera/image_raw", "input images (Image, or CompressedImage on a .../compressed topic); "
                                              "relative names resolve in the node's namespace"),
-    "image_transport": Param("auto", "auto (by topic name / recorded type) | raw | compressed",
+    "image_transport": Param("auto", "image_topic is the image_transport base: auto (CompressedImage when the name ends "
+                                     "in /compressed or it is advertised / recorded so) | raw | compressed (reads "
+                                     "<image_topic>/compressed)",
                              choices=("auto", "raw", "compressed")),
     "query_topic": Param("~/query", "std_msgs/String query input (~ = the node's name)"),
     "image_qos.reliability": Param("best_effort", "best_effort (sensor data) | reliable",

@@ -10,7 +10,7 @@
     query: ""                                 # comma-separated phrases, e.g. 'car, red truck, person'
     keyframe_interval: 25                     # Δ: frames between Recognizer runs (segment length)
     image_topic: camera/image_raw             # input images (Image, or CompressedImage on .../compressed); relative
-    image_transport: auto                     # auto (by topic name / recorded type) | raw | compressed
+    image_transport: auto                     # auto (by topic name / advertised or recorded type) | raw | compressed (reads <image_topic>/compressed)
     query_topic: ~/query                      # std_msgs/String query input (~ = the node's name)
     publish_overlay: true                     # publish ~/overlay (rgb8)
     overlay_max_rate: 5.0                     # overlay rate limit, Hz (~/overlay and ~/overlay/compressed)
@@ -64,6 +64,9 @@
       motion_measurement_noise: 2.0           # motion model: box-centre measurement std, px
       gate_growth: 0.5                        # motion model: centre gate x (1 + gate_growth * missed segments) for lost tracks
       profile: paper                          # paper (the paper's exact LIA) | uav (+ robust camera motion and motion model); lia.camera_motion / lia.motion_model set explicitly win
+    # QoS: rclpy's standard qos_overrides (start-up only), e.g.
+    # qos_overrides: {/camera/image_raw: {subscription: {reliability: reliable, depth: 50}}}
+    # image_qos / output_qos: deprecated (a value other than these defaults WARNs, naming the replacement)
     image_qos:
       reliability: best_effort                # best_effort (sensor data) | reliable
       depth: 5                                # image subscription queue depth
