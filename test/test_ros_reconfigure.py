@@ -100,7 +100,7 @@ def test_reconfigure_cycle_transport_and_qos(running: Any) -> None:
     assert d.integer_range[0].from_value == 1
     q = cli.describe("query")
     assert not q.read_only and "applies from the next frame" in q.description
-    assert not cli.describe("recognizer.class_names").read_only
+    assert "runtime" in cli.describe("recognizer.class_names").description
     # graph: raw Image on the base topic (auto), QoS from the deprecated image_qos.* (a WARN names the replacement)
     wait_until(lambda: cli.subscriptions().get("/camera/image_raw") == ["sensor_msgs/msg/Image"], 30, "node info")
     sub = client.node.get_subscriptions_info_by_topic("/camera/image_raw")[0]
@@ -116,6 +116,11 @@ def test_reconfigure_cycle_transport_and_qos(running: Any) -> None:
     r = cli.set("keyframe_interval", 10)
     assert not r.successful and "Reconfigure cycle" in r.reason and "deactivate" in r.reason, r.reason
     assert cli.set("query", "car, truck").successful
+    # the class-name map and aliases are runtime too; the back-end's own check refuses a bad alias
+    assert cli.set("recognizer.class_names", ["person", "bicycle", "car"]).successful
+    assert cli.set("recognizer.label_aliases", "truck:car").successful
+    r = cli.set("recognizer.label_aliases", "truck-car")
+    assert not r.successful and "recognizer.label_aliases" in r.reason and "label:phrase" in r.reason
     send_frames(client, "/camera/image_raw", Image, 6, got, 1_000_000_000)
     assert [m.keyframe for m in got] == [i % 5 == 0 for i in range(6)]
     # inactive: still refused (cleanup first)

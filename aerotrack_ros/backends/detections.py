@@ -92,7 +92,7 @@ class DetectionsRecognizer:
         self._looked_up: int | None = None  # the image stamp detect() was asked for last
         self._cond = threading.Condition()
         self.missing_stamps = 0  # keyframes for which no detections arrived
-        self.labels = LabelMatcher(self.config.class_names, parse_aliases(self.config.label_aliases))
+        self.labels = LabelMatcher(self.config.class_names, self.config.label_aliases)
 
     @property
     def unmatched_detections(self) -> int:
@@ -168,6 +168,7 @@ class DetectionsRecognizer:
             self.missing_stamps += 1
             log.debug("no detections for stamp %d", stamp)
             return []
+        self.labels.configure(self.config.class_names, self.config.label_aliases)  # runtime changes (node)
         by_phrase = {p.lower(): p for p in phrases}
         out, unmatched = [], []
         for d in dets:

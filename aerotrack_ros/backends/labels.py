@@ -69,15 +69,23 @@ def _id_key(label: str) -> str:
 class LabelMatcher:
     """Maps detector labels to query phrases and keeps the books on those that match none (thread-safe)."""
 
-    def __init__(self, class_names: Sequence[str] = (), aliases: Mapping[str, str] | None = None) -> None:
-        self._class_names = {str(i): n for i, n in enumerate(class_names) if n}
-        self._aliases = dict(aliases or {})
+    def __init__(self, class_names: Sequence[str] = (), aliases: str = "") -> None:
+        self._key: tuple = ()
         self._label_info: dict[str, str] = {}
+        self.configure(class_names, aliases)
         self._lock = threading.Lock()
         self.unmatched = 0  # detections whose label matched no phrase
         self._seen: Counter[str] = Counter()  # their labels since the last WARN
         self._last_warn = -1e9
         self.warn: Callable[[str], None] = log.warning  # the node routes it to its ROS logger
+
+    def configure(self, class_names: Sequence[str], aliases: str) -> None:
+        """``recognizer.class_names`` and ``recognizer.label_aliases`` (again at run time: rebuilt when changed)."""
+        key = (tuple(class_names), aliases)
+        if key != self._key:
+            self._class_names = {str(i): n for i, n in enumerate(class_names) if n}
+            self._aliases = parse_aliases(aliases)
+            self._key = key
 
     def set_label_info(self, names: Mapping[str, str]) -> None:
         """The class map of a received LabelInfo (wins over ``class_names``)."""

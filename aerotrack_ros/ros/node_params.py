@@ -27,7 +27,7 @@ NODE_DEFAULTS: dict[str, Any] = {"recognizer.wait_s": 0.5}
 # Parameters that may change in any state; they apply from the next frame / keyframe.
 RUNTIME_PARAMS = ({"query", "publish_overlay", "overlay_max_rate", "no_image_warn_s",
                    "recognizer.score_threshold", "recognizer.nms_iou", "recognizer.max_detections",
-                   "recognizer.budget"}
+                   "recognizer.budget", "recognizer.class_names", "recognizer.label_aliases"}
                   | {f"lia.{f.name}" for f in dataclasses.fields(LIAConfig) if f.name not in LIA.STRUCTURAL})
 # Parameters that go: still accepted (a WARN names the replacement at configure) for one release.
 DEPRECATED: dict[str, str] = {
@@ -50,6 +50,18 @@ def with_node_defaults(params: Mapping[str, Any]) -> dict[str, Any]:
 
 def _known_for(params: Mapping[str, Any]) -> dict[str, Any]:
     return known_params(*(str(params.get(n, CORE_PARAMS[n].default)) for n in BACKENDS))
+
+
+def check_backend_fields(settings: Any, kinds: set[str]) -> None:
+    """The back-ends' own checks of their fields (their config dataclasses), without building them;
+    ``kinds``: which of 'recognizer' / 'segmenter' to check."""
+    from aerotrack_ros.backends import config_class, config_from_params
+    from aerotrack_ros.params import backend_class
+
+    for kind, name, fields in (("recognizer", settings.recognizer_backend, settings.recognizer_params),
+                               ("segmenter", settings.segmenter_backend, settings.segmenter_params)):
+        if kind in kinds:
+            config_from_params(config_class(backend_class(kind, name)), dict(fields))
 
 
 def bad_reason(exc: BaseException) -> str:
@@ -181,6 +193,7 @@ class NodeParams:
             if "query" in changes and getattr(self, "pipeline", None) is not None:
                 parse_query(str(changes["query"]))
             settings = resolve(self.settings_params(changes, known))
+            check_backend_fields(settings, {n.split(".")[0] for n in changes})
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=bad_reason(exc))
         self._explicit.update(changes)
