@@ -159,3 +159,17 @@ def test_live_detector_with_label_info_equals_replay(tmp_path: Path) -> None:
         offline = [m.msg for m in r.messages(["/aerotrack/instances"])]
     assert per_frame_ids(got) == per_frame_ids(offline)
     assert len({g for s in per_frame_ids(got) for g, _ in s}) == 6
+
+
+def test_batch_gives_the_replays_tracks(tmp_path: Path) -> None:
+    """aerotrack-batch (serial: no Ray needed) with the same parameters writes the replay's YouTube-VIS."""
+    from aerotrack_ros.batch.cli import main as batch_main
+
+    bag = write_detector_bag(tmp_path / "det.mcap")
+    params = [*VEHICLE, f"recognizer.label_info_topic:={LABELS}", f"keyframe_interval:={KF}"]
+    code, _, _ = replay(tmp_path, bag, "replayed", *params[:-1])
+    assert code == 0
+    assert batch_main([str(bag), "--out", str(tmp_path / "batch"), "--serial", "--no-progress",
+                       *[a for p in params for a in ("-p", p)]]) == 0
+    got = json.loads((tmp_path / "batch" / "det.json").read_text())
+    assert got == json.loads((tmp_path / "replayed.json").read_text()) and {r["label"] for r in got} == {"vehicle"}
