@@ -75,7 +75,7 @@ def descriptor(name: str, default: Any) -> ParameterDescriptor:
     if name in DEPRECATED:
         doc += f" (deprecated: use {DEPRECATED[name]})"
     note = RUNTIME_NOTE if name in RUNTIME_PARAMS else STRUCTURAL_NOTE
-    string_list = isinstance(default, list)  # recognizer.class_names: a typed (string array) parameter
+    string_list = is_string_list(default)  # recognizer.class_names: a typed (string array) parameter
     d = ParameterDescriptor(description=f"{doc} [{note}]", dynamic_typing=not string_list)
     if string_list:
         d.type = Parameter.Type.STRING_ARRAY.value
@@ -89,9 +89,14 @@ def descriptor(name: str, default: Any) -> ParameterDescriptor:
     return d
 
 
+def is_string_list(value: Any) -> bool:
+    """A list of strings, the empty list too (``recognizer.class_names``); not ``geo.mount_rpy``'s numbers."""
+    return isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
+
+
 def override(name: str, value: Any) -> Parameter:
     """A Python value as a parameter override (a list of strings, empty too, is a string array)."""
-    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+    if is_string_list(value):
         return Parameter(name, Parameter.Type.STRING_ARRAY, list(value))
     return Parameter(name, value=value)
 
@@ -113,7 +118,7 @@ class NodeParams:
     def _declare(self, name: str, default: Any) -> Any:
         self._declaring = True
         try:
-            if isinstance(default, list):  # typed string array: an empty default has no type of its own
+            if is_string_list(default):  # typed string array: an empty default has no type of its own
                 value = self.declare_parameter(name, Parameter.Type.STRING_ARRAY,  # type: ignore[attr-defined]
                                                descriptor(name, default)).value
                 if value is None:
