@@ -26,6 +26,7 @@ from aerotrack_ros.bag.names import (
     RANGE_TYPE,
 )
 from aerotrack_ros.geo.config import GeoConfig
+from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_fast
 from aerotrack_ros.geo.stage import GeoFrame, GeoStage
 from aerotrack_ros.overlay import id_colour
 
@@ -141,6 +142,13 @@ def geo_tracks_msg(factory: Any, g: GeoFrame) -> object:
 
 
 def geojson_text(g: GeoFrame) -> str:
+    """A FeatureCollection (formatted directly by ``geo_encode.geojson_fast``; :func:`geojson_reference` when a
+    number is not finite — the same text either way, tested)."""
+    text = geojson_fast(g)
+    return text if text is not None else geojson_reference(g)
+
+
+def geojson_reference(g: GeoFrame) -> str:
     """A FeatureCollection: one Point per track ([lon, lat], GeoJSON order); properties ``id`` (global id),
     ``label``, ``score``, ``sigma_m`` (1-σ horizontal radius), ``speed_mps`` when known, ``name`` and a
     ``style`` colour (the id's colour in the overlay) for Foxglove's Map panel."""
@@ -164,10 +172,11 @@ def geojson_text(g: GeoFrame) -> str:
 def emit_geo(factory: Any, g: GeoFrame, emit: Callable[[str, object, str], None],
              wants: Callable[[str], bool]) -> None:
     """The frame's geo outputs that are consumed."""
+    # written straight to CDR (geo_encode: the same bytes as serialising geo_tracks_msg / a GeoJSON message)
     if wants("tracks/geo"):
-        emit("tracks/geo", geo_tracks_msg(factory, g), GEO_TRACKS_TYPE)
+        emit("tracks/geo", geo_tracks_cdr(g))
     if wants("tracks/geojson"):
-        emit("tracks/geojson", factory.store.types[GEOJSON_TYPE](geojson=geojson_text(g)), GEOJSON_TYPE)
+        emit("tracks/geojson", geojson_cdr(geojson_text(g)))
 
 
 MAX_HOLD_FRAMES = 64  # replay holds at most this many frames back waiting for their pose samples

@@ -1,0 +1,62 @@
+"""The geo outputs' direct encoders (aerotrack_ros.geo_encode) write exactly the bytes rosbags writes for
+``geo_tracks_msg`` and for a foxglove_msgs/GeoJSON of the reference GeoJSON text (json.dumps of a document):
+on empty frames, odd label lengths, non-ASCII and quoted labels, tracks with and without velocity, frames
+with a fix covariance, and the fallback for a non-finite number."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aerotrack_ros.bag.names import GEO_TRACKS_TYPE, GEOJSON_TYPE
+from aerotrack_ros.core.types import CropMask, FrameResult, Instance
+from aerotrack_ros.geo.config import GeoConfig
+from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
+from aerotrack_ros.geo.stage import GeoStage
+from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_fast
+from aerotrack_ros.geo_frames import geo_tracks_msg, geojson_reference, geojson_text
+from aerotrack_ros.messages import MessageFactory
+
+F = MessageFactory()
+INFO = type("I", (), {"k": [500.0, 0, 320, 0, 500.0, 256, 0, 0, 1], "d": [-0.1, 0.01, 0, 0, 0],
+                      "distortion_model": "plumb_bob", "width": 640, "height": 512})()
+LABELS = ["car", "red truck", "", "vélo", 'a "quoted"\\ one', "bus stop 12345", "車"]
+
+
+def _geo_frames() -> list:
+    rng = np.random.default_rng(5)
+    st = GeoStage(GeoConfig(fix_topic="f", attitude_topic="a", mount_rpy_deg=(0.0, 60.0, 0.0), ground_altitude=400.0))
+    for k in range(-2, 40):
+        cov = [2.0, 0.3, 1.5] if k % 2 else [math.nan] * 3
+        st.inputs.fix.add(1_000_000_000 + k * 33_333_333, [47.0 + k * 1e-6, 8.0, 500.0, *cov])
+        st.inputs.attitude.add(1_000_000_000 + k * 33_333_333, matrix_quat(rpy_matrix(0.0, 0.01 * k, 0.3)))
+    out = []
+    for k in range(30):
+        insts = []
+        for j in range(k % 8):
+            m = CropMask.from_crop(rng.random((int(rng.integers(2, 12)), int(rng.integers(2, 12)))) < 0.7,
+                                   200 + 30 * j + k, 100 + 20 * j, (512, 640))
+            if m.area:
+                insts.append(Instance(1 + j * 37, j, LABELS[(k + j) % len(LABELS)], float(rng.random()), m, m.box))
+        g = st.compute(FrameResult(k, 1_000_000_000 + k * 33_333_333, "cam" + "x" * (k % 3),
+                                   (512, 640), k % 5 == 0, k // 5, insts), INFO)
+        assert g is not None
+        out.append(g)
+    assert any(g.velocity_valid.any() for g in out) and any(not g.ids for g in out)
+    return out
+
+
+def test_geo_outputs_are_the_serialised_bytes():
+    for g in _geo_frames():
+        assert geo_tracks_cdr(g) == F.serialize(geo_tracks_msg(F, g), GEO_TRACKS_TYPE)
+        ref = geojson_reference(g)
+        assert geojson_fast(g) == ref == geojson_text(g)
+        assert geojson_cdr(ref) == F.serialize(F.store.types[GEOJSON_TYPE](geojson=ref), GEOJSON_TYPE)
+
+
+def test_geojson_falls_back_to_json_for_a_non_finite_number():
+    g = next(g for g in _geo_frames() if len(g.ids) > 1)
+    g.covariance = g.covariance.copy()
+    g.covariance[1, 0, 0] = math.inf
+    assert geojson_fast(g) is None and geojson_text(g) == geojson_reference(g) and "Infinity" in geojson_text(g)
