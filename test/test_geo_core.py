@@ -155,6 +155,15 @@ def test_velocity_least_squares():
     assert not ok[0]
 
 
+def test_velocity_within_the_first_ring_of_samples():
+    """A young track (fewer samples than the ring holds: unset slots) gets a finite velocity once valid."""
+    v = VelocityTracker(window_s=1.0)
+    for k in range(12):
+        vel, ok = v.update(k / 30, [3], np.array([[4.0 * k / 30, 1.0]]))
+    assert ok[0]
+    np.testing.assert_allclose(vel, [[4.0, 0.0]], atol=1e-9)
+
+
 def test_covariance_first_order_values():
     c = cam()
     g = project_to_ground(c, [[CX, CY]], r_opt(), 100.0, attitude_sigma_rad=math.radians(1.0))

@@ -65,7 +65,7 @@ class VelocityTracker:
         t = x[..., 0] - t_s  # relative times (well conditioned)
         m = t >= -self.window_s  # NaN (unset) compares false; every sample is <= now
         t0 = np.where(m, t, 0.0)
-        p = x[..., 1:] * m[..., None]
+        p = np.where(m[..., None], x[..., 1:], 0.0)  # unset slots hold NaN: NaN * 0 would be NaN
         n = m.sum(1)
         st = t0.sum(1)
         den = n * np.einsum("ij,ij->i", t0, t0) - st * st
