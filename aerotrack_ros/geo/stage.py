@@ -80,29 +80,38 @@ def contact_points(instances: Sequence[object], contact: str = "centroid") -> tu
     """(indices of the instances with a mask, N x 2 contact pixels): the mask centroid (the small masks in
     one padded batch, larger ones by OpenCV's moments), or the box's bottom-centre; pixel centres at integer
     coordinates, as OpenCV and CameraInfo's K."""
-    idx = [i for i, inst in enumerate(instances) if inst.mask.area]  # type: ignore[attr-defined]
+    all_masks = [inst.mask for inst in instances]  # type: ignore[attr-defined]
+    idx = [i for i, m in enumerate(all_masks) if m.area]
     if not idx:
         return idx, np.zeros((0, 2))
     if contact == "bottom_centre":
         b = np.array([instances[i].box for i in idx], dtype=np.float64)  # type: ignore[attr-defined]
         return idx, np.column_stack([(b[:, 0] + b[:, 2] - 1) / 2, b[:, 3] - 0.5])
-    masks = [instances[i].mask for i in idx]  # type: ignore[attr-defined]
+    masks = [all_masks[i] for i in idx] if len(idx) < len(all_masks) else all_masks
+    crops = [m.crop for m in masks]
+    shapes = [c.shape for c in crops]
     out = np.empty((len(masks), 2))
-    small = [k for k, m in enumerate(masks) if m.crop.shape[0] <= PAD_MAX and m.crop.shape[1] <= PAD_MAX]
-    if small:  # one padded batch: row and column sums of all small masks at once
-        hm = max(masks[k].crop.shape[0] for k in small)
-        wm = max(masks[k].crop.shape[1] for k in small)
-        batch = np.zeros((len(small), hm, wm), np.uint8)
-        for j, k in enumerate(small):
-            h, w = masks[k].crop.shape
-            batch[j, :h, :w] = masks[k].crop
+    small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
+    if small:  # one padded batch: row and column sums of all small masks at once (zero padding adds nothing)
+        if len(small) == len(crops) and shapes.count(shapes[0]) == len(shapes):
+            batch = np.stack(crops)  # all one size (no padding needed)
+            hm, wm = shapes[0]
+        else:
+            hm = max(shapes[k][0] for k in small)
+            wm = max(shapes[k][1] for k in small)
+            batch = np.zeros((len(small), hm, wm), np.uint8)
+            for j, k in enumerate(small):
+                h, w = shapes[k]
+                batch[j, :h, :w] = crops[k]
         cols, rows = batch.sum(1, dtype=np.float64), batch.sum(2, dtype=np.float64)
         area = cols.sum(1)
-        out[small, 0] = cols @ np.arange(wm) / area + [masks[k].x0 for k in small]
-        out[small, 1] = rows @ np.arange(hm) / area + [masks[k].y0 for k in small]
-    for k in set(range(len(masks))) - set(small):  # large masks one by one
-        m = cv2.moments(masks[k].crop.view(np.uint8), binaryImage=True)
-        out[k] = (masks[k].x0 + m["m10"] / m["m00"], masks[k].y0 + m["m01"] / m["m00"])
+        sel = slice(None) if len(small) == len(masks) else small
+        out[sel, 0] = cols @ np.arange(wm) / area + [masks[k].x0 for k in small]
+        out[sel, 1] = rows @ np.arange(hm) / area + [masks[k].y0 for k in small]
+    if len(small) < len(masks):
+        for k in sorted(set(range(len(masks))) - set(small)):  # large masks one by one
+            m = cv2.moments(crops[k].view(np.uint8), binaryImage=True)
+            out[k] = (masks[k].x0 + m["m10"] / m["m00"], masks[k].y0 + m["m01"] / m["m00"])
     return idx, out
 
 
