@@ -23,6 +23,8 @@ from .camera import CameraModel
 MIN_DEPRESSION_DEG = 3.0
 _SIN_MIN = math.sin(math.radians(MIN_DEPRESSION_DEG))
 PIXEL_STEP = 0.5  # central-difference step of the undistortion's derivative, px
+# the point itself and its steps +u, −u, +v, −v
+_STEPS = np.array([[0.0, 0.0], [PIXEL_STEP, 0.0], [-PIXEL_STEP, 0.0], [0.0, PIXEL_STEP], [0.0, -PIXEL_STEP]])[:, None]
 
 
 @dataclass
@@ -63,36 +65,35 @@ def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np
         raise ValueError(f"height above ground must be > 0 m, got {height:.3f}")
     n = len(px)
     if pixel_sigma > 0:  # one undistortion call: the points and central steps in u and in v
-        du, dv = (PIXEL_STEP, 0.0), (0.0, PIXEL_STEP)
-        n5 = camera.normalised(np.concatenate([px, px + du, px - du, px + dv, px - dv])).reshape(5, n, 2)
+        n5 = camera.normalised((px[None] + _STEPS).reshape(-1, 2)).reshape(5, n, 2)
         norm = n5[0]
-        dn = np.stack([n5[1] - n5[2], n5[3] - n5[4]], axis=2) / (2 * PIXEL_STEP)  # N x 2 (x, y) x 2 (u, v)
+        # d(x, y) / d(u, v) by central differences, as (x, y) x (u, v) x N
+        dn = ((n5[1::2] - n5[2::2]) / (2 * PIXEL_STEP)).transpose(2, 0, 1)
     else:
         norm = camera.normalised(px)
     r = r_enu_optical
     rays = norm @ r[:, :2].T + r[:, 2]
     en, valid, rng, safe = _ground(rays, height)
-    blocks: list[np.ndarray] = []
-    sig: list[float] = []
+    # The covariance per component (east, north) x (east, north) x N, each source in closed form: a few
+    # operations on length-N rows instead of N small matrix products.
+    cov2 = np.zeros((2, 2, n))
+    q = rays[:, :2].T / safe  # (d_x, d_y) / (−d_z), 2 x N
     if pixel_sigma > 0:  # dd = R e_x, R e_y per unit of normalised x, y (constant vectors)
-        h_d = height / safe
-        j_norm = h_d[:, None, None] * r[:2, :2] + (rays[:, :2] * (h_d / safe)[:, None])[:, :, None] * r[2, :2]
-        blocks.append(j_norm @ dn)
-        sig += [pixel_sigma] * 2
-    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes, in closed form
-        dx, dy = rays[:, 0] / safe, rays[:, 1] / safe
-        hxy = height * dx * dy
-        blocks.append(np.stack([np.stack([hxy, -height * (1 + dx * dx), -height * dy]),  # east row
-                                np.stack([height * (1 + dy * dy), -hxy, height * dx])]).transpose(2, 0, 1))
-        sig += [attitude_sigma_rad] * 3
-    if height_sigma > 0:
-        blocks.append((en / height)[:, :, None])  # the ground point scales with the height
-        sig.append(height_sigma)
-    if blocks:
-        j = np.concatenate(blocks, axis=2)
-        js = j * np.asarray(sig)
-        cov = js @ js.transpose(0, 2, 1)
-    else:
-        cov = np.zeros((n, 2, 2))
+        j_norm = (height / safe) * (r[:2, :2, None] + q[:, None, :] * r[2, :2, None])  # (e, n) x (x, y) x N
+        j_pix = (j_norm[:, :, None, :] * dn[None]).sum(1)  # (e, n) x (u, v) x N
+        cov2 += pixel_sigma ** 2 * (j_pix[:, None] * j_pix[None]).sum(2)
+    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = h [[xy, −(1+x²), −y], [1+y², −xy, x]]
+        q2 = q * q
+        xy = q[0] * q[1]
+        s2 = (attitude_sigma_rad * height) ** 2
+        cov2[0, 0] += s2 * (xy * xy + (1 + q2[0]) ** 2 + q2[1])
+        cov2[1, 1] += s2 * ((1 + q2[1]) ** 2 + xy * xy + q2[0])
+        c_en = s2 * xy * (1 + q2[0] + q2[1])
+        cov2[0, 1] += c_en
+        cov2[1, 0] += c_en
+    if height_sigma > 0:  # the ground point scales with the height
+        j_h = en.T * (height_sigma / height)
+        cov2 += j_h[:, None] * j_h[None]
+    cov = cov2.transpose(2, 0, 1)
     cov[~valid] = np.nan
     return GroundPoints(en, valid, cov, rng)

@@ -13,6 +13,7 @@ import threading
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -76,6 +77,15 @@ class GeoFrame:
                          float(self.range_m[k])) for k in range(len(self.ids))]
 
 
+@lru_cache(maxsize=256)
+def _moment_grid(h: int, w: int) -> np.ndarray:
+    """(h·w) x 3: each pixel's column, row and 1 (a crop's first moments and area in one product)."""
+    y, x = np.mgrid[0:h, 0:w]
+    grid = np.column_stack([x.ravel(), y.ravel(), np.ones(h * w)]).astype(np.float64)
+    grid.flags.writeable = False
+    return grid
+
+
 def contact_points(instances: Sequence[object], contact: str = "centroid") -> tuple[list[int], np.ndarray]:
     """(indices of the instances with a mask, N x 2 contact pixels): the mask centroid (the small masks in
     one padded batch, larger ones by OpenCV's moments), or the box's bottom-centre; pixel centres at integer
@@ -90,24 +100,23 @@ def contact_points(instances: Sequence[object], contact: str = "centroid") -> tu
     masks = [all_masks[i] for i in idx] if len(idx) < len(all_masks) else all_masks
     crops = [m.crop for m in masks]
     shapes = [c.shape for c in crops]
-    out = np.empty((len(masks), 2))
     small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
-    if small:  # one padded batch: row and column sums of all small masks at once (zero padding adds nothing)
+    out = np.empty((len(masks), 2))
+    if small:  # one batch of all small masks: (x, y, 1) moments in one product; zero padding adds nothing
         if len(small) == len(crops) and shapes.count(shapes[0]) == len(shapes):
-            batch = np.stack(crops)  # all one size (no padding needed)
-            hm, wm = shapes[0]
+            hm, wm = shapes[0]  # all one size: no padding
+            batch = np.concatenate(crops).reshape(len(crops), hm * wm)
         else:
             hm = max(shapes[k][0] for k in small)
             wm = max(shapes[k][1] for k in small)
-            batch = np.zeros((len(small), hm, wm), np.uint8)
+            padded = np.zeros((len(small), hm, wm), np.uint8)
             for j, k in enumerate(small):
                 h, w = shapes[k]
-                batch[j, :h, :w] = crops[k]
-        cols, rows = batch.sum(1, dtype=np.float64), batch.sum(2, dtype=np.float64)
-        area = cols.sum(1)
-        sel = slice(None) if len(small) == len(masks) else small
-        out[sel, 0] = cols @ np.arange(wm) / area + [masks[k].x0 for k in small]
-        out[sel, 1] = rows @ np.arange(hm) / area + [masks[k].y0 for k in small]
+                padded[j, :h, :w] = crops[k]
+            batch = padded.reshape(len(small), hm * wm)
+        mom = batch.astype(np.float64) @ _moment_grid(hm, wm)  # Σx, Σy, area: integers, exact in float64
+        xy0 = np.array([(masks[k].x0, masks[k].y0) for k in small], dtype=np.float64)
+        out[slice(None) if len(small) == len(masks) else small] = mom[:, :2] / mom[:, 2:] + xy0
     if len(small) < len(masks):
         for k in sorted(set(range(len(masks))) - set(small)):  # large masks one by one
             m = cv2.moments(crops[k].view(np.uint8), binaryImage=True)
