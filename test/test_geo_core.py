@@ -80,6 +80,18 @@ def test_camera_info_checks_and_scaling():
     np.testing.assert_allclose(half.k, [[250, 0, 160], [0, 250, 128], [0, 0, 1]])
 
 
+def test_local_frame_enu_is_pymap3d_bit_for_bit():
+    rng = np.random.default_rng(4)
+    for lat0, lon0, alt0 in ((47.3769, 8.5417, 408.0), (-33.9, 151.2, -20.0), (78.2, -15.6, 1200.0)):
+        f = LocalFrame(lat0, lon0, alt0)
+        lat, lon = lat0 + rng.normal(0, 0.02, 50), lon0 + rng.normal(0, 0.02, 50)
+        alt = alt0 + rng.normal(0, 50, 50)
+        ref = pymap3d.geodetic2enu(lat, lon, alt, lat0, lon0, alt0)
+        assert all(np.array_equal(a, b) for a, b in zip(f._enu(lat, lon, alt), ref, strict=True))
+        one = pymap3d.geodetic2enu(float(lat[0]), float(lon[0]), float(alt[0]), lat0, lon0, alt0)
+        assert f.to_enu(float(lat[0]), float(lon[0]), float(alt[0])) == tuple(float(v) for v in one)
+
+
 def test_local_frame_matches_pymap3d():
     f = LocalFrame(47.3769, 8.5417, 408.0)
     e, n = np.array([0.0, 100.0, -350.0, 480.0, 900.0, -1400.0]), np.array([0.0, 50.0, 200.0, -120.0, 400.0, -1400])

@@ -179,25 +179,30 @@ class GeoStage:
             self._ref = ground
         gp = project_to_ground(cam, px, pose.r_enu_camera @ R_BODY_OPTICAL, pose.height, cfg.pixel_sigma_px,
                                math.radians(cfg.attitude_sigma_deg), cfg.height_sigma_m)
-        ok = np.flatnonzero(gp.valid)
-        if len(ok) < len(idx):
-            self.count("tracks_above_horizon", len(idx) - len(ok))
-        out.lat, out.lon, out.alt = ground.to_geodetic(gp.en[ok, 0], gp.en[ok, 1])
+        ok: np.ndarray | slice = np.flatnonzero(gp.valid)
+        n_ok = len(ok)
+        if n_ok < len(idx):
+            self.count("tracks_above_horizon", len(idx) - n_ok)
+            chosen = [insts[idx[j]] for j in ok]
+        else:  # all of them (the usual case): views, no copies
+            ok = slice(None)
+            chosen = insts if len(idx) == len(insts) else [insts[i] for i in idx]
+        en = gp.en[ok]
+        out.lat, out.lon, out.alt = ground.to_geodetic(en[:, 0], en[:, 1])
         de, dn, _ = self._ref.to_enu(pose.lat, pose.lon, pose.ground_alt)
-        chosen = [insts[idx[j]] for j in ok]
         out.ids = [int(i.global_id) for i in chosen]
         out.labels = [str(i.label) for i in chosen]
         out.scores = [float(i.score) for i in chosen]
         out.velocity, out.velocity_valid = self.velocity.update(r.stamp / 1e9, out.ids,  # type: ignore[attr-defined]
-                                                                gp.en[ok] + (de, dn))
-        cov = np.zeros((len(ok), 3, 3))
+                                                                en + (de, dn))
+        cov = np.zeros((n_ok, 3, 3))
         cov[:, :2, :2] = gp.cov[ok] + (pose.fix_cov if pose.fix_cov is not None else 0.0)
         cov[:, 2, 2] = cfg.height_sigma_m ** 2
         out.covariance = cov
         out.pixel, out.range_m = px[ok], gp.range_m[ok]
         with self._lock:
             self.counts["frames"] += 1
-            self.counts["tracks"] += len(ok)
+            self.counts["tracks"] += n_ok
         return out
 
     def compute_safe(self, result: object, camera_info: object | None, frame: object) -> GeoFrame | None:

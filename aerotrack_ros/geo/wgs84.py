@@ -4,12 +4,15 @@ pymap3d's ``enu2geodetic`` costs ~0.13 ms per call even for one point (its ``ece
 its ``geodetic2enu`` ~0.04 ms for a whole array. :class:`LocalFrame` therefore inverts the cheap
 direction: a first guess from the local derivatives at (or near) the origin, then one Newton step through
 ``geodetic2enu`` for all of a frame's points at once — equal to ``enu2geodetic`` within 1 mm up to
-2 km from the origin (test_geo_core), at a third of its cost.
+2 km from the origin (test_geo_core), at a third of its cost. Per frame, ``geodetic2enu`` runs as
+pymap3d's own formulas with the origin's ECEF position and trigonometry computed once per frame
+(:meth:`LocalFrame._enu`: equal to pymap3d's result bit for bit, tested), which halves its cost again.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pymap3d
@@ -21,6 +24,17 @@ _REUSE_DEG, _REUSE_M = 1e-3, 100.0
 _JACOBIAN: list[tuple[float, float, float, np.ndarray] | None] = [None]
 _EARTH_R = 6_371_000.0
 WGS84 = pymap3d.Ellipsoid.from_name("wgs84")  # built once (pymap3d builds it per call otherwise)
+_A, _B = WGS84.semimajor_axis, WGS84.semiminor_axis
+_A2, _BA2 = _A**2, (_B / _A) ** 2
+
+
+def _ecef(lat: np.ndarray | float, lon: np.ndarray | float, alt: np.ndarray | float) -> tuple:
+    """pymap3d.geodetic2ecef (WGS84, degrees), its formulas and numpy functions in its order: equal bit for
+    bit (test_geo_core), without its per-call set-up."""
+    la, lo = np.radians(lat), np.radians(lon)
+    cl, sl = np.cos(la), np.sin(la)
+    n = _A2 / np.hypot(_A * cl, _B * sl)
+    return (n + alt) * cl * np.cos(lo), (n + alt) * cl * np.sin(lo), (n * _BA2 + alt) * sl
 
 
 @dataclass(frozen=True)
@@ -45,6 +59,20 @@ class LocalFrame:
         object.__setattr__(self, "_inv", np.linalg.inv(jac))
         _JACOBIAN[0] = (self.lat, self.lon, self.alt, self._inv)
 
+    @cached_property
+    def _origin(self) -> tuple:
+        """The origin in ECEF and the sines / cosines of its latitude and longitude (pymap3d.uvw2enu's)."""
+        la, lo = np.radians(self.lat), np.radians(self.lon)
+        return (*_ecef(self.lat, self.lon, self.alt), np.cos(la), np.sin(la), np.cos(lo), np.sin(lo))
+
+    def _enu(self, lat: np.ndarray | float, lon: np.ndarray | float, alt: np.ndarray | float) -> tuple:
+        """pymap3d.geodetic2enu into this frame, bit for bit (its formulas), the origin's part computed once."""
+        x0, y0, z0, cla, sla, clo, slo = self._origin
+        x, y, z = _ecef(lat, lon, alt)
+        u, v, w = x - x0, y - y0, z - z0
+        t = clo * u + slo * v
+        return -slo * u + clo * v, -sla * t + cla * w, cla * t + sla * w
+
     def to_geodetic(self, east: np.ndarray, north: np.ndarray, up: np.ndarray | float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ENU metres → (lat, lon, alt) arrays."""
@@ -57,13 +85,13 @@ class LocalFrame:
         lat = self.lat + inv[0, 0] * e + inv[0, 1] * n
         lon = self.lon + inv[1, 0] * e + inv[1, 1] * n
         alt = self.alt + u + (e * e + n * n) / (2 * _EARTH_R)  # the tangent plane rises over the ellipsoid
-        e2, n2, u2 = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt, WGS84)
+        e2, n2, u2 = self._enu(lat, lon, alt)
         de, dn = e - e2, n - n2
         return lat + inv[0, 0] * de + inv[0, 1] * dn, lon + inv[1, 0] * de + inv[1, 1] * dn, alt + (u - u2)
 
     def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """One geodetic point → ENU metres in this frame (exact)."""
-        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, self.lat, self.lon, self.alt, WGS84)
+        e, n, u = self._enu(lat, lon, alt)
         return float(e), float(n), float(u)
 
 
