@@ -26,8 +26,8 @@ from aerotrack_ros.bag.names import (
     RANGE_TYPE,
 )
 from aerotrack_ros.geo.config import GeoConfig
-from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_fast
 from aerotrack_ros.geo.stage import GeoFrame, GeoStage
+from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_fast
 from aerotrack_ros.overlay import id_colour
 
 log = logging.getLogger("aerotrack_ros.geo")

@@ -3,8 +3,10 @@
 A frame of a 640x512 stream holds ``n`` car-sized masks (22 x 10 px); the stage has a fix and an attitude
 sample every 33 ms (interpolated), an oblique camera (30° off nadir) at 100 m. Measured per frame:
 ``core`` = GeoStage.compute (wall time; ``core_cpu`` its thread CPU time, less sensitive to a busy host) (contact points, undistortion, ground projection with covariance Jacobians,
-WGS84, pose interpolation, velocity), ``messages`` = ~/tracks/geo + ~/tracks/geojson built and
-serialised; and, for scale in the same run, the frame's ~/instances message (built and serialised) that
+WGS84, pose interpolation, velocity), ``messages`` = ~/tracks/geo + ~/tracks/geojson as the frame path
+writes them (CDR bytes straight from the frame: ``geo_encode``), ``messages_rosbags`` = the same bytes the
+older way (message objects built and serialised by rosbags, GeoJSON text through ``json.dumps`` of a
+document); and, for scale in the same run, the frame's ~/instances message (CDR bytes, as the frame path writes it) that
 the frame path publishes anyway. Per frame, the median of the fastest of 3 passes counts (shared host).
 The geo core is a fixed number of small numpy operations, so its cost scales with the host's per-call
 overhead: the run also times one 10-element numpy add (``numpy_add10_us``) and reports the core's
@@ -31,8 +33,15 @@ from aerotrack_ros.core.types import CropMask, FrameResult, Instance
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
 from aerotrack_ros.geo.stage import GeoStage
-from aerotrack_ros.geo_frames import GEO_TRACKS_TYPE, GEOJSON_TYPE, geo_tracks_msg, geojson_text
-from aerotrack_ros.messages import INSTANCES_TYPE, MessageFactory
+from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr
+from aerotrack_ros.geo_frames import (
+    GEO_TRACKS_TYPE,
+    GEOJSON_TYPE,
+    geo_tracks_msg,
+    geojson_reference,
+    geojson_text,
+)
+from aerotrack_ros.messages import MessageFactory
 
 H, W = 512, 640
 FRAMES, PASSES = 150, 3
@@ -73,7 +82,7 @@ def measure(n: int) -> dict[str, float]:
     best: dict[str, list[float]] = {}
     for _ in range(PASSES):
         st = stage()
-        t_core, t_msg, t_inst = [], [], []
+        t_core, t_msg, t_inst, t_old = [], [], [], []
         t_cpu = []
         for r, enc in zip(fr, encoded, strict=True):
             c0 = time.thread_time()
@@ -81,22 +90,26 @@ def measure(n: int) -> dict[str, float]:
             g = st.compute(r, INFO)
             t1 = time.perf_counter()
             t_cpu.append(time.thread_time() - c0)
-            f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
-            f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_text(g)), GEOJSON_TYPE)
+            geo_tracks_cdr(g)
+            geojson_cdr(geojson_text(g))
             t2 = time.perf_counter()
-            f.serialize(f.instances(r, enc), INSTANCES_TYPE)
+            f.instances_cdr(r, enc)
             t3 = time.perf_counter()
+            f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
+            f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_reference(g)), GEOJSON_TYPE)
+            t_old.append(time.perf_counter() - t3)
             t_core.append(t1 - t0)
             t_msg.append(t2 - t1)
             t_inst.append(t3 - t2)
             assert len(g.tracks) == n
         for key, vals in (("core_ms", t_core), ("core_cpu_ms", t_cpu), ("messages_ms", t_msg),
-                          ("instances_msg_ms", t_inst)):
+                          ("messages_rosbags_ms", t_old), ("instances_msg_ms", t_inst)):
             med = 1e3 * float(np.median(vals))
             best.setdefault(key, []).append(med)
     out = {k: round(min(v), 4) for k, v in best.items()}
     out["total_ms"] = round(out["core_ms"] + out["messages_ms"], 4)
     out["core_vs_instances_msg"] = round(out["core_ms"] / out["instances_msg_ms"], 3)
+    out["messages_speedup_vs_rosbags"] = round(out["messages_rosbags_ms"] / out["messages_ms"], 2)
     return out
 
 
@@ -131,7 +144,8 @@ def main() -> int:
 
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     x = list(rows)
-    for key, label in (("core_ms", "geo core (GeoStage.compute)"), ("messages_ms", "geo messages (geo + geojson)"),
+    for key, label in (("core_ms", "geo core (GeoStage.compute)"), ("messages_ms", "geo messages (geo + geojson, CDR)"),
+                       ("messages_rosbags_ms", "the same via rosbags + json.dumps"),
                        ("instances_msg_ms", "~/instances message (for scale)")):
         ax.plot(x, [rows[n][key] for n in x], marker="o", label=label)
     ax.axhline(BUDGET_MS, color="red", ls="--", lw=1, label="0.5 ms budget")

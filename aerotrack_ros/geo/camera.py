@@ -19,6 +19,12 @@ class CameraModel:
     model: str
     size: tuple[int, int]
 
+    def __post_init__(self) -> None:  # per-frame constants of the model, computed once
+        k = self.k
+        object.__setattr__(self, "_pinhole", self.model != "equidistant" and (self.d.size == 0 or not self.d.any()))
+        object.__setattr__(self, "_centre", np.array([k[0, 2], k[1, 2]]))
+        object.__setattr__(self, "_focal", np.array([k[0, 0], k[1, 1]]))
+
     @classmethod
     def from_camera_info(cls, msg: object, image_size: tuple[int, int] | None = None) -> CameraModel:
         """From a CameraInfo (any object with ``k``, ``d``, ``distortion_model``, ``width``, ``height``);
@@ -46,12 +52,12 @@ class CameraModel:
         pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
         if pts.shape[0] == 0:
             return np.zeros((0, 2))
-        if self.model == "equidistant":
-            out = cv2.fisheye.undistortPoints(pts, self.k, self.d)
-        elif self.d.size == 0 or not self.d.any():
+        if self._pinhole:  # type: ignore[attr-defined]
             k = self.k
-            out = (pts - [k[0, 2], k[1, 2]]) / [k[0, 0], k[1, 1]]
+            out = (pts - self._centre) / self._focal  # type: ignore[attr-defined]
             out[..., 0] -= k[0, 1] / k[1, 1] * out[..., 1]  # skew
+        elif self.model == "equidistant":
+            out = cv2.fisheye.undistortPoints(pts, self.k, self.d)
         else:
             out = cv2.undistortPoints(pts, self.k, self.d, None, None, None,
                                           (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9))

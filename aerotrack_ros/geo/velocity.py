@@ -15,22 +15,24 @@ class VelocityTracker:
     def __init__(self, window_s: float = 1.0, capacity: int = 256) -> None:
         self.window_s = float(window_s)
         self._rows: dict[int, int] = {}
-        self._buf = np.full((0, SLOTS, 3), np.nan)  # per row and slot: t (s), east, north
+        self._t = np.full((0, SLOTS), np.nan)  # per row and slot: t (s); NaN = unset
+        self._p = np.full((0, SLOTS, 2), np.nan)  # per row and slot: east, north
         self._last = np.zeros(0)  # per row: time of its last sample
         self._k = np.zeros(0, np.int64)  # per row: samples written
         self._free: list[int] = []
         self._grow(capacity)
 
     def _grow(self, capacity: int) -> None:
-        n0 = self._buf.shape[0]
-        self._buf = np.concatenate([self._buf, np.full((capacity - n0, SLOTS, 3), np.nan)])
+        n0 = self._t.shape[0]
+        self._t = np.concatenate([self._t, np.full((capacity - n0, SLOTS), np.nan)])
+        self._p = np.concatenate([self._p, np.full((capacity - n0, SLOTS, 2), np.nan)])
         self._last = np.concatenate([self._last, np.zeros(capacity - n0)])
         self._k = np.concatenate([self._k, np.zeros(capacity - n0, np.int64)])
         self._free.extend(range(capacity - 1, n0 - 1, -1))
 
     def reset(self) -> None:
         self._rows.clear()
-        self._free = list(range(self._buf.shape[0] - 1, -1, -1))
+        self._free = list(range(self._t.shape[0] - 1, -1, -1))
 
     def _expire(self, t_s: float) -> None:
         rows = np.fromiter(self._rows.values(), np.int64, len(self._rows))
@@ -42,10 +44,10 @@ class VelocityTracker:
 
     def _row(self, gid: int) -> int:
         if not self._free:
-            self._grow(2 * self._buf.shape[0])
+            self._grow(2 * self._t.shape[0])
         r = self._free.pop()
         self._rows[gid] = r
-        self._buf[r, :, 0] = np.nan
+        self._t[r] = np.nan
         self._k[r] = 0
         return r
 
@@ -57,15 +59,14 @@ class VelocityTracker:
         get = self._rows.get
         rows = np.array([r if (r := get(g)) is not None else self._row(g) for g in ids])
         slot = self._k[rows] % SLOTS
-        self._buf[rows, slot, 0] = t_s
-        self._buf[rows, slot, 1:] = positions
+        self._t[rows, slot] = t_s
+        self._p[rows, slot] = positions
         self._k[rows] += 1
         self._last[rows] = t_s
-        x = self._buf[rows]  # N x S x 3
-        t = x[..., 0] - t_s  # relative times (well conditioned)
+        t = self._t[rows] - t_s  # N x S relative times (well conditioned)
         m = t >= -self.window_s  # NaN (unset) compares false; every sample is <= now
         t0 = np.where(m, t, 0.0)
-        p = np.where(m[..., None], x[..., 1:], 0.0)  # unset slots hold NaN: NaN * 0 would be NaN
+        p = np.where(m[..., None], self._p[rows], 0.0)  # unset slots hold NaN: NaN * 0 would be NaN
         n = m.sum(1)
         st = t0.sum(1)
         den = n * np.einsum("ij,ij->i", t0, t0) - st * st
