@@ -173,7 +173,6 @@ class GeoStage:
         cfg = self.config
         insts = r.instances  # type: ignore[attr-defined]
         idx, px = contact_points(insts, cfg.contact)
-        out = GeoFrame(r.stamp, r.frame_id, r.frame_index, pose)  # type: ignore[attr-defined]
         ground = LocalFrame(pose.lat, pose.lon, pose.ground_alt)
         if self._ref is None:
             self._ref = ground
@@ -188,18 +187,16 @@ class GeoStage:
             ok = slice(None)
             chosen = insts if len(idx) == len(insts) else [insts[i] for i in idx]
         en = gp.en[ok]
-        out.lat, out.lon, out.alt = ground.to_geodetic(en[:, 0], en[:, 1])
+        lat, lon, alt = ground.to_geodetic(en[:, 0], en[:, 1])
         de, dn, _ = self._ref.to_enu(pose.lat, pose.lon, pose.ground_alt)
-        out.ids = [int(i.global_id) for i in chosen]
-        out.labels = [str(i.label) for i in chosen]
-        out.scores = [float(i.score) for i in chosen]
-        out.velocity, out.velocity_valid = self.velocity.update(r.stamp / 1e9, out.ids,  # type: ignore[attr-defined]
-                                                                en + (de, dn))
+        ids = [int(i.global_id) for i in chosen]
+        vel, vel_ok = self.velocity.update(r.stamp / 1e9, ids, en + (de, dn))  # type: ignore[attr-defined]
         cov = np.zeros((n_ok, 3, 3))
         cov[:, :2, :2] = gp.cov[ok] + (pose.fix_cov if pose.fix_cov is not None else 0.0)
         cov[:, 2, 2] = cfg.height_sigma_m ** 2
-        out.covariance = cov
-        out.pixel, out.range_m = px[ok], gp.range_m[ok]
+        out = GeoFrame(r.stamp, r.frame_id, r.frame_index, pose, ids,  # type: ignore[attr-defined]
+                       [str(i.label) for i in chosen], [float(i.score) for i in chosen], lat, lon, alt, cov, vel,
+                       vel_ok, px[ok], gp.range_m[ok])
         with self._lock:
             self.counts["frames"] += 1
             self.counts["tracks"] += n_ok

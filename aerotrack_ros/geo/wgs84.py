@@ -60,6 +60,10 @@ class LocalFrame:
         _JACOBIAN[0] = (self.lat, self.lon, self.alt, self._inv)
 
     @cached_property
+    def _inv_f(self) -> list[list[float]]:
+        return self._inv.tolist()  # plain floats: the same products, no numpy scalar per use
+
+    @cached_property
     def _origin(self) -> tuple:
         """The origin in ECEF and the sines / cosines of its latitude and longitude (pymap3d.uvw2enu's)."""
         la, lo = np.radians(self.lat), np.radians(self.lon)
@@ -78,16 +82,17 @@ class LocalFrame:
         """ENU metres → (lat, lon, alt) arrays."""
         e = np.atleast_1d(np.asarray(east, dtype=np.float64))
         n = np.atleast_1d(np.asarray(north, dtype=np.float64))
-        u = np.broadcast_to(np.asarray(up, dtype=np.float64), e.shape)
         if e.size == 0:
             return e.copy(), e.copy(), e.copy()
-        inv = self._inv
-        lat = self.lat + inv[0, 0] * e + inv[0, 1] * n
-        lon = self.lon + inv[1, 0] * e + inv[1, 1] * n
+        # a scalar height stays a scalar (the same values as broadcasting it, one array fewer)
+        u = float(up) if isinstance(up, (int, float)) else np.broadcast_to(np.asarray(up, dtype=np.float64), e.shape)
+        (i00, i01), (i10, i11) = self._inv_f
+        lat = self.lat + i00 * e + i01 * n
+        lon = self.lon + i10 * e + i11 * n
         alt = self.alt + u + (e * e + n * n) / (2 * _EARTH_R)  # the tangent plane rises over the ellipsoid
         e2, n2, u2 = self._enu(lat, lon, alt)
         de, dn = e - e2, n - n2
-        return lat + inv[0, 0] * de + inv[0, 1] * dn, lon + inv[1, 0] * de + inv[1, 1] * dn, alt + (u - u2)
+        return lat + i00 * de + i01 * dn, lon + i10 * de + i11 * dn, alt + (u - u2)
 
     def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """One geodetic point → ENU metres in this frame (exact)."""
