@@ -9,7 +9,8 @@ older way (message objects built and serialised by rosbags, GeoJSON text through
 document); and, for scale in the same run, the frame's ~/instances message (CDR bytes, as the frame path writes it) that
 the frame path publishes anyway. Per frame, the median of the fastest of 3 passes counts (shared host).
 The geo core is a fixed number of small numpy operations, so its cost scales with the host's per-call
-overhead: the run also times one 10-element numpy add (``numpy_add10_us``) and reports the core's
+overhead: the run also times one 10-element numpy add (``numpy_add10_us``, the faster of before and
+after the run) and reports the core's
 cost in those units (``core_in_numpy_ops``), comparable across hosts.
 
 Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_geo.py   → prints JSON, writes
@@ -126,13 +127,15 @@ def numpy_op_us() -> float:
 
 
 def main() -> int:
-    op = numpy_op_us()
+    op0 = numpy_op_us()
+    load0 = os.getloadavg()[0]
     rows = {n: measure(n) for n in COUNTS}
+    op = min(op0, numpy_op_us())  # before and after the run: the faster (the host's own speed, less its load)
     for r in rows.values():
         r["core_in_numpy_ops"] = round(1e3 * r["core_ms"] / op)
     doc = {"frames": FRAMES, "passes": PASSES, "budget_ms_at_60": BUDGET_MS, "per_tracks": rows,
            "at_60": rows[60], "core_within_budget_at_60": rows[60]["core_ms"] <= BUDGET_MS,
-           "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "numpy_add10_us": op}
+           "load_average_1min": round(os.getloadavg()[0], 2), "load_average_1min_start": round(load0, 2), "cpus": os.cpu_count(), "numpy_add10_us": op}
     print(json.dumps(doc, indent=2))
     res = Path(__file__).resolve().parent / "results"
     res.mkdir(exist_ok=True)
