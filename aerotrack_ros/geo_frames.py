@@ -169,7 +169,7 @@ def geojson_reference(g: GeoFrame) -> str:
     return json.dumps({"type": "FeatureCollection", "features": feats}, separators=(",", ":"))
 
 
-def emit_geo(factory: Any, g: GeoFrame, emit: Callable[[str, object, str], None],
+def emit_geo(factory: Any, g: GeoFrame, emit: Callable[[str, bytes], None],
              wants: Callable[[str], bool]) -> None:
     """The frame's geo outputs that are consumed."""
     # written straight to CDR (geo_encode: the same bytes as serialising geo_tracks_msg / a GeoJSON message)
