@@ -3,11 +3,14 @@
 A frame of a 640x512 stream holds ``n`` car-sized masks (22 x 10 px); the stage has a fix and an attitude
 sample every 33 ms (interpolated), an oblique camera (30° off nadir) at 100 m. Measured per frame:
 ``core`` = GeoStage.compute (wall time; ``core_cpu`` its thread CPU time, less sensitive to a busy host) (contact points, undistortion, ground projection with covariance Jacobians,
-WGS84, pose interpolation, velocity), ``messages`` = ~/tracks/geo + ~/tracks/geojson built and
-serialised; and, for scale in the same run, the frame's ~/instances message (built and serialised) that
+WGS84, pose interpolation, velocity), ``messages`` = ~/tracks/geo + ~/tracks/geojson as the frame path
+writes them (CDR bytes straight from the frame: ``geo_encode``), ``messages_rosbags`` = the same bytes the
+older way (message objects built and serialised by rosbags, GeoJSON text through ``json.dumps`` of a
+document); and, for scale in the same run, the frame's ~/instances message (CDR bytes, as the frame path writes it) that
 the frame path publishes anyway. Per frame, the median of the fastest of 3 passes counts (shared host).
 The geo core is a fixed number of small numpy operations, so its cost scales with the host's per-call
-overhead: the run also times one 10-element numpy add (``numpy_add10_us``) and reports the core's
+overhead: the run also times one 10-element numpy add (``numpy_add10_us``, the faster of before and
+after the run) and reports the core's
 cost in those units (``core_in_numpy_ops``), comparable across hosts.
 
 Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_geo.py   → prints JSON, writes
@@ -31,8 +34,15 @@ from aerotrack_ros.core.types import CropMask, FrameResult, Instance
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
 from aerotrack_ros.geo.stage import GeoStage
-from aerotrack_ros.geo_frames import GEO_TRACKS_TYPE, GEOJSON_TYPE, geo_tracks_msg, geojson_text
-from aerotrack_ros.messages import INSTANCES_TYPE, MessageFactory
+from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr
+from aerotrack_ros.geo_frames import (
+    GEO_TRACKS_TYPE,
+    GEOJSON_TYPE,
+    geo_tracks_msg,
+    geojson_reference,
+    geojson_text,
+)
+from aerotrack_ros.messages import MessageFactory
 
 H, W = 512, 640
 FRAMES, PASSES = 150, 3
@@ -73,7 +83,7 @@ def measure(n: int) -> dict[str, float]:
     best: dict[str, list[float]] = {}
     for _ in range(PASSES):
         st = stage()
-        t_core, t_msg, t_inst = [], [], []
+        t_core, t_msg, t_inst, t_old = [], [], [], []
         t_cpu = []
         for r, enc in zip(fr, encoded, strict=True):
             c0 = time.thread_time()
@@ -81,22 +91,26 @@ def measure(n: int) -> dict[str, float]:
             g = st.compute(r, INFO)
             t1 = time.perf_counter()
             t_cpu.append(time.thread_time() - c0)
-            f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
-            f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_text(g)), GEOJSON_TYPE)
+            geo_tracks_cdr(g)
+            geojson_cdr(geojson_text(g))
             t2 = time.perf_counter()
-            f.serialize(f.instances(r, enc), INSTANCES_TYPE)
+            f.instances_cdr(r, enc)
             t3 = time.perf_counter()
+            f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
+            f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_reference(g)), GEOJSON_TYPE)
+            t_old.append(time.perf_counter() - t3)
             t_core.append(t1 - t0)
             t_msg.append(t2 - t1)
             t_inst.append(t3 - t2)
             assert len(g.tracks) == n
         for key, vals in (("core_ms", t_core), ("core_cpu_ms", t_cpu), ("messages_ms", t_msg),
-                          ("instances_msg_ms", t_inst)):
+                          ("messages_rosbags_ms", t_old), ("instances_msg_ms", t_inst)):
             med = 1e3 * float(np.median(vals))
             best.setdefault(key, []).append(med)
     out = {k: round(min(v), 4) for k, v in best.items()}
     out["total_ms"] = round(out["core_ms"] + out["messages_ms"], 4)
     out["core_vs_instances_msg"] = round(out["core_ms"] / out["instances_msg_ms"], 3)
+    out["messages_speedup_vs_rosbags"] = round(out["messages_rosbags_ms"] / out["messages_ms"], 2)
     return out
 
 
@@ -113,13 +127,15 @@ def numpy_op_us() -> float:
 
 
 def main() -> int:
-    op = numpy_op_us()
+    op0 = numpy_op_us()
+    load0 = os.getloadavg()[0]
     rows = {n: measure(n) for n in COUNTS}
+    op = min(op0, numpy_op_us())  # before and after the run: the faster (the host's own speed, less its load)
     for r in rows.values():
         r["core_in_numpy_ops"] = round(1e3 * r["core_ms"] / op)
     doc = {"frames": FRAMES, "passes": PASSES, "budget_ms_at_60": BUDGET_MS, "per_tracks": rows,
            "at_60": rows[60], "core_within_budget_at_60": rows[60]["core_ms"] <= BUDGET_MS,
-           "load_average_1min": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(), "numpy_add10_us": op}
+           "load_average_1min": round(os.getloadavg()[0], 2), "load_average_1min_start": round(load0, 2), "cpus": os.cpu_count(), "numpy_add10_us": op}
     print(json.dumps(doc, indent=2))
     res = Path(__file__).resolve().parent / "results"
     res.mkdir(exist_ok=True)
@@ -131,7 +147,8 @@ def main() -> int:
 
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     x = list(rows)
-    for key, label in (("core_ms", "geo core (GeoStage.compute)"), ("messages_ms", "geo messages (geo + geojson)"),
+    for key, label in (("core_ms", "geo core (GeoStage.compute)"), ("messages_ms", "geo messages (geo + geojson, CDR)"),
+                       ("messages_rosbags_ms", "the same via rosbags + json.dumps"),
                        ("instances_msg_ms", "~/instances message (for scale)")):
         ax.plot(x, [rows[n][key] for n in x], marker="o", label=label)
     ax.axhline(BUDGET_MS, color="red", ls="--", lw=1, label="0.5 ms budget")

@@ -13,6 +13,7 @@ import threading
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -76,33 +77,50 @@ class GeoFrame:
                          float(self.range_m[k])) for k in range(len(self.ids))]
 
 
+@lru_cache(maxsize=256)
+def _moment_grid(h: int, w: int) -> np.ndarray:
+    """(h·w) x 3: each pixel's column, row and 1 (a crop's first moments and area in one product)."""
+    y, x = np.mgrid[0:h, 0:w]
+    grid = np.column_stack([x.ravel(), y.ravel(), np.ones(h * w)]).astype(np.float64)
+    grid.flags.writeable = False
+    return grid
+
+
 def contact_points(instances: Sequence[object], contact: str = "centroid") -> tuple[list[int], np.ndarray]:
     """(indices of the instances with a mask, N x 2 contact pixels): the mask centroid (the small masks in
     one padded batch, larger ones by OpenCV's moments), or the box's bottom-centre; pixel centres at integer
     coordinates, as OpenCV and CameraInfo's K."""
-    idx = [i for i, inst in enumerate(instances) if inst.mask.area]  # type: ignore[attr-defined]
+    all_masks = [inst.mask for inst in instances]  # type: ignore[attr-defined]
+    idx = [i for i, m in enumerate(all_masks) if m.area]
     if not idx:
         return idx, np.zeros((0, 2))
     if contact == "bottom_centre":
         b = np.array([instances[i].box for i in idx], dtype=np.float64)  # type: ignore[attr-defined]
         return idx, np.column_stack([(b[:, 0] + b[:, 2] - 1) / 2, b[:, 3] - 0.5])
-    masks = [instances[i].mask for i in idx]  # type: ignore[attr-defined]
+    masks = [all_masks[i] for i in idx] if len(idx) < len(all_masks) else all_masks
+    crops = [m.crop for m in masks]
+    shapes = [c.shape for c in crops]
+    small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
     out = np.empty((len(masks), 2))
-    small = [k for k, m in enumerate(masks) if m.crop.shape[0] <= PAD_MAX and m.crop.shape[1] <= PAD_MAX]
-    if small:  # one padded batch: row and column sums of all small masks at once
-        hm = max(masks[k].crop.shape[0] for k in small)
-        wm = max(masks[k].crop.shape[1] for k in small)
-        batch = np.zeros((len(small), hm, wm), np.uint8)
-        for j, k in enumerate(small):
-            h, w = masks[k].crop.shape
-            batch[j, :h, :w] = masks[k].crop
-        cols, rows = batch.sum(1, dtype=np.float64), batch.sum(2, dtype=np.float64)
-        area = cols.sum(1)
-        out[small, 0] = cols @ np.arange(wm) / area + [masks[k].x0 for k in small]
-        out[small, 1] = rows @ np.arange(hm) / area + [masks[k].y0 for k in small]
-    for k in set(range(len(masks))) - set(small):  # large masks one by one
-        m = cv2.moments(masks[k].crop.view(np.uint8), binaryImage=True)
-        out[k] = (masks[k].x0 + m["m10"] / m["m00"], masks[k].y0 + m["m01"] / m["m00"])
+    if small:  # one batch of all small masks: (x, y, 1) moments in one product; zero padding adds nothing
+        if len(small) == len(crops) and shapes.count(shapes[0]) == len(shapes):
+            hm, wm = shapes[0]  # all one size: no padding
+            batch = np.concatenate(crops).reshape(len(crops), hm * wm)
+        else:
+            hm = max(shapes[k][0] for k in small)
+            wm = max(shapes[k][1] for k in small)
+            padded = np.zeros((len(small), hm, wm), np.uint8)
+            for j, k in enumerate(small):
+                h, w = shapes[k]
+                padded[j, :h, :w] = crops[k]
+            batch = padded.reshape(len(small), hm * wm)
+        mom = batch.astype(np.float64) @ _moment_grid(hm, wm)  # Σx, Σy, area: integers, exact in float64
+        xy0 = np.array([(masks[k].x0, masks[k].y0) for k in small], dtype=np.float64)
+        out[slice(None) if len(small) == len(masks) else small] = mom[:, :2] / mom[:, 2:] + xy0
+    if len(small) < len(masks):
+        for k in sorted(set(range(len(masks))) - set(small)):  # large masks one by one
+            m = cv2.moments(crops[k].view(np.uint8), binaryImage=True)
+            out[k] = (masks[k].x0 + m["m10"] / m["m00"], masks[k].y0 + m["m01"] / m["m00"])
     return idx, out
 
 
@@ -155,31 +173,33 @@ class GeoStage:
         cfg = self.config
         insts = r.instances  # type: ignore[attr-defined]
         idx, px = contact_points(insts, cfg.contact)
-        out = GeoFrame(r.stamp, r.frame_id, r.frame_index, pose)  # type: ignore[attr-defined]
         ground = LocalFrame(pose.lat, pose.lon, pose.ground_alt)
         if self._ref is None:
             self._ref = ground
         gp = project_to_ground(cam, px, pose.r_enu_camera @ R_BODY_OPTICAL, pose.height, cfg.pixel_sigma_px,
                                math.radians(cfg.attitude_sigma_deg), cfg.height_sigma_m)
-        ok = np.flatnonzero(gp.valid)
-        if len(ok) < len(idx):
-            self.count("tracks_above_horizon", len(idx) - len(ok))
-        out.lat, out.lon, out.alt = ground.to_geodetic(gp.en[ok, 0], gp.en[ok, 1])
+        ok: np.ndarray | slice = np.flatnonzero(gp.valid)
+        n_ok = len(ok)
+        if n_ok < len(idx):
+            self.count("tracks_above_horizon", len(idx) - n_ok)
+            chosen = [insts[idx[j]] for j in ok]
+        else:  # all of them (the usual case): views, no copies
+            ok = slice(None)
+            chosen = insts if len(idx) == len(insts) else [insts[i] for i in idx]
+        en = gp.en[ok]
+        lat, lon, alt = ground.to_geodetic(en[:, 0], en[:, 1])
         de, dn, _ = self._ref.to_enu(pose.lat, pose.lon, pose.ground_alt)
-        chosen = [insts[idx[j]] for j in ok]
-        out.ids = [int(i.global_id) for i in chosen]
-        out.labels = [str(i.label) for i in chosen]
-        out.scores = [float(i.score) for i in chosen]
-        out.velocity, out.velocity_valid = self.velocity.update(r.stamp / 1e9, out.ids,  # type: ignore[attr-defined]
-                                                                gp.en[ok] + (de, dn))
-        cov = np.zeros((len(ok), 3, 3))
+        ids = [int(i.global_id) for i in chosen]
+        vel, vel_ok = self.velocity.update(r.stamp / 1e9, ids, en + (de, dn))  # type: ignore[attr-defined]
+        cov = np.zeros((n_ok, 3, 3))
         cov[:, :2, :2] = gp.cov[ok] + (pose.fix_cov if pose.fix_cov is not None else 0.0)
         cov[:, 2, 2] = cfg.height_sigma_m ** 2
-        out.covariance = cov
-        out.pixel, out.range_m = px[ok], gp.range_m[ok]
+        out = GeoFrame(r.stamp, r.frame_id, r.frame_index, pose, ids,  # type: ignore[attr-defined]
+                       [str(i.label) for i in chosen], [float(i.score) for i in chosen], lat, lon, alt, cov, vel,
+                       vel_ok, px[ok], gp.range_m[ok])
         with self._lock:
             self.counts["frames"] += 1
-            self.counts["tracks"] += len(ok)
+            self.counts["tracks"] += n_ok
         return out
 
     def compute_safe(self, result: object, camera_info: object | None, frame: object) -> GeoFrame | None:
