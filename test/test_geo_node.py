@@ -80,10 +80,19 @@ def test_node_publishes_geo_tracks_like_replay(tmp_path: Path) -> None:
         client.close()
         code = stop(node)
     assert code == 0, (tmp_path / "node.log").read_text()
-    assert len(geo) == len(gj) == N and len(offline) == N  # the 3 late frames got none
+    # The node computed geo for every frame with a pose and for none of the 3 late ones (its own counters,
+    # exact). What reached this client is the same up to the start: a first message published before the
+    # node's side of DDS discovery matched this subscriber is lost (seen once under load), so the received
+    # messages are a suffix of the frames, never a late frame, each equal to replay's for its stamp.
+    assert len(offline) == N
     assert vals["geo.frames"] == str(N) and vals["geo.skipped.stale_pose"] == "3", vals
-    assert [stamp_ns(g.header) for g in geo] == [stamp_ns(i.header) for i in insts[:N]]
-    for live, off in zip(geo, offline, strict=True):
+    stamps = [stamp_ns(i.header) for i in insts[:N]]
+    assert N - 3 <= len(geo) <= N and N - 3 <= len(gj) <= N, (len(geo), len(gj))
+    assert [stamp_ns(g.header) for g in geo] == stamps[N - len(geo):]
+    by_stamp = {stamp_ns(o.header): o for o in offline}
+    assert sorted(by_stamp) == stamps
+    for live in geo:
+        off = by_stamp[stamp_ns(live.header)]
         assert [t.global_id for t in live.tracks] == [t.global_id for t in off.tracks]
         a = np.array([[t.latitude, t.longitude] for t in live.tracks]).reshape(-1, 2)
         b = np.array([[t.latitude, t.longitude] for t in off.tracks]).reshape(-1, 2)
