@@ -152,10 +152,14 @@ def _run_on_ray(todo: list[ReplayJob], opts: BatchOptions, finish: Callable[[Job
         # max_retries=1: a worker lost to a node failure is tried once more; a bag that crashes its
         # worker twice is reported, not retried for ever.
         remote = ray.remote(num_cpus=1, num_gpus=opts.gpus_per_task or 0, max_retries=1)(run_job)
-        refs = {remote.remote(job): job for job in todo}
-        pending = list(refs)
+        refs: dict[Any, ReplayJob] = {}
+        pending: list[Any] = []
         stopped = ""
-        try:
+        try:  # from the first submission on: a Ctrl-C while submitting (a busy host) cancels what was sent
+            for job in todo:
+                ref = remote.remote(job)
+                refs[ref] = job
+                pending.append(ref)
             while pending and not stopped:
                 ready, pending = ray.wait(pending, num_returns=1)
                 for ref in ready:
