@@ -7,10 +7,13 @@ are skipped before Ray starts, so a finished batch resumes in a fraction of a se
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -144,6 +147,22 @@ def run_jobs(jobs: Sequence[ReplayJob], opts: BatchOptions,
     return out
 
 
+@contextlib.contextmanager
+def _sigint_flag() -> Iterator[threading.Event]:
+    """SIGINT sets the yielded flag instead of raising KeyboardInterrupt (on the main thread; elsewhere the
+    flag is never set and Ctrl-C behaves as before). Ray's wait/get may swallow a KeyboardInterrupt raised
+    inside them (a batch once ran to the end after a Ctrl-C), a flag cannot be lost."""
+    flag = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+    prev = signal.signal(signal.SIGINT, lambda *_: flag.set())
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, prev)
+
+
 def _run_on_ray(todo: list[ReplayJob], opts: BatchOptions, finish: Callable[[JobResult], None]) -> str:
     """Run on Ray; returns why the batch stopped early ("" when every job ran)."""
     ray = _import_ray()
@@ -155,13 +174,16 @@ def _run_on_ray(todo: list[ReplayJob], opts: BatchOptions, finish: Callable[[Job
         refs: dict[Any, ReplayJob] = {}
         pending: list[Any] = []
         stopped = ""
-        try:  # from the first submission on: a Ctrl-C while submitting (a busy host) cancels what was sent
+        with _sigint_flag() as interrupted:
             for job in todo:
+                if interrupted.is_set():
+                    break
                 ref = remote.remote(job)
                 refs[ref] = job
                 pending.append(ref)
-            while pending and not stopped:
-                ready, pending = ray.wait(pending, num_returns=1)
+            while pending and not stopped and not interrupted.is_set():
+                # a timeout, so the flag is seen even where Ray consumes the interrupt inside wait/get
+                ready, pending = ray.wait(pending, num_returns=1, timeout=0.5)
                 for ref in ready:
                     try:
                         res = ray.get(ref)
@@ -169,8 +191,8 @@ def _run_on_ray(todo: list[ReplayJob], opts: BatchOptions, finish: Callable[[Job
                         res = _task_failure(refs[ref], exc)
                     finish(res)
                     stopped = stopped or STOPS.get(res.exit_code, "")
-        except KeyboardInterrupt:
-            stopped = STOPS[130]
+            if interrupted.is_set():
+                stopped = STOPS[130]
         for ref in pending:  # the jobs still queued or running are abandoned (reported as not run)
             ray.cancel(ref, force=True)
         return stopped
