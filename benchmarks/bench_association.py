@@ -31,8 +31,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from bench_quality import uavdt_bag
+from scenes import JPEG, render_bag, uavdt_bag
 
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.eval import evaluate_files
 
 DEFAULT_DATA = os.environ.get("AEROTRACK_UAVDT_DIR", os.environ.get("UAVDT_GT_DIR", "data/uavdt"))
@@ -60,21 +61,8 @@ KEYS = ("HOTA", "DetA", "AssA", "IDF1", "IDSW", "tracks_per_gt", "gt_tracks", "p
 def generated_bag(name: str, args: list[str], workdir: Path, data: Path | None = None) -> Path:
     key = hashlib.sha1(json.dumps([args, str(data)]).encode()).hexdigest()[:10]
     bag = workdir / f"{name}_{key}.mcap"
-    if not bag.is_file():
-        extra = ["--uavdt", str(data / "M0101_gt_whole.txt")] if data is not None else []
-        with tempfile.TemporaryDirectory(dir=workdir) as d:
-            tmp = Path(d) / bag.name
-            subprocess.run([sys.executable, "-m", "aerotrack_ros.sim.cli", *extra, *args, "--out", str(tmp),
-                            "--compressed", "jpeg", "--jpeg-quality", "75"], check=True, cwd=ROOT,
-                           capture_output=True, text=True)
-            tmp.with_name(tmp.name.removesuffix(".mcap") + ".gt.json").replace(
-                bag.with_name(bag.name.removesuffix(".mcap") + ".gt.json"))
-            tmp.replace(bag)
-    return bag
-
-
-def gt_of(bag: Path) -> Path:
-    return bag.with_name(bag.name.removesuffix(".mcap") + ".gt.json")
+    extra = ["--uavdt", str(data / "M0101_gt_whole.txt")] if data is not None else []
+    return render_bag(bag, [*extra, *args, *JPEG])[0]
 
 
 def run_one(job: tuple) -> dict:
@@ -85,7 +73,7 @@ def run_one(job: tuple) -> dict:
         cmd = [sys.executable, "-m", "aerotrack_ros.cli.replay", str(bag), "--output", str(Path(tmp) / "o.mcap"),
                "--ytvis", str(res), "--no-progress"] + [a for p in params for a in ("-p", p)]
         subprocess.run(cmd, check=True, cwd=tree, capture_output=True, text=True, env=env)
-        m = evaluate_files(str(gt_of(bag)), str(res))["overall"]
+        m = evaluate_files(str(gt_beside(bag)), str(res))["overall"]
     row = {k: (round(m[k], 3) if isinstance(m[k], float) else m[k]) for k in KEYS}
     row["name"] = name
     return row

@@ -2,9 +2,9 @@
 
 Scenes: one generated scene per failure mechanism (``aerotrack-generate-bag --preset mech_*``: objects
 under trees and an overpass, stop-and-go, image rotation on curved roads, zoom, fast pan, dense touching
-traffic; cached in --workdir), the bundled bags and, with --data, UAVDT renders (bench_quality's).
+traffic; cached in --workdir), the bundled bags and, with --data, UAVDT renders (scenes.py, as bench_quality).
 Per scene and variant (a set of ``-p`` overrides) the replay's frame path runs with the segmenter
-recorded (aerotrack_ros.sim.quality.run_ours); per segment age (frames since the keyframe):
+recorded (quality_harness.run_ours); per segment age (frames since the keyframe):
 
 - ``iou``: mean mask IoU of the prompts matched to a GT object (GT visible; a lost mask counts 0),
   ``iou_alive`` the same over the masks still published;
@@ -26,9 +26,7 @@ frame in one run, on the bundled light_pan and dense bags.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -38,12 +36,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_quality import DEFAULT_DATA, RENDERER, ROOT, uavdt_bag
+from quality_harness import metrics_of, run_ours, run_scripted
+from scenes import DEFAULT_DATA, ROOT, mech_bag, uavdt_bag
 
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.config import mechanism_presets
 from aerotrack_ros.sim.oracle import GtVideo, OracleSegmenter, RecordingSegmenter, load_gt, match_prompts
-from aerotrack_ros.sim.quality import metrics_of, read_bag_input, replay_params, run_ours, run_scripted
 
 BUNDLED = ("light_pan.mcap", "occlusion", "dense.mcap")
 UAVDT_SCENES = ("M0101:0", "M0206:300", "M0401:0", "M0202:0", "M0210:0", "M0501:0")  # last three: held out
@@ -52,24 +51,6 @@ DETACH_IOU = 0.1
 AGES = 27  # ages 0..26 are kept (a segment is 25 frames, +1 where the old segment propagates onto the keyframe)
 COUNTS = ("n_vis", "n_alive", "iou_alive_sum", "iou_sum", "unmasked", "published", "ghost", "fp_masks",
           "hidden_alive", "detached")
-
-
-def mech_bag(preset: str, frames: int, seed: int, workdir: Path) -> tuple[Path, Path]:
-    """Render a mechanism preset with the CLI users run, unless the cache already has it."""
-    args = ["--preset", preset, "--seed", str(seed), "--frames", str(frames), "--compressed", "jpeg",
-            "--jpeg-quality", "75"]
-    code = b"".join((ROOT / "aerotrack_ros" / "sim" / f).read_bytes() for f in RENDERER)
-    key = hashlib.sha1(json.dumps(args).encode() + code).hexdigest()[:10]
-    bag = workdir / f"{preset}_{frames}_{seed}_{key}.mcap"
-    gt = bag.with_name(bag.name.removesuffix(".mcap") + ".gt.json")
-    if not (bag.is_file() and gt.is_file()):
-        with tempfile.TemporaryDirectory(dir=workdir) as d:
-            tmp = Path(d) / bag.name
-            subprocess.run([sys.executable, "-m", "aerotrack_ros.sim.cli", *args, "--out", str(tmp)], check=True,
-                           cwd=ROOT, capture_output=True, text=True)
-            tmp.with_name(gt.name).replace(gt)
-            tmp.replace(bag)
-    return bag, gt
 
 
 def _union(gt: GtVideo, f: int, cache: dict[int, np.ndarray]) -> np.ndarray:
@@ -191,17 +172,15 @@ def one_scene(job: tuple) -> dict:
         bag, gt_path = uavdt_bag(*source, Path(workdir))
     else:
         bag = Path(source)
-        gt_path = bag.with_name(bag.name.removesuffix(".mcap") + ".gt.json")
-    overrides = parse_overrides(params)
-    inp = read_bag_input(bag, overrides)
-    p = replay_params(inp, overrides)
+        gt_path = gt_beside(bag)
     gt = load_gt(gt_path)
-    rec, ours_json, _ = run_ours(bag, inp, p)
+    ours_run = run_ours(bag, parse_overrides(params))
+    rec, ours_json = ours_run.rec, ours_run.results
     stats = drift_stats(rec, gt)
     stats["segmenter_counts"] = dict(getattr(rec.inner, "counts", {}))  # withheld / shown again / ended hidden
     gt_doc = json.loads(Path(gt_path).read_text(encoding="utf-8"))
     ours = metrics_of(gt_doc, ours_json)["all"]
-    ideal = metrics_of(gt_doc, run_scripted(inp, p, OracleSegmenter(gt), gt.size))["all"]
+    ideal = metrics_of(gt_doc, run_scripted(ours_run, OracleSegmenter(gt), gt.size))["all"]
     stats["metrics"] = {"ours": {k: ours[k] for k in ("HOTA", "DetA", "AssA")},
                         "ideal": {k: ideal[k] for k in ("HOTA", "DetA", "AssA")},
                         "hota_ratio": round(ours["HOTA"] / ideal["HOTA"], 4) if ideal["HOTA"] else None}

@@ -2,7 +2,7 @@
 
 Scenes: real UAVDT trajectories rendered by ``aerotrack-generate-bag --uavdt`` (default M0101 from
 frame 0, M0206 from frame 300, M0401 from frame 0; 300 frames each; cached in --workdir) and the
-bundled bags (light_pan, occlusion, dense). Per scene (aerotrack_ros.sim.quality.measure):
+bundled bags (light_pan, occlusion, dense); see scenes.py. Per scene (quality_harness.measure):
 
 - ours: ``python -m aerotrack_ros.cli.replay BAG --output O --ytvis R --no-progress`` (the replay's
   default parameters, the query recorded in the bag); the harness repeats the same loop through the
@@ -21,9 +21,7 @@ Run: .venv/bin/python benchmarks/bench_quality.py [--data UAVDT_GT_DIR] [--frame
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -33,36 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from quality_harness import LADDER, SMALL_PX, measure, ratio, summarise
+from scenes import BUNDLED, DEFAULT_DATA, DEFAULT_SCENES, ROOT, uavdt_bag
+
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.params import parse_overrides
-from aerotrack_ros.sim.quality import LADDER, SMALL_PX, measure, ratio, summarise
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = os.environ.get("UAVDT_GT_DIR", "data/uavdt")  # UAVDT M####_gt_whole.txt files (not shipped)
-DEFAULT_SCENES = ("M0101:0", "M0206:300", "M0401:0")
-BUNDLED = ("light_pan.mcap", "occlusion", "dense.mcap")
-RENDERER = ("uavdt.py", "generator.py", "world.py", "objects.py", "paths.py", "config.py", "export.py", "gt.py",
-            "detections.py")  # a cached UAVDT bag is reused while these are unchanged
 KEYS = ("HOTA", "DetA", "AssA", "LocA")
-
-
-def uavdt_bag(data: Path, scene: str, frames: int, seed: int, workdir: Path) -> tuple[Path, Path]:
-    """Render one UAVDT scene (``SEQ:START``) with the CLI users run, unless the cache already has it."""
-    seq, _, start = scene.partition(":")
-    src = data / f"{seq}_gt_whole.txt"
-    args = ["--uavdt", str(src), "--frames", str(frames), "--start-frame", start or "0", "--seed", str(seed),
-            "--compressed", "jpeg", "--jpeg-quality", "75"]
-    code = b"".join((ROOT / "aerotrack_ros" / "sim" / f).read_bytes() for f in RENDERER)  # renderer version
-    key = hashlib.sha1(json.dumps(args).encode() + src.read_bytes() + code).hexdigest()[:10]
-    bag = workdir / f"{seq}_{start or 0}_{frames}_{key}.mcap"
-    gt = bag.with_name(bag.name.removesuffix(".mcap") + ".gt.json")
-    if not (bag.is_file() and gt.is_file()):
-        with tempfile.TemporaryDirectory(dir=workdir) as d:  # complete files only: an interrupted run caches nothing
-            tmp = Path(d) / bag.name
-            subprocess.run([sys.executable, "-m", "aerotrack_ros.sim.cli", *args, "--out", str(tmp)], check=True,
-                           cwd=ROOT, capture_output=True, text=True)
-            tmp.with_name(gt.name).replace(gt)
-            tmp.replace(bag)
-    return bag, gt
 
 
 def cli_replay(bag: Path, params: list[str], workdir: Path) -> tuple[list, float]:
@@ -82,7 +58,7 @@ def one_scene(job: tuple) -> dict:
         bag, gt = uavdt_bag(*source, Path(workdir))
     else:
         bag = Path(source)
-        gt = bag.with_name(bag.name.removesuffix(".mcap") + ".gt.json")
+        gt = gt_beside(bag)
     r = measure(bag, gt, parse_overrides(params))
     r["name"] = name
     r["bag"] = str(bag.relative_to(ROOT)) if bag.is_relative_to(ROOT) else bag.name  # cached renders: by name

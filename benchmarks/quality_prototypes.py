@@ -32,20 +32,13 @@ from aerotrack_ros.backends.flow_segmenter import (
     _largest_filled,
     _mask_iou,
 )
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.params import Settings
 from aerotrack_ros.sim.oracle import load_gt
-from aerotrack_ros.sim.quality import (
-    configured_segmenter,
-    metrics_of,
-    read_bag_input,
-    replay_params,
-    run_ours,
-    summarise,
-    traces,
-)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_quality import BUNDLED, DEFAULT_DATA, DEFAULT_SCENES, ROOT, uavdt_bag
+from quality_harness import configured_segmenter, metrics_of, run_ours, summarise, traces
+from scenes import BUNDLED, DEFAULT_DATA, DEFAULT_SCENES, ROOT, uavdt_bag
 
 
 class GrabCutRefine(FlowSegmenter):
@@ -170,13 +163,11 @@ def factory(cls_name: str | None) -> Any:
 def job(arg: tuple[str, str, str]) -> dict:
     variant, name, bag = arg
     params, cls_name = VARIANTS[variant]
-    gt_path = bag.removesuffix(".mcap") + ".gt.json"
-    inp = read_bag_input(bag)
-    p = replay_params(inp, params)
-    rec, results, secs = run_ours(bag, inp, p, factory(cls_name))
-    trs, _ = traces(rec, load_gt(gt_path))
-    out: dict = {"variant": variant, "scene": name, "ms_per_frame": round(1e3 * secs / len(inp.stamps), 2),
-                 "metrics": metrics_of(json.loads(Path(gt_path).read_text()), results)}
+    gt_path = gt_beside(bag)
+    ours = run_ours(bag, params, factory(cls_name))
+    trs, _ = traces(ours.rec, load_gt(gt_path))
+    out: dict = {"variant": variant, "scene": name, "ms_per_frame": round(1e3 * ours.seconds / ours.frames_in, 2),
+                 "metrics": metrics_of(json.loads(gt_path.read_text()), ours.results)}
     for cls, sel in (("all", trs), ("small", [t for t in trs if t.small]), ("large", [t for t in trs if not t.small])):
         s = summarise(sel, 25)
         out[cls] = {k: s.get(k) for k in ("keyframe_iou_mean", "late_iou_mean", "lost_share")}

@@ -19,10 +19,11 @@ from aerotrack_ros.bag import (
     open_bag,
     stamp_to_ns,
 )
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.core.errors import InputError
 from aerotrack_ros.sim import QUERY, generate, scenario_presets
 from aerotrack_ros.sim.detections import DetectorConfig, DetectorEmulator
-from aerotrack_ros.sim.export import BagOptions, gt_path_for, write_scenario_bag
+from aerotrack_ros.sim.export import BagOptions, write_scenario_bag
 
 CFG = scenario_presets["light_pan"].with_(frames=6, width=160, height=128)
 DET = DetectorConfig(miss_rate=0.2, jitter=1.0, fp_rate=0.1, seed=5)
@@ -33,7 +34,7 @@ DET = DetectorConfig(miss_rate=0.2, jitter=1.0, fp_rate=0.1, seed=5)
 def test_scenario_bag_round_trip(tmp_path: Path, fmt: str, compressed: str | None) -> None:
     out = tmp_path / ("clip.mcap" if fmt == "mcap" else "clip")
     bag, gt = write_scenario_bag(CFG, out, BagOptions(fmt=fmt, compressed=compressed), DET)
-    assert gt == gt_path_for(out) and gt.exists()
+    assert gt == gt_beside(out) and gt.exists()
     if fmt == "rosbag2":
         assert (out / "metadata.yaml").is_file()
     frames = list(generate(CFG))

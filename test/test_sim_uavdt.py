@@ -1,4 +1,5 @@
-"""UAVDT trajectories rendered as bags (``aerotrack-generate-bag --uavdt``) and the mask-quality harness.
+"""UAVDT trajectories rendered as bags (``aerotrack-generate-bag --uavdt``); the mask-quality harness on such a
+bag: test_quality_harness.py.
 
 The tests write their own small UAVDT-format MOT file (the real data set is not in the repository).
 """
@@ -14,9 +15,7 @@ import pytest
 from pycocotools import mask as mask_utils
 
 from aerotrack_ros.bag import image_to_rgb, open_bag
-from aerotrack_ros.cli.replay import main as replay_main
 from aerotrack_ros.sim.cli import main as generate_main
-from aerotrack_ros.sim.quality import measure
 
 FRAMES = 40
 SCALE = 0.5  # rendered at 512 x 270 (UAVDT is 1024 x 540): boxes are scaled by this
@@ -118,31 +117,6 @@ def test_camera_follows_the_boxes_or_stays_still(tmp_path: Path) -> None:
         shifts[mode] = (dx, dy)
     assert abs(shifts["boxes"][0] - 20.0) < 2.0 and abs(shifts["boxes"][1]) < 2.0
     assert abs(shifts["static"][0]) < 1.0 and abs(shifts["static"][1]) < 1.0
-
-
-def test_replay_reads_the_bag_and_the_ideal_segmenter_scores_100(tmp_path: Path,
-                                                                 scene: tuple[Path, dict, Path]) -> None:
-    bag, _, _ = scene
-    out = tmp_path / "results.json"
-    assert replay_main([str(bag), "--output", str(tmp_path / "o.mcap"), "--ytvis", str(out), "--no-progress"]) == 0
-    cli_results = json.loads(out.read_text())
-    assert cli_results and all(len(t["segmentations"]) == FRAMES for t in cli_results)
-    r = measure(bag, bag.with_name("scene.gt.json"))
-    assert r["results"] == cli_results  # the harness runs exactly what aerotrack-replay runs
-    assert r["scripted_replays_ours"] is True
-    # no misses, no jitter, every target present from frame 0: the oracle is perfect, ours is not
-    assert r["metrics"]["ideal"]["all"]["HOTA"] == pytest.approx(100.0)
-    assert r["metrics"]["ideal"]["all"]["LocA"] == pytest.approx(100.0)
-    assert r["metrics"]["gt_masks"]["all"]["HOTA"] == pytest.approx(100.0)
-    ours = r["metrics"]["ours"]["all"]
-    assert 0 < ours["HOTA"] < 100 and ours["LocA"] < 100
-    assert r["ratio_ours_ideal"]["all"]["HOTA"] == pytest.approx(ours["HOTA"] / 100.0, abs=1e-4)
-    seg = r["segments"]
-    assert seg["all"]["pairs"] == 8 == seg["small"]["pairs"] + seg["large"]["pairs"]  # 4 targets x 2 keyframes
-    assert seg["small"]["pairs"] == 2  # the ~77 px car, at both keyframes
-    assert 0.3 < seg["all"]["keyframe_iou_mean"] < 1.0
-    assert len(seg["all"]["by_age"]["iou_alive"]) == 25 and seg["all"]["by_age"]["survival"][0] == 1.0
-    assert set(r["metrics"]["ideal"]) >= {"all", "small", "large"}
 
 
 @pytest.mark.parametrize(("argv", "needle"), [

@@ -1,4 +1,7 @@
-"""The one table of ROS message type names the project reads and writes."""
+"""The one table of ROS message type names the project reads and writes, and the one rule naming the
+files beside a bag (its ground truth)."""
+
+from pathlib import Path
 
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 COMPRESSED_TYPE = "sensor_msgs/msg/CompressedImage"
@@ -22,3 +25,21 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
 QUATERNION_STAMPED_TYPE = "geometry_msgs/msg/QuaternionStamped"
 RANGE_TYPE = "sensor_msgs/msg/Range"
+
+
+GT_SUFFIX = ".gt.json"
+
+
+def bag_stem(bag: str | Path) -> str:
+    """A bag's name without ``.mcap`` (a rosbag2 directory: its name): ``bags/x.mcap`` and ``bags/x`` → ``x``."""
+    return Path(bag).name.removesuffix(".mcap")
+
+
+def gt_beside(bag: str | Path) -> Path:
+    """The YouTube-VIS ground truth beside a bag: ``bags/x.mcap`` / rosbag2 ``bags/x`` → ``bags/x.gt.json``."""
+    return Path(bag).with_name(bag_stem(bag) + GT_SUFFIX)
+
+
+def stem_of_gt(gt: str | Path) -> str:
+    """The bag name a GT file stands for: ``x.gt.json`` (or ``x.json``) → ``x``; the inverse of :func:`gt_beside`."""
+    return Path(gt).name.removesuffix(".json").removesuffix(".gt")

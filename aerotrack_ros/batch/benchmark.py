@@ -29,6 +29,7 @@ import sys
 from pathlib import Path
 
 from aerotrack_ros.backends.presets import CATEGORY_PRESETS
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, completed, input_key
 from aerotrack_ros.batch.options import (
     add_run_arguments,
@@ -58,7 +59,7 @@ def _gt_paths(items: list[str]) -> list[Path]:
     for item in items:
         p = Path(item)
         if is_bag(p):
-            gt = p.parent / f"{p.name.removesuffix('.mcap')}.gt.json"
+            gt = gt_beside(p)
             if not gt.is_file():
                 raise ValueError(f"{p} is a bag but {gt} does not exist (give the GT JSON)")
             out.append(gt)

@@ -19,6 +19,7 @@ import logging
 import sys
 from pathlib import Path
 
+from aerotrack_ros.bag.names import bag_stem, gt_beside
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, input_key
 from aerotrack_ros.batch.options import (
     add_run_arguments,
@@ -35,11 +36,6 @@ from aerotrack_ros.eval.runs import RunOutput, evaluate_runs
 from aerotrack_ros.eval.table import to_markdown
 
 LOG = logging.getLogger("aerotrack_ros.batch")
-
-
-def bag_name(path: Path) -> str:
-    """Output stem of a bag: the file name without .mcap, or the rosbag2 directory's name."""
-    return path.name.removesuffix(".mcap") if path.is_file() else path.name
 
 
 def _from_list(path: Path) -> list[Path]:
@@ -92,14 +88,10 @@ def expand(items: list[str]) -> list[Path]:
 def _check_names(bags: list[Path]) -> None:
     seen: dict[str, Path] = {}
     for b in bags:
-        n = bag_name(b)
+        n = bag_stem(b)
         if n in seen:
             raise ValueError(f"bags {seen[n]} and {b} would both write {n}.mcap: rename one")
         seen[n] = b
-
-
-def _gt_beside(bag: Path) -> Path:
-    return bag.parent / f"{bag_name(bag)}.gt.json"
 
 
 def _evaluate(args: argparse.Namespace, jobs: list[ReplayJob], bags: list[Path], out: Path) -> int:
@@ -109,29 +101,29 @@ def _evaluate(args: argparse.Namespace, jobs: list[ReplayJob], bags: list[Path],
         by_name = {v.name: v.id for v in ds.videos}
         runs = []
         for job, bag in zip(jobs, bags):
-            vid = by_name.get(bag_name(bag))
+            vid = by_name.get(bag_stem(bag))
             if vid is None and len(ds.videos) == 1 and len(bags) == 1:
                 vid = ds.videos[0].id
             if vid is None:
-                raise ValueError(f"--gt {args.gt}: no video named {bag_name(bag)!r} for bag {bag} "
+                raise ValueError(f"--gt {args.gt}: no video named {bag_stem(bag)!r} for bag {bag} "
                                  f"(videos: {', '.join(sorted(by_name))})")
             runs.append(RunOutput(job.json, vid))
     else:
-        with_gt = [(job, bag) for job, bag in zip(jobs, bags) if _gt_beside(bag).is_file()]
+        with_gt = [(job, bag) for job, bag in zip(jobs, bags) if gt_beside(bag).is_file()]
         if not with_gt:
             return 0
         if len(with_gt) < len(jobs):
-            missing = [bag_name(b) for j, b in zip(jobs, bags) if not _gt_beside(b).is_file()]
+            missing = [bag_stem(b) for j, b in zip(jobs, bags) if not gt_beside(b).is_file()]
             print(f"note: no NAME.gt.json beside {', '.join(missing)}: evaluating the other bags only")
-        ds = load_dataset([_gt_beside(b) for _, b in with_gt], need_frames=False)
+        ds = load_dataset([gt_beside(b) for _, b in with_gt], need_frames=False)
         by_source: dict[Path, list[int]] = {}
         for v in ds.videos:
             by_source.setdefault(v.source, []).append(v.id)
         runs = []
         for job, bag in with_gt:
-            ids = by_source[_gt_beside(bag)]
+            ids = by_source[gt_beside(bag)]
             if len(ids) != 1:
-                raise ValueError(f"{_gt_beside(bag)} has {len(ids)} videos; a bag is one video (use --gt)")
+                raise ValueError(f"{gt_beside(bag)} has {len(ids)} videos; a bag is one video (use --gt)")
             runs.append(RunOutput(job.json, ids[0]))
     gt = subset(ds.gt, {r.video_id for r in runs})  # GT videos whose bag was not given are not scored
     settings = check_run_arguments(args)
@@ -173,12 +165,12 @@ def main(argv: list[str] | None = None) -> int:
         check_run_arguments(args)
         bags = expand(args.bags)
         _check_names(bags)
-        inputs = [*bags, *(_gt_beside(b) for b in bags if _gt_beside(b).exists()),
+        inputs = [*bags, *(gt_beside(b) for b in bags if gt_beside(b).exists()),
                   *(p for p in (args.gt, args.params_file) if p)]
         prepare_out_folder(inputs, out)
         pkey = params_key(args)
         tail = replay_args(args)
-        jobs = [ReplayJob(bag_name(b), str(b.resolve()), str(out.resolve()), tail, f"{input_key(b)}|params:{pkey}")
+        jobs = [ReplayJob(bag_stem(b), str(b.resolve()), str(out.resolve()), tail, f"{input_key(b)}|params:{pkey}")
                 for b in bags]
     except (ValueError, OSError) as exc:
         print(f"aerotrack-batch: error: {exc}", file=sys.stderr)
@@ -195,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
               + " (run the same command again: complete bags are kept)", file=sys.stderr)
         return results.stop_exit
     if n_failed:
-        if args.gt or any(_gt_beside(b).is_file() for b in bags):
+        if args.gt or any(gt_beside(b).is_file() for b in bags):
             print("not evaluated: fix the failed bags and run the same command again (complete bags are kept)")
         return 1
     try:

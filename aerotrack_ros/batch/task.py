@@ -1,20 +1,19 @@
-"""The body of one batch task: ``aerotrack_ros.cli.replay.main(argv)`` with its output captured.
+"""The body of one batch task: ``aerotrack-replay`` (``aerotrack_ros.cli.replay.run(argv)``) with its output captured.
 
 Runs in a Ray worker (or in-process with ``--serial``); each call builds its own engine inside
-replay. Everything the replay prints goes to ``NAME.log``; its ``aerotrack-replay: error: ...``
-line becomes the job's one-line reason.
+replay. Everything the replay prints goes to ``NAME.log``, ending with the ``aerotrack-replay: error: ...``
+line the command prints; the reason replay returns (its summary's error) is the job's one-line reason.
 """
 
 from __future__ import annotations
 
 import errno
-import io
 import logging
 import os
+import sys
 import time
 import traceback
 from contextlib import redirect_stderr, redirect_stdout
-from typing import TextIO
 
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, write_manifest
 from aerotrack_ros.outputs import AtomicPath, OutputError, describe, is_disk_full
@@ -22,32 +21,6 @@ from aerotrack_ros.outputs import AtomicPath, OutputError, describe, is_disk_ful
 ERROR_PREFIX = "aerotrack-replay: error: "
 DISK_FULL = os.strerror(errno.ENOSPC)
 EXIT_DISK_FULL = -28  # JobResult.exit_code of a job that stopped on a full disk: the batch stops
-
-
-class _Tee(io.TextIOBase):
-    """Writes to the log file and keeps a copy of stderr for the reason line."""
-
-    def __init__(self, *streams: TextIO) -> None:
-        self._streams = streams
-
-    def write(self, text: str) -> int:
-        for s in self._streams:
-            s.write(text)
-        return len(text)
-
-    def flush(self) -> None:
-        for s in self._streams:
-            s.flush()
-
-
-def _reason(stderr: str, code: int) -> str:
-    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
-    for ln in reversed(lines):
-        if ln.startswith(ERROR_PREFIX):
-            return ln[len(ERROR_PREFIX):]
-    if code == 0:
-        return ""
-    return lines[-1] if lines else f"exit code {code}"
 
 
 def run_job(job: ReplayJob) -> JobResult:
@@ -71,33 +44,32 @@ def _run_job(job: ReplayJob, t0: float) -> JobResult:
 
     job.mcap.parent.mkdir(parents=True, exist_ok=True)
     job.done.unlink(missing_ok=True)  # the outputs are being rewritten: not complete until the new marker
-    err = io.StringIO()
-    internal = ""
     log_file = AtomicPath(job.log)
     try:
         with open(log_file.tmp, "w", encoding="utf-8") as log_fh:
-            tee = _Tee(log_fh, err)
-            # A handler of our own on the root logger, so replay's logging.basicConfig() (a no-op once the
-            # root has a handler) does not bind a stream that outlives this call in a reused worker.
-            handler = logging.StreamHandler(tee)
+            # A handler of our own on the root logger, bound to this job's log only for this call (a reused
+            # worker runs other jobs after it).
+            handler = logging.StreamHandler(log_fh)
             handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
             root = logging.getLogger()
             root.addHandler(handler)
             try:
-                with redirect_stdout(log_fh), redirect_stderr(tee):
-                    code = replay.main(job.argv())
-            except SystemExit as exc:  # argparse refusing an argument
+                with redirect_stdout(log_fh), redirect_stderr(log_fh):
+                    code, reason = replay.run(job.argv())
+                    if code:
+                        print(f"{ERROR_PREFIX}{reason}", file=sys.stderr)
+            except SystemExit as exc:  # --help among the replay arguments
                 code = exc.code if isinstance(exc.code, int) else 2
+                reason = f"replay exited with code {code}" if code else ""
             except Exception as exc:  # noqa: BLE001 - a bug in replay must not stop the other bags
                 log_fh.write(traceback.format_exc())
-                code, internal = 1, f"internal error: {type(exc).__name__}: {exc}"
+                code, reason = 1, f"internal error: {type(exc).__name__}: {exc}"
             finally:
                 root.removeHandler(handler)
         log_file.commit()
     except BaseException:
         log_file.discard()
         raise
-    reason = internal or _reason(err.getvalue(), code)
     outputs = {p.name: p.stat().st_size for p in (job.mcap, job.json) if p.is_file()}
     if DISK_FULL in reason:
         code = EXIT_DISK_FULL

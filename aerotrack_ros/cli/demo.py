@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from aerotrack_ros.bag import image_to_rgb, open_bag
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.cli import replay
 from aerotrack_ros.outputs import OutputError, atomic, check_outputs
 
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"aerotrack-demo: error: {exc}", file=sys.stderr)
         return 2
-    gt = bag.parent / (bag.name.removesuffix(".mcap") + ".gt.json")
+    gt = gt_beside(bag)
     if gt.exists():
         from aerotrack_ros.eval import cli as eval_cli
 

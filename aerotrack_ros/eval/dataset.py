@@ -16,6 +16,7 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from aerotrack_ros.bag.names import stem_of_gt
 from aerotrack_ros.eval.io import load_json, parse_gt
 
 LOG = logging.getLogger(__name__)
@@ -69,7 +70,7 @@ def _video_name(v: dict, gt_path: Path, n_videos: int) -> str:
     names = v.get("file_names") or []
     if names and isinstance(names[0], str) and Path(names[0]).parent.name:
         return Path(names[0]).parent.name
-    stem = gt_path.name.removesuffix(".json").removesuffix(".gt")
+    stem = stem_of_gt(gt_path)
     return stem if n_videos == 1 else f"{stem}_{v['id']}"
 
 
@@ -79,7 +80,7 @@ def _images_in(folder: Path) -> list[Path]:
 
 def find_frames(v: dict, name: str, root: Path, gt_path: Path, n_videos: int) -> VideoFrames | None:
     """The frames of one GT video under ``root`` (see the module docstring), or None."""
-    stem = gt_path.name.removesuffix(".json").removesuffix(".gt")
+    stem = stem_of_gt(gt_path)
     names = [name] + ([stem] if n_videos == 1 and stem != name else [])
     for n in names:
         for cand in (root / f"{n}.mcap", root / n):

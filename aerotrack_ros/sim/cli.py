@@ -15,10 +15,11 @@ import time
 from pathlib import Path
 
 from ..bag import BagError
+from ..bag.names import gt_beside
 from ..outputs import atomic, check_outputs, describe
 from .config import scenario_presets
 from .detections import DetectorConfig
-from .export import BagOptions, gt_path_for, write_scenario_bag
+from .export import BagOptions, write_scenario_bag
 from .geo_cli import add_geo_args, geo_changes
 from .uavdt import CAMERAS, UavdtConfig, write_uavdt_bag
 
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
-        out, gt_out = Path(args.out), gt_path_for(args.out)
+        out, gt_out = Path(args.out), gt_beside(args.out)
         check_outputs([args.uavdt] if args.uavdt else [], {"--out": out, "GT": gt_out},
                       dir_outputs=("--out",) if args.fmt == "rosbag2" else (),
                       exists_hint="" if args.force else "pass --force to replace it")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..bag import BagWriter, make_compressed_msg, make_detections_msg, make_image_msg, make_string_msg
-from ..bag.names import COMPRESSED_TYPE, DETECTIONS_TYPE, IMAGE_TYPE
+from ..bag.names import COMPRESSED_TYPE, DETECTIONS_TYPE, IMAGE_TYPE, gt_beside
 from .config import QUERY, ScenarioConfig
 from .detections import DetectorConfig, DetectorEmulator
 from .generator import SimFrame, generate
@@ -31,12 +31,6 @@ class BagOptions:
     query: str | None = QUERY  # None: no /aerotrack/query message
     detections: bool = True
     overwrite: bool = True
-
-
-def gt_path_for(out: str | Path) -> Path:
-    """``bags/x.mcap`` → ``bags/x.gt.json``; rosbag2 dir ``bags/x`` → ``bags/x.gt.json``."""
-    p = Path(out)
-    return p.with_name((p.name.removesuffix(".mcap")) + ".gt.json")
 
 
 def write_scenario_bag(scenario: ScenarioConfig, out: str | Path, opts: BagOptions | None = None,
@@ -81,7 +75,7 @@ def write_frames_bag(frames: Iterable[SimFrame], scenario: ScenarioConfig, out: 
             if opts.detections:
                 w.write(DETECTIONS_TOPIC, f.stamp_ns, make_detections_msg(ts, emulate(f), f.stamp_ns, opts.frame_id))
             gt.add(f, geo.ground_truth(f) if geo is not None else None)
-    gpath = gt_path_for(out)
+    gpath = gt_beside(out)
     gt.write(gpath)
     log.info("wrote %s and %s (%d frames, %d tracks)", out, gpath, gt.n, len(gt.tracks))
     return Path(out), gpath

@@ -1,12 +1,15 @@
-"""Mask-quality harness: the replay's pipeline with the real Segmenter, the ideal one, and mixes of both.
+"""Mask-quality harness (bench_quality.py, bench_drift.py, quality_prototypes.py): the replay's pipeline with
+the real Segmenter, the ideal one, and mixes of both.
 
 ``measure(bag, gt)`` runs, on one bag with exact GT (``aerotrack-generate-bag``, bundled or UAVDT):
 
 - **ours**: the replay's pipeline (its default parameters, the query recorded in the bag, the inline
-  Recognizer runner) with the configured Segmenter wrapped by a :class:`RecordingSegmenter`, so every
+  Recognizer runner) fed by the replay's bag loop (``aerotrack_ros.bag_input``: same topics, lookahead and
+  query staging) with the configured Segmenter wrapped by a :class:`RecordingSegmenter`, so every
   prompt, mask and end reason is kept. The YouTube-VIS results are those ``aerotrack-replay`` writes.
 - **ideal**: the same Recognizer prompts and LIA with :class:`OracleSegmenter` (exact GT masks for
-  the prompts that match a GT object, nothing for false-positive prompts).
+  the prompts that match a GT object, nothing for false-positive prompts), replayed from what ours read
+  (stamps, detections, recorded queries at the same frames): the bag is read once.
 - **ladder**: four mixes replayed through the same LIA with :class:`ScriptedSegmenter`, each adding
   one error source of ours to the ideal: ``gt_masks`` (GT masks for matched prompts, ours' masks for
   false-positive prompts), ``rigid_gt`` (the GT keyframe mask moved along the GT motion: a perfect
@@ -32,7 +35,6 @@ import copy
 import json
 import logging
 import time
-from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,17 +43,17 @@ from typing import Any
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from ..bag import detections_from_msg, open_bag, stamp_to_ns
-from ..core.protocols import Segmenter
-from ..core.recognizer import parse_query
-from ..core.types import CropMask, Detection
-from ..eval import evaluate, parse_gt, parse_results
-from ..eval.similarity import video_similarity
-from ..frames import FrameProcessor, InputFrame
-from ..params import Settings, resolve, resolve_topic
-from ..pipeline import build_pipeline, make_backend
-from ..results import YtvisResults
-from .oracle import (
+from aerotrack_ros.bag_input import BagInput
+from aerotrack_ros.core.protocols import Segmenter
+from aerotrack_ros.core.recognizer import parse_query
+from aerotrack_ros.core.types import CropMask, Detection
+from aerotrack_ros.eval import evaluate, parse_gt, parse_results
+from aerotrack_ros.eval.similarity import video_similarity
+from aerotrack_ros.frames import FrameProcessor, InputFrame
+from aerotrack_ros.params import Settings, resolve
+from aerotrack_ros.pipeline import build_pipeline, make_backend
+from aerotrack_ros.results import YtvisResults
+from aerotrack_ros.sim.oracle import (
     GtVideo,
     OracleSegmenter,
     RecordingSegmenter,
@@ -67,61 +69,7 @@ from .oracle import (
 log = logging.getLogger(__name__)
 SMALL_PX = 300
 METRICS = ("HOTA", "DetA", "AssA", "LocA", "DetRe", "DetPr", "IDF1", "MaskJ")
-LOOKAHEAD = 8  # as aerotrack-replay: detections are recorded just after their image
 LADDER = ("ideal", "gt_masks", "rigid_gt", "keyframe", "no_loss", "ours")  # one error source added per rung
-
-
-@dataclass
-class BagInput:
-    """What every run needs from the bag besides the images: query, stamps, detections by stamp."""
-
-    query: str
-    stamps: list[int]
-    frame_ids: list[str]
-    detections: dict[int, list[Detection]]
-    image_topic: str
-    det_topic: str
-    query_topic: str
-    query_given: bool = False  # the query came from params: recorded query messages are not applied
-
-
-def read_bag_input(bag: str | Path, params: Mapping[str, Any] | None = None) -> BagInput:
-    """Topics resolved as aerotrack-replay resolves them; the query given in ``params`` or recorded."""
-    settings = resolve(dict(params or {}))
-    reader = open_bag(bag)
-    topics = reader.list_topics()
-    image_topic = resolve_topic(settings.node["image_topic"])
-    if image_topic not in topics and image_topic + "/compressed" in topics:
-        image_topic += "/compressed"
-    det_topic = resolve_topic(str(settings.recognizer_params.get("detections_topic", "/detections")))
-    query_topic = resolve_topic(settings.node["query_topic"])
-    for t in (image_topic, det_topic):
-        if t not in topics:
-            raise ValueError(f"{bag}: no topic {t!r} (topics: {', '.join(topics)})")
-    query = settings.engine.query
-    stamps, frame_ids, dets = [], [], {}
-    for m in reader.messages([t for t in (image_topic, det_topic, query_topic) if t in topics]):
-        if m.topic == query_topic:
-            query = query or str(m.msg.data)
-        elif m.topic == det_topic:
-            stamp, d = detections_from_msg(m.msg)
-            dets[stamp] = d
-        else:
-            stamps.append(stamp_to_ns(m.msg.header.stamp))
-            frame_ids.append(str(m.msg.header.frame_id))
-    if not query.strip(" ,"):
-        raise ValueError(f"{bag}: no query recorded; pass params={{'query': ...}}")
-    return BagInput(query, stamps, frame_ids, dets, image_topic, det_topic, query_topic,
-                    bool(settings.engine.query.strip(" ,")))
-
-
-def replay_params(inp: BagInput, params: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """aerotrack-replay's parameters for this bag: the given ones, the recorded query, no detection wait."""
-    out = dict(params or {})
-    out.setdefault("query", inp.query)
-    if out.get("recognizer.backend", "detections") == "detections":
-        out["recognizer.wait_s"] = 0.0
-    return out
 
 
 # ---------------------------------------------------------------------- runs
@@ -132,11 +80,36 @@ def configured_segmenter(settings: Settings) -> Segmenter:
     return make_backend("segmenter", settings.segmenter_backend, settings.segmenter_params)
 
 
+@dataclass
+class Frame:
+    """One frame ours processed: what the scripted runs replay at the same index."""
+
+    index: int
+    stamp: int
+    frame_id: str
+    query: str | None = None  # a recorded query staged on this frame (as aerotrack-replay stages it)
+
+
+@dataclass
+class OursRun:
+    """The recorded run of ours and what the scripted runs need from the bag (read once, by it)."""
+
+    rec: RecordingSegmenter
+    results: list[dict]
+    seconds: float
+    params: dict[str, Any]  # the replay's parameters (offline, with the query given or recorded)
+    frames_in: int
+    frames: list[Frame] = field(default_factory=list)
+    detections: dict[int, list[Detection]] = field(default_factory=dict)  # by stamp
+
+
 class _ResultsSink:
-    """A FrameProcessor sink that keeps only the YouTube-VIS results (no bag, no label image, no overlay)."""
+    """A FrameProcessor sink that keeps only the YouTube-VIS results (no bag, no label image, no overlay)
+    and the stamp and frame id of every processed frame."""
 
     def __init__(self, results: YtvisResults) -> None:
         self.results = results
+        self.frames: list[Frame] = []
 
     def wants(self, key: str) -> bool:
         return False
@@ -146,20 +119,23 @@ class _ResultsSink:
 
     def frame_done(self, frame: InputFrame, out: Any) -> None:
         self.results.add(frame.index, out.result if out else None, out.rles if out else None)
+        if out is not None:
+            query = (frame.settings or {}).get("query")
+            self.frames.append(Frame(frame.index, out.result.stamp, out.result.frame_id, query))
 
 
-def run_ours(bag: str | Path, inp: BagInput, params: Mapping[str, Any],
-             segmenter: SegmenterFactory = configured_segmenter) -> tuple[RecordingSegmenter, list[dict], float]:
-    """aerotrack-replay's frame path (FrameProcessor, detections read LOOKAHEAD images ahead, recorded
-    query messages staged) with the Segmenter (default: the configured one) recorded; returns (recorder,
-    YouTube-VIS results, seconds)."""
-    settings = resolve(dict(params))
-    rec = RecordingSegmenter(segmenter(settings))
-    pipe = build_pipeline(settings, threaded=False, segmenter=rec)
+def run_ours(bag: str | Path, params: Mapping[str, Any] | None = None,
+             segmenter: SegmenterFactory = configured_segmenter) -> OursRun:
+    """aerotrack-replay's frame path (its BagInput and bag loop, a FrameProcessor) with the Segmenter
+    (default: the configured one) recorded."""
+    inp = BagInput.open(bag, params)
+    rec = RecordingSegmenter(segmenter(inp.settings))
+    pipe = build_pipeline(inp.settings, threaded=False, segmenter=rec)
+    inp.apply_first_label_info(pipe.recognizer)
     results = YtvisResults(pipe.engine.phrases)
-    proc = FrameProcessor(pipe, _ResultsSink(results))
-    pending: deque[InputFrame] = deque()
-    index = 0
+    sink = _ResultsSink(results)
+    proc = FrameProcessor(pipe, sink)
+    detections: dict[int, list[Detection]] = {}
     t0 = time.perf_counter()
 
     def process(frame: InputFrame) -> None:
@@ -167,44 +143,35 @@ def run_ours(bag: str | Path, inp: BagInput, params: Mapping[str, Any],
         proc.process(frame)
 
     try:
-        decode = {inp.det_topic, inp.query_topic}
-        topics = [t for t in (inp.image_topic, inp.det_topic, inp.query_topic) if t in open_bag(bag).list_topics()]
-        for m in open_bag(bag).messages(topics, decode=decode):
-            if m.topic == inp.det_topic:
-                stamp, d = detections_from_msg(m.msg)
-                pipe.recognizer.add(stamp, d)  # type: ignore[attr-defined]
-            elif m.topic == inp.query_topic:
-                if inp.query_given:
-                    continue
-                proc.stage(query=str(m.msg.data))
-                results.add_phrases(parse_query(str(m.msg.data)))
-            else:
-                pending.append(InputFrame(m.data, m.msgtype, log_time_ns=m.log_time_ns, index=index))
-                index += 1
-                while len(pending) > LOOKAHEAD:
-                    process(pending.popleft())
-        while pending:
-            process(pending.popleft())
+        read = inp.read(proc, process, results=results, on_detections=detections.__setitem__)
+        if read.error:
+            raise ValueError(f"{bag}: {read.error}")
         proc.finish()
     finally:
         rec.close()
-    return rec, results.to_json(), time.perf_counter() - t0
+    return OursRun(rec, results.to_json(), time.perf_counter() - t0, inp.params, read.frames_in, sink.frames,
+                   detections)
 
 
-def run_scripted(inp: BagInput, params: Mapping[str, Any], segmenter: Any, size: tuple[int, int]) -> list[dict]:
-    """Same prompts and LIA with ``segmenter`` (frame-indexed, needs no pixels: a blank image is pushed)."""
-    settings = resolve(dict(params))
+def run_scripted(ours: OursRun, segmenter: Any, size: tuple[int, int]) -> list[dict]:
+    """Same prompts, queries and LIA as ``ours`` with ``segmenter`` (frame-indexed, needs no pixels: a blank
+    image is pushed)."""
+    settings = resolve(ours.params)
     if settings.lia.camera_motion:
         raise ValueError("lia.camera_motion needs the images; the scripted runs push blank frames")
     pipe = build_pipeline(settings, threaded=False, segmenter=segmenter)
     engine, recognizer = pipe.engine, pipe.recognizer
     results = YtvisResults(engine.phrases)
     blank = np.zeros((*size, 3), np.uint8)
-    for k, (stamp, fid) in enumerate(zip(inp.stamps, inp.frame_ids, strict=True)):
-        if stamp in inp.detections:
-            recognizer.add(stamp, inp.detections[stamp])  # type: ignore[attr-defined]
-        segmenter.frame = k
-        results.add(k, engine.push(blank, stamp, fid))
+    for f in ours.frames:
+        if f.query is not None:
+            results.add_phrases(parse_query(f.query))
+            engine.set_query(f.query)
+        if f.stamp in ours.detections:
+            recognizer.add(f.stamp, ours.detections[f.stamp])  # type: ignore[attr-defined]
+        segmenter.frame = f.index
+        results.add(f.index, engine.push(blank, f.stamp, f.frame_id))
+    results.frames = max(results.frames, ours.frames_in)  # skipped frames keep their (empty) slots
     engine.finish()
     return results.to_json()
 
@@ -401,16 +368,15 @@ def measure(bag: str | Path, gt_path: str | Path, params: Mapping[str, Any] | No
     """Everything for one bag (see the module doc); ``results`` holds ours' YouTube-VIS results and
     ``traces`` the per-prompt traces (for pooling over bags with :func:`summarise`)."""
     t0 = time.perf_counter()
-    inp = read_bag_input(bag, params)
-    p = replay_params(inp, params)
     gt = load_gt(gt_path)
     gt_doc = json.loads(Path(gt_path).read_text(encoding="utf-8"))
-    rec, ours_json, ours_s = run_ours(bag, inp, p, segmenter)
-    horizon = horizon or int(resolve(p).engine.keyframe_interval)
+    ours = run_ours(bag, params, segmenter)
+    rec, ours_json = ours.rec, ours.results
+    horizon = horizon or int(resolve(ours.params).engine.keyframe_interval)
     trs, counts = traces(rec, gt)
-    ideal_json = run_scripted(inp, p, OracleSegmenter(gt), gt.size)
+    ideal_json = run_scripted(ours, OracleSegmenter(gt), gt.size)
     scripts = ladder_scripts(rec, gt)
-    rung_json = {name: run_scripted(inp, p, ScriptedSegmenter(s), gt.size) for name, s in scripts.items()}
+    rung_json = {name: run_scripted(ours, ScriptedSegmenter(s), gt.size) for name, s in scripts.items()}
     metrics = {"ideal": metrics_of(gt_doc, ideal_json)}
     for name in LADDER[1:-1]:
         metrics[name] = metrics_of(gt_doc, rung_json[name])
@@ -418,12 +384,12 @@ def measure(bag: str | Path, gt_path: str | Path, params: Mapping[str, Any] | No
     ratios = {cls: {k: ratio(metrics["ours"].get(cls, {}).get(k), metrics["ideal"].get(cls, {}).get(k))
                     for k in ("HOTA", "DetA", "AssA", "LocA")} for cls in ("all", "small", "large")}
     return {
-        "bag": str(bag), "frames": len(inp.stamps), "size": list(gt.size), "gt_tracks": len(gt.category),
+        "bag": str(bag), "frames": ours.frames_in, "size": list(gt.size), "gt_tracks": len(gt.category),
         "prompts": counts,
         "segments": {"all": summarise(trs, horizon), "small": summarise([t for t in trs if t.small], horizon),
                      "large": summarise([t for t in trs if not t.small], horizon)},
         "metrics": metrics, "ratio_ours_ideal": ratios,
         "scripted_replays_ours": rung_json["ours"] == ours_json,  # the scripted harness reproduces ours exactly
-        "horizon": horizon, "ours_seconds": round(ours_s, 2), "seconds": round(time.perf_counter() - t0, 2),
+        "horizon": horizon, "ours_seconds": round(ours.seconds, 2), "seconds": round(time.perf_counter() - t0, 2),
         "results": ours_json, "traces": trs,
     }
