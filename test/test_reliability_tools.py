@@ -139,6 +139,35 @@ def test_ctrl_c_stops_a_serial_batch_with_a_summary(tmp_path: Path) -> None:
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
 
 
+def test_ctrl_c_while_a_replay_creates_its_outputs_is_a_first_ctrl_c(tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """The SIGINT lands while the first replay of a serial batch is still creating its outputs (its
+    temporaries exist, the bag writer is being set up: where the Ctrl-C tests above send theirs). It
+    once raised a KeyboardInterrupt there ("interrupted twice; outputs discarded", hidden temporaries
+    left: the Ctrl-C tests failed 1 run in ~20); now it is a first Ctrl-C like any other."""
+    from aerotrack_ros.bag import writer
+
+    real = writer.BagWriter.add_topic
+    sent: list[int] = []
+
+    def interrupt_once(self: writer.BagWriter, *a: object, **k: object) -> None:
+        if not sent and "/aerotrack/" in str(a[0]):
+            sent.append(1)
+            signal.raise_signal(signal.SIGINT)  # handled at once, here in the main thread
+        real(self, *a, **k)
+
+    bags = [write_bag(tmp_path / f"{n}.mcap", n=4) for n in ("a", "b")]
+    monkeypatch.setattr(writer.BagWriter, "add_topic", interrupt_once)
+    out = tmp_path / "out"
+    assert batch_main([*map(str, bags), "--out", str(out), "--serial", "--no-progress"]) == 130
+    cap = capsys.readouterr()
+    assert sent and "interrupted by SIGINT after 0 frames; outputs are partial" in cap.err, cap.err
+    assert "interrupted twice" not in cap.err and "1 not run" in cap.out
+    assert json.loads((out / "a.done").read_text())["exit_code"] == 130 and not (out / "b.log").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no hidden temporaries left
+
+
 def test_ctrl_c_stops_a_ray_batch_with_a_summary(tmp_path: Path) -> None:
     pytest.importorskip("ray")
     r = _interrupt_batch(tmp_path, ["--workers", "1"], ".*.aerotrack-tmp-*")

@@ -95,7 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class _Stop:
-    """SIGINT/SIGTERM: finish the frame in progress, then stop reading."""
+    """SIGINT/SIGTERM: finish the frame in progress, then stop reading. Installed for the whole run (from
+    before the first output is created to after the last is closed): a first signal never interrupts the
+    start-up or the closing half-way (a KeyboardInterrupt there once left hidden temporaries behind)."""
 
     def __init__(self) -> None:
         self.signum = 0
@@ -120,6 +122,11 @@ class _Stop:
 
 
 def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
+    with _Stop() as stop:
+        return _replay(args, stop)
+
+
+def _replay(args: argparse.Namespace, stop: _Stop) -> tuple[int, ReplaySummary]:
     params: dict[str, Any] = {}
     for f in args.params_file:  # in order, later files win (as rcl does for the node)
         params.update(load_params_file(f))
@@ -154,18 +161,22 @@ def replay(args: argparse.Namespace) -> tuple[int, ReplaySummary]:
                    video_fps=bag.frame_rate(), camera_info=bag.cam_topic is not None,
                    extra_outputs=GEO_OUTPUTS if geo else None, keys=keys)
     try:
-        code = _run(args, bag, pipe, sink, factory, summary, geo)
+        code = _run(args, bag, pipe, sink, factory, summary, stop, geo)
     except BaseException:
         sink.close(commit=False)
         raise
     commit = code != EXIT_USAGE  # no image at all: earlier outputs stay as they were
     sink.close(commit=commit)
+    if stop.signum and not summary.signal:  # after the last frame: the outputs are complete, the run still stops
+        summary.signal = stop.signum
+        summary.error = f"interrupted by {signal.Signals(stop.signum).name} after the last frame; outputs are complete"
+        code = EXIT_SIGNAL[stop.signum]
     _print_summary(args, summary, results, pipe.engine, list(sink.topics.values()), commit)
     return code, summary
 
 
 def _run(args: argparse.Namespace, bag: BagInput, pipe: Any, sink: BagSink, factory: MessageFactory,
-         summary: ReplaySummary, geo: ReplayGeo | None = None) -> int:
+         summary: ReplaySummary, stop: _Stop, geo: ReplayGeo | None = None) -> int:
     proc = FrameProcessor(pipe, sink, factory=factory)
     proc.geo = geo.stage if geo is not None else None
     counters = proc.counters
@@ -214,10 +225,9 @@ def _run(args: argparse.Namespace, bag: BagInput, pipe: Any, sink: BagSink, fact
             progress.update(1)
 
     t_start = time.perf_counter()
-    with _Stop() as stop:
-        read = bag.read(proc, process, results=sink.results, geo=geo, stop=lambda: bool(stop.signum),
-                        max_frames=args.max_frames)
-        summary.signal = stop.signum
+    read = bag.read(proc, process, results=sink.results, geo=geo, stop=lambda: bool(stop.signum),
+                    max_frames=args.max_frames)
+    summary.signal = stop.signum
     summary.frames_in, summary.detections_msgs, summary.error = read.frames_in, read.detections_msgs, read.error
     proc.finish()
     if last_out:  # the run's totals, at the stamp of the last processed frame
