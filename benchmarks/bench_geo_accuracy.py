@@ -16,6 +16,7 @@ from contextlib import redirect_stdout
 from io import StringIO
 from pathlib import Path
 
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.cli.replay import main as replay_main
 from aerotrack_ros.eval.cli import main as eval_main
 from aerotrack_ros.sim.cli import main as generate_main
@@ -34,7 +35,7 @@ def run_case(tmp: Path, name: str, preset: str, gen: list[str], extra: list[str]
     bag = tmp / f"{key}.mcap"
     with redirect_stdout(StringIO()):
         assert generate_main(["--preset", preset, "--frames", str(frames), "--out", str(bag), "--force", *gen]) == 0
-    gt = json.loads(bag.with_name(bag.stem + ".gt.json").read_text())
+    gt = json.loads(gt_beside(bag).read_text())
     p = gt["info"]["geo"]["params"]
     params = [f"geo.fix_topic:={p['geo.fix_topic']}", f"geo.attitude_topic:={p['geo.attitude_topic']}",
               f"geo.mount_rpy:={p['geo.mount_rpy']}", f"geo.ground_altitude:={p['geo.ground_altitude']}", *extra]
@@ -42,7 +43,7 @@ def run_case(tmp: Path, name: str, preset: str, gen: list[str], extra: list[str]
     with redirect_stdout(StringIO()):
         assert replay_main([str(bag), "-o", str(out), "--ytvis", str(res), "--no-progress",
                             *[a for q in params for a in ("-p", q)]]) == 0
-        assert eval_main(["--gt", str(bag.with_name(bag.stem + ".gt.json")), "--results", str(res),
+        assert eval_main(["--gt", str(gt_beside(bag)), "--results", str(res),
                           "--geo-bag", str(out), "--json", str(met)]) == 0
     m = json.loads(met.read_text())
     return {"params": params, "geo": m["geo"]["overall"], "HOTA": round(m["overall"]["HOTA"], 2)}

@@ -68,8 +68,9 @@ DENSE_BAG = ROOT / "bags" / "dense.mcap"
 def bag_clip(n_frames: int, path: Path = DENSE_BAG):
     """The dense bundled bag's images and, as oracle prompts, its ground-truth boxes per frame."""
     from aerotrack_ros.bag import image_to_rgb, open_bag
+    from aerotrack_ros.bag.names import gt_beside
 
-    gt = json.loads(path.with_name(path.name.removesuffix(".mcap") + ".gt.json").read_text())
+    gt = json.loads(gt_beside(path).read_text())
     with open_bag(path) as r:
         topic = next(t for t, ty in r.list_topics().items() if ty.startswith("sensor_msgs/msg/"))
         frames = [image_to_rgb(m.msg) for _, m in zip(range(n_frames), r.messages([topic]))]

@@ -24,7 +24,7 @@ from aerotrack_ros.bag.names import DETECTIONS_TYPE, IMAGE_TYPE, STRING_TYPE, gt
 from aerotrack_ros.cli.replay import main as replay_main
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from quality_harness import measure  # noqa: E402
+from quality_harness import measure
 
 
 @pytest.fixture(scope="module")
