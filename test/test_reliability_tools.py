@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from test_replay import write_bag
@@ -139,32 +140,44 @@ def test_ctrl_c_stops_a_serial_batch_with_a_summary(tmp_path: Path) -> None:
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
 
 
-def test_ctrl_c_while_a_replay_creates_its_outputs_is_a_first_ctrl_c(tmp_path: Path,
-                                                                     capsys: pytest.CaptureFixture,
-                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    """The SIGINT lands while the first replay of a serial batch is still creating its outputs (its
-    temporaries exist, the bag writer is being set up: where the Ctrl-C tests above send theirs). It
-    once raised a KeyboardInterrupt there ("interrupted twice; outputs discarded", hidden temporaries
-    left: the Ctrl-C tests failed 1 run in ~20); now it is a first Ctrl-C like any other."""
+@pytest.mark.parametrize(("where", "reason"), [
+    ("outputs", "interrupted by SIGINT after 0 frames; outputs are partial"),
+    ("pipeline", "interrupted by SIGINT before the first frame; nothing written"),
+])
+def test_ctrl_c_while_a_replay_starts_is_a_first_ctrl_c(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                        monkeypatch: pytest.MonkeyPatch, where: str,
+                                                        reason: str) -> None:
+    """The SIGINT lands while the first replay of a serial batch is starting: building its pipeline (a
+    model loading), or creating its outputs (its temporaries exist, the bag writer is being set up:
+    where the Ctrl-C tests around send theirs). The second once raised a KeyboardInterrupt ("interrupted
+    twice; outputs discarded", hidden temporaries left: the Ctrl-C tests failed 1 run in ~20); both are
+    now a first Ctrl-C like any other."""
     from aerotrack_ros.bag import writer
+    from aerotrack_ros.cli import replay
 
-    real = writer.BagWriter.add_topic
     sent: list[int] = []
 
-    def interrupt_once(self: writer.BagWriter, *a: object, **k: object) -> None:
-        if not sent and "/aerotrack/" in str(a[0]):
-            sent.append(1)
-            signal.raise_signal(signal.SIGINT)  # handled at once, here in the main thread
-        real(self, *a, **k)
+    def interrupting(real: Any, when: Any = lambda *a: True) -> Any:
+        def call(*a: object, **k: object) -> Any:
+            if not sent and when(*a):
+                sent.append(1)
+                signal.raise_signal(signal.SIGINT)  # handled at once, here in the main thread
+            return real(*a, **k)
+        return call
 
     bags = [write_bag(tmp_path / f"{n}.mcap", n=4) for n in ("a", "b")]
-    monkeypatch.setattr(writer.BagWriter, "add_topic", interrupt_once)
+    if where == "outputs":
+        monkeypatch.setattr(writer.BagWriter, "add_topic", interrupting(writer.BagWriter.add_topic,
+                                                                        lambda _w, topic, *a: "/aerotrack/" in topic))
+    else:
+        monkeypatch.setattr(replay, "build_pipeline", interrupting(replay.build_pipeline))
     out = tmp_path / "out"
     assert batch_main([*map(str, bags), "--out", str(out), "--serial", "--no-progress"]) == 130
     cap = capsys.readouterr()
-    assert sent and "interrupted by SIGINT after 0 frames; outputs are partial" in cap.err, cap.err
+    assert sent and reason in cap.err, cap.err
     assert "interrupted twice" not in cap.err and "1 not run" in cap.out
     assert json.loads((out / "a.done").read_text())["exit_code"] == 130 and not (out / "b.log").exists()
+    assert (out / "a.mcap").exists() == (where == "outputs")
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no hidden temporaries left
 
 

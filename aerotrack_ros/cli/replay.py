@@ -156,6 +156,10 @@ def _replay(args: argparse.Namespace, stop: _Stop) -> tuple[int, ReplaySummary]:
         check_producible(keys, bag.cam_topic is not None, bool(settings.node["publish_overlay"]), geo is not None)
     elif geo is None:
         keys = [k for k in keys if k not in GEO_OUTPUTS]
+    if stop.signum:  # during the start-up (e.g. a model loading): nothing is written
+        summary.signal, code = stop.signum, EXIT_SIGNAL[stop.signum]
+        summary.error = f"interrupted by {signal.Signals(stop.signum).name} before the first frame; nothing written"
+        return code, summary
     sink = BagSink(outputs.get("--output"), outputs.get("--ytvis"), results, factory, fmt=args.format,
                    overlay_video=outputs.get("--overlay"), publish_overlay=bool(settings.node["publish_overlay"]),
                    video_fps=bag.frame_rate(), camera_info=bag.cam_topic is not None,
