@@ -18,14 +18,15 @@ the traffic flow. ``camera="static"`` keeps the background still. ``pan_px`` / `
 ``zoom`` add a synthetic camera motion on top (objects and background together).
 
 Deterministic in (file, config): every random choice comes from a seed derived from ``seed``.
+The geometry helpers live in sim/uavdt_geometry.py, the scene building (targets, camera from the boxes,
+headings, roads, occluders) in sim/uavdt_scene.py.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -36,7 +37,18 @@ from .config import ScenarioConfig
 from .detections import DetectorConfig
 from .export import BagOptions, write_frames_bag
 from .generator import SensorNoise, SimFrame, apply_shadows, draw_sprite, visible_objects
-from .objects import N_BASE, N_PTS, make_template
+from .objects import N_BASE, make_template
+from .uavdt_geometry import _angle, _apply, _corners, _fit_sprite, _smooth, _synthetic_motion
+from .uavdt_scene import (
+    _camera_from_boxes,
+    _Episode,
+    _extend_out_of_view,
+    _heading,
+    _occluders,
+    _paint_roads,
+    _pixels_per_metre,
+    _Track,
+)
 from .world import SUN, build_world
 
 log = logging.getLogger(__name__)
@@ -87,21 +99,6 @@ class UavdtConfig:
 
     def with_(self, **changes: object) -> UavdtConfig:
         return replace(self, **changes).validate()
-
-
-@dataclass
-class _Track:
-    """One target over the clip: per clip frame its box (x1, y1, x2, y2; NaN = absent) and flags."""
-
-    track_id: int
-    category: str
-    boxes: np.ndarray  # n x 4 float
-    occluded: np.ndarray  # n float: hidden share from the occlusion flag (and out-of-view off the border)
-    out_share: np.ndarray  # n float: out-of-view share
-    heading: np.ndarray = field(default_factory=lambda: np.zeros(0))  # n, radians in clip-frame-0 coordinates
-    pts: np.ndarray = field(default_factory=lambda: np.zeros((N_PTS, 2)))  # template, metres
-    body: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    cols: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))
 
 
 @dataclass
@@ -175,109 +172,6 @@ class UavdtClip:
     @property
     def n_frames(self) -> int:
         return self.scenario.frames
-
-
-# ---------------------------------------------------------------------- geometry helpers
-def _angle(m: np.ndarray) -> float:
-    return math.atan2(m[1, 0], m[0, 0])
-
-
-def _apply(m: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    p = np.asarray(xy, np.float64).reshape(-1, 2)
-    q = p @ m[:2, :2].T + m[:2, 2]
-    if m[2, 0] or m[2, 1]:
-        q /= (p @ m[2, :2] + m[2, 2])[:, None]
-    return q
-
-
-def _corners(box: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """Axis-aligned box (x1, y1, x2, y2) after the similarity ``m``: the box of its mapped corners."""
-    x1, y1, x2, y2 = box
-    q = _apply(m, np.array([[x1, y1], [x2, y1], [x2, y2], [x1, y2]]))
-    return np.concatenate([q.min(0), q.max(0)])
-
-
-def _synthetic_motion(cfg: UavdtConfig, k: int, n: int, w: int, h: int) -> np.ndarray:
-    """Extra camera motion at frame ``k``: pan, yaw and zoom about the image centre (identity at k = 0)."""
-    u = k / max(1, n - 1)
-    th = math.radians(cfg.rotation_deg) * u
-    z = (cfg.zoom[0] + (cfg.zoom[1] - cfg.zoom[0]) * (1 - math.cos(math.pi * u)) / 2) / cfg.zoom[0] \
-        if cfg.zoom != (1.0, 1.0) else 1.0
-    c, s = math.cos(th) * z, math.sin(th) * z
-    cx, cy = w / 2, h / 2
-    m = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    m[:2, 2] = [cx, cy] - m[:2, :2] @ [cx, cy] - np.array(cfg.pan_px) * k
-    return m
-
-
-def _fit_sprite(template: np.ndarray, heading: float, box: np.ndarray, up_frac: float) -> tuple[np.ndarray, np.ndarray]:
-    """Template points (metres, x forward) turned to ``heading`` and fitted so that the drawn silhouette
-    (base + base lifted by ``up``) fills ``box`` exactly; returns (N_PTS x 2 image px, 1 x 2 ``up``)."""
-    x1, y1, x2, y2 = box
-    # the rasteriser fills pixel i (centred at i) when the polygon reaches it and also paints the outline,
-    # so the polygon spans [x1 - 0.5, x2 - 1]: the filled pixels are then those of [x1, x2)
-    bw, bh = max(x2 - x1 - 0.5, 0.5), max(y2 - y1 - 0.5, 0.5)
-    u = up_frac * bh
-    bh_base = max(bh - u, 0.5)
-    base = template[:N_BASE]
-    length, width = float(np.ptp(base[:, 0])), float(np.ptp(base[:, 1]))
-    c, s = abs(math.cos(heading)), abs(math.sin(heading))
-    # vehicle length a and width b (px) whose turned rectangle has the box's size: a·c + b·s = bw, a·s + b·c = bh
-    det = c * c - s * s
-    a = b = None
-    if abs(det) > 0.2:
-        a, b = (bw * c - bh_base * s) / det, (bh_base * c - bw * s) / det
-        if not (a > 0 and b > 0 and a >= 0.8 * b):
-            a = b = None
-    if a is None:  # ill-posed (near 45°, or the box contradicts the heading): keep the template's proportions
-        k = min(bw, bh_base) / max(length * c + width * s, length * s + width * c, 1e-6)
-        a, b = length * k, width * k
-    local = template * [a / max(length, 1e-6), b / max(width, 1e-6)]
-    cs, sn = math.cos(heading), math.sin(heading)
-    turned = local @ np.array([[cs, sn], [-sn, cs]])
-    lo, hi = turned[:N_BASE].min(0), turned[:N_BASE].max(0)
-    scale = np.array([bw, bh_base]) / np.maximum(hi - lo, 1e-6)  # exact fit of the base to the box
-    pts = (turned - lo) * scale + [x1 - 0.5, y1 + u - 0.5]
-    return pts, np.array([[0.0, -u]])
-
-
-def _similarity(a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
-    """3x3 similarity a → b (RANSAC on ≥ 3 points, median shift on fewer, identity on none)."""
-    m = np.eye(3)
-    if len(a) >= 3:
-        est, _ = cv2.estimateAffinePartial2D(a.astype(np.float32), b.astype(np.float32), method=cv2.RANSAC,
-                                             ransacReprojThreshold=tol, maxIters=500, confidence=0.99, refineIters=5)
-        if est is not None:
-            m[:2] = est
-            return m
-    if len(a):
-        m[:2, 2] = np.median(b - a, axis=0)
-    return m
-
-
-def _smooth(boxes: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average over each contiguous run of present boxes (see _moving_average): box
-    centres over ``window`` frames, sizes over ``3 * window`` (annotated sizes jitter, vehicles do not)."""
-    if window <= 1:
-        return boxes
-    out = boxes.copy()
-    idx = np.flatnonzero(~np.isnan(boxes[:, 0]))
-    if idx.size == 0:
-        return out
-    for r in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
-        ctr = _moving_average((boxes[r, :2] + boxes[r, 2:]) / 2, window)
-        size = _moving_average(boxes[r, 2:] - boxes[r, :2], 3 * window)
-        out[r] = np.hstack([ctr - size / 2, ctr + size / 2])
-    return out
-
-
-def _moving_average(x: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average; near the ends the window shrinks symmetrically (linear motion is kept)."""
-    n = len(x)
-    k = np.arange(n)
-    half = np.minimum(window // 2, np.minimum(k, n - 1 - k))
-    cum = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
-    return (cum[k + half + 1] - cum[k - half]) / (2 * half + 1)[:, None]
 
 
 def _read_flags(path: Path, first: int, n: int) -> dict[tuple[int, int], tuple[int, int]]:
@@ -362,167 +256,6 @@ def load_clip(cfg: UavdtConfig) -> UavdtClip:
     log.info("%s: %d frames from %d, %d tracks, world %dx%d, %.1f px/m", scen.name, n, cfg.start_frame,
              len(tracks), ww, hw, ppm)
     return UavdtClip(cfg, scen, info, tracks, camera, ground, canopy, episodes)
-
-
-def _extend_out_of_view(tracks: list[_Track], w: int, h: int) -> None:
-    """Out-of-view boxes on the image border: the vehicle goes on beyond it (visible part = the box).
-    Off the border the flag cannot mean the frame edge; it is rendered as that share occluded."""
-    for t in tracks:
-        for k in np.flatnonzero(t.out_share > 0):
-            x1, y1, x2, y2 = t.boxes[k]
-            keep = 1.0 - t.out_share[k]
-            if x1 <= 1.0:
-                t.boxes[k, 0] = x2 - (x2 - x1) / keep
-            elif x2 >= w - 1.0:
-                t.boxes[k, 2] = x1 + (x2 - x1) / keep
-            elif y1 <= 1.0:
-                t.boxes[k, 1] = y2 - (y2 - y1) / keep
-            elif y2 >= h - 1.0:
-                t.boxes[k, 3] = y1 + (y2 - y1) / keep
-            else:
-                t.occluded[k] = max(t.occluded[k], t.out_share[k])
-
-
-def _camera_from_boxes(tracks: list[_Track], n: int, tol: float) -> list[np.ndarray]:
-    """Per frame 3x3 clip-frame-0 px → frame px, chained from box-centre similarities."""
-    centres = np.stack([(t.boxes[:, :2] + t.boxes[:, 2:]) / 2 for t in tracks])  # tracks x n x 2
-    out = [np.eye(3)]
-    for k in range(1, n):
-        both = ~np.isnan(centres[:, k - 1, 0]) & ~np.isnan(centres[:, k, 0])
-        m = _similarity(centres[both, k - 1], centres[both, k], tol)
-        out.append(m @ out[-1])
-    return out
-
-
-def _pixels_per_metre(tracks: list[_Track]) -> float:
-    """Ground texture scale from the vehicles' box sizes (a car's long side ~ 4.5 m; oblique boxes run long)."""
-    sides = [np.nanmedian(np.maximum(t.boxes[:, 2] - t.boxes[:, 0], t.boxes[:, 3] - t.boxes[:, 1]))
-             for t in tracks if t.category == "car"] or [20.0]
-    return float(np.clip(np.median(sides) / 5.0, 0.5, 50.0))
-
-
-def _aspect_angle(bw: float, bh: float, r: float) -> float:
-    """|heading| in [0, π/2] at which an r:1 rectangle's bounding box has the aspect bw : bh."""
-    t = bw / max(bh, 1e-6)
-    if t >= r:
-        return 0.0
-    if t <= 1.0 / r:
-        return math.pi / 2
-    lo, hi = 0.0, math.pi / 2  # (r cos + sin) / (r sin + cos) falls monotonically from r to 1/r
-    for _ in range(30):
-        mid = (lo + hi) / 2
-        c, s = math.cos(mid), math.sin(mid)
-        lo, hi = (mid, hi) if (r * c + s) / (r * s + c) > t else (lo, mid)
-    return (lo + hi) / 2
-
-
-def _heading(t: _Track, real: list[np.ndarray], up_frac: float) -> None:
-    """Image-frame heading per frame. The box's aspect fixes the angle to the image axes (for the
-    vehicle's length : width); the motion over the ground (over ±5 frames, where it is clearly above
-    the camera fit's noise) picks which diagonal and which way the vehicle faces; standing vehicles
-    keep their last choice. Headings are consistent with the boxes, so shapes do not jitter."""
-    n = len(t.boxes)
-    base = t.pts[:N_BASE]
-    r = float(np.ptp(base[:, 0]) / max(np.ptp(base[:, 1]), 1e-6))
-    ctr = (t.boxes[:, :2] + t.boxes[:, 2:]) / 2
-    ground = np.full((n, 2), np.nan)
-    present = np.flatnonzero(~np.isnan(ctr[:, 0]))
-    for k in present:
-        ground[k] = _apply(np.linalg.inv(real[k]), ctr[k])[0]
-    angle = np.zeros(n)
-    motion = np.full(n, np.nan)
-    for k in present:
-        bw, bh = t.boxes[k, 2:] - t.boxes[k, :2]
-        angle[k] = _aspect_angle(bw, bh * (1 - up_frac), r)
-        lo, hi = max(0, k - 5), min(n - 1, k + 5)
-        if hi > lo and not np.isnan(ground[lo, 0]) and not np.isnan(ground[hi, 0]):
-            v = _apply(real[k], ground[hi])[0] - _apply(real[k], ground[lo])[0]  # ground motion, image axes
-            if math.hypot(*v) / (hi - lo) > max(0.4, 0.01 * min(bw, bh)):
-                motion[k] = math.atan2(v[1], v[0])
-    head = np.zeros(n)
-    informed = [k for k in present if not np.isnan(motion[k])]
-    first = informed[0] if informed else int(present[0])
-    prev = float(motion[first]) if informed else float(angle[first])
-    # from the first frame with a clear motion forwards, then backwards from it (standing at the start)
-    for order in (present[present >= first], present[present < first][::-1]):
-        ref = prev
-        for k in order:
-            a = angle[k]
-            cands = np.array([a, math.pi - a, math.pi + a, -a])
-            target = motion[k] if not np.isnan(motion[k]) else ref
-            ref = float(cands[int(np.argmin(np.abs((cands - target + math.pi) % (2 * math.pi) - math.pi)))])
-            head[k] = ref
-        prev = float(head[first])
-    t.heading = head
-
-
-def _canvas_path(t: _Track, real: list[np.ndarray], to_canvas: np.ndarray) -> tuple[np.ndarray, float]:
-    idx = np.flatnonzero(~np.isnan(t.boxes[:, 0]))
-    ctr = (t.boxes[idx, :2] + t.boxes[idx, 2:]) / 2
-    pts = np.concatenate([_apply(to_canvas @ np.linalg.inv(real[k]), c) for k, c in zip(idx, ctr, strict=True)])
-    size = float(np.median(np.min(t.boxes[idx, 2:] - t.boxes[idx, :2], axis=1)))
-    return pts, size
-
-
-def _paint_roads(ground: np.ndarray, tracks: list[_Track], real: list[np.ndarray], to_canvas: np.ndarray,
-                 rng: np.random.Generator) -> None:
-    """Asphalt (with a kerb) along every trajectory on the ground canvas, in place; then optics blur."""
-    hw, ww = ground.shape[:2]
-    paths = [_canvas_path(t, real, to_canvas) for t in tracks]
-    for colour, widen in (((150, 148, 140), 2.4), ((74, 74, 76), 1.9)):
-        for pts, size in paths:
-            thick = max(3, int(widen * size))
-            p = np.round(pts[:: max(1, len(pts) // 60)]).astype(np.int32)
-            if np.ptp(pts, axis=0).max() < 0.5 * size:  # standing vehicle: a parking bay
-                c = np.round(pts.mean(0)).astype(int)
-                cv2.circle(ground, (int(c[0]), int(c[1])), thick, colour, -1)
-            else:
-                cv2.polylines(ground, [p.reshape(-1, 1, 2)], False, colour, thick)
-    tex = rng.uniform(0.94, 1.06, (max(2, hw // 6), max(2, ww // 6))).astype(np.float32)
-    tex = cv2.resize(tex, (ww, hw), interpolation=cv2.INTER_CUBIC)
-    asphalt = np.all(ground == (74, 74, 76), axis=2)
-    ground[asphalt] = np.clip(ground[asphalt] * tex[asphalt][:, None], 0, 255).astype(np.uint8)
-    ground[:] = cv2.GaussianBlur(ground, (0, 0), 0.7)
-
-
-@dataclass
-class _Episode:
-    """An occluder: canvas-space quads (4 x 2 each) that hide one target during frames first..last."""
-
-    first: int
-    last: int
-    quads: list[np.ndarray]
-
-
-def _occluders(tracks: list[_Track], real: list[np.ndarray], to_canvas: np.ndarray,
-               rng: np.random.Generator) -> list[_Episode]:
-    """One canopy per occlusion episode (run of occluded frames of a target): the union of the strips
-    that hide the flagged share of its box on one side of its path (across the motion). It is fixed
-    on the ground and present during the episode only (a standing vehicle is hidden exactly while
-    flagged; anything else passing under it meanwhile is hidden too)."""
-    out: list[_Episode] = []
-    for t in tracks:
-        share = np.where(np.isnan(t.boxes[:, 0]), 0.0, t.occluded)
-        idx = np.flatnonzero(share > 0)
-        if idx.size == 0:
-            continue
-        for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
-            quads = []
-            centre = (t.boxes[run, :2] + t.boxes[run, 2:]) / 2
-            motion = centre[-1] - centre[0] if len(run) > 1 else np.zeros(2)
-            horizontal = abs(motion[0]) >= abs(motion[1]) if np.hypot(*motion) > 2 else rng.random() < 0.5
-            side = rng.random() < 0.5  # which side of the path the canopy stands on
-            for k in run:
-                x1, y1, x2, y2 = t.boxes[k]
-                f = share[k]
-                if horizontal:  # moving along x: the canopy hides a band of rows
-                    a, b, c, d = (x1, y1, x2, y1 + f * (y2 - y1)) if side else (x1, y2 - f * (y2 - y1), x2, y2)
-                else:
-                    a, b, c, d = (x1, y1, x1 + f * (x2 - x1), y2) if side else (x2 - f * (x2 - x1), y1, x2, y2)
-                corners = np.array([[a, b], [c, b], [c, d], [a, d]]) - 0.5  # pixel i is centred at i
-                quads.append(_apply(to_canvas @ np.linalg.inv(real[k]), corners))
-            out.append(_Episode(int(run[0]), int(run[-1]), quads))
-    return out
 
 
 def uavdt_frames(cfg: UavdtConfig) -> tuple[UavdtClip, Iterator[SimFrame]]:
