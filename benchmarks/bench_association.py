@@ -42,6 +42,10 @@ GENERATED = {  # name: aerotrack-generate-bag arguments
     "gen_light_pan_s21": ["--preset", "light_pan", "--seed", "21", "--frames", "150"],
     "gen_occlusion_s22": ["--preset", "occlusion", "--seed", "22", "--frames", "150"],
     "gen_dense_s23": ["--preset", "dense", "--seed", "23", "--frames", "60"],
+    # the generator's camera-motion scenes (targets stay in view longer than on the UAVDT pans)
+    "gen_fastpan_s24": ["--preset", "mech_fastpan", "--seed", "24"],
+    "gen_fastpan_miss30_s25": ["--preset", "mech_fastpan", "--seed", "25", "--miss-rate", "0.3"],
+    "gen_zoom_s26": ["--preset", "mech_zoom", "--seed", "26"],
 }
 UAVDT = {"uavdt_M0101": "M0101:0", "uavdt_M0206": "M0206:300", "uavdt_M0401": "M0401:0"}
 CAMERA = {  # M0101's real trajectories under a static, a fast-panning and a zooming camera

@@ -45,13 +45,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace an existing bag at --out (a folder only when it is a bag aerotrack_ros wrote)")
     add_geo_args(p)
-    u = p.add_argument_group("UAVDT (with --uavdt)")
+    u = p.add_argument_group("UAVDT (with --uavdt; --pan/--yaw/--zoom also with --preset)")
     u.add_argument("--start-frame", type=int, default=0, help="first sequence frame of the clip (0-based)")
     u.add_argument("--camera", choices=CAMERAS, default="boxes",
                    help="background motion: fitted to the box centres (boxes) or none (static)")
-    u.add_argument("--pan", default="0,0", metavar="DX,DY", help="extra synthetic camera pan, px per frame")
-    u.add_argument("--yaw", type=float, default=0.0, help="extra synthetic camera yaw over the clip, degrees")
-    u.add_argument("--zoom", default="1,1", metavar="Z0,Z1", help="extra synthetic zoom at start, end")
+    u.add_argument("--pan", default=None, metavar="DX,DY",
+                   help="extra synthetic camera pan, px per frame (with --preset: replaces the scene's pan)")
+    u.add_argument("--yaw", type=float, default=None,
+                   help="extra synthetic camera yaw over the clip, degrees (with --preset: replaces the scene's)")
+    u.add_argument("--zoom", default=None, metavar="Z0,Z1",
+                   help="extra synthetic zoom at start, end (with --preset: replaces the scene's)")
     u.add_argument("--smooth", type=int, default=5, help="box smoothing window, frames (1 = raw integer boxes)")
     return p
 
@@ -66,8 +69,8 @@ def _pair(text: str, name: str) -> tuple[float, float]:
 
 def _uavdt_config(args: argparse.Namespace, size: tuple[int, int] | None) -> UavdtConfig:
     return UavdtConfig(args.uavdt, frames=args.frames or 0, start_frame=args.start_frame, seed=args.seed, size=size,
-                       camera=args.camera, pan_px=_pair(args.pan, "--pan"), rotation_deg=args.yaw,
-                       zoom=_pair(args.zoom, "--zoom"), smooth=args.smooth).validate()
+                       camera=args.camera, pan_px=_pair(args.pan or "0,0", "--pan"), rotation_deg=args.yaw or 0.0,
+                       zoom=_pair(args.zoom or "1,1", "--zoom"), smooth=args.smooth).validate()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,6 +111,12 @@ def main(argv: list[str] | None = None) -> int:
                     changes["frames"] = args.frames
                 if size:
                     changes.update(width=size[0], height=size[1])
+                if args.pan is not None:  # the scene's camera motion replaced (e.g. --pan 0,0: a static camera)
+                    changes["pan_px"] = _pair(args.pan, "--pan")
+                if args.yaw is not None:
+                    changes["rotation_deg"] = args.yaw
+                if args.zoom is not None:
+                    changes["zoom"] = _pair(args.zoom, "--zoom")
                 base = scenario_presets[args.preset or "light_pan"]
                 changes.update(geo_changes(args, base))
                 cfg = base.with_(**changes)
