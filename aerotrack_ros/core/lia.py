@@ -19,7 +19,7 @@ import numpy as np
 from aerotrack_ros.core.boxes import Box, areas, as_boxes, valid_rows
 from aerotrack_ros.core.lia_config import ASSOCIATORS, LIAConfig, valid_bbox
 from aerotrack_ros.core.lia_score import best_of, pair_scores
-from aerotrack_ros.core.motion import MIN_HISTORY, CameraGate, KalmanBank, as_homography, in_view, warp_boxes
+from aerotrack_ros.core.motion import MIN_HISTORY, CameraGate, KalmanBank, as_homography, warp_boxes
 
 __all__ = ["ASSOCIATORS", "LIA", "LIAConfig", "valid_bbox"]
 
@@ -33,7 +33,6 @@ class LIA:
         if h < 0 or w < 0:
             raise ValueError(f"image_size must be (H, W) >= 0, got {image_size!r}")
         self._pixels = h * w
-        self._hw = (h, w)
         self._area_cap = self.config.max_mask_area_ratio * h * w if h and w else math.inf
         # The bank, one row per track: global id, last valid box, missed segments, lost flag.
         self._gid = np.empty(0, dtype=np.int64)
@@ -278,8 +277,6 @@ class LIA:
         rows = np.flatnonzero(~(self._lost & (self._missed > cfg.t_lost)))
         if blocked:
             rows = rows[~np.isin(self._gid[rows], np.fromiter(blocked, dtype=np.int64))]
-        if self._camera is not None and self._pixels:  # beyond the paper: the camera motion took it out of view
-            rows = rows[in_view(self._box[rows], self._hw)]
         if rows.size == 0:
             return []
         ui, ti, score = pair_scores(b, self._box[rows] if self._paper is None else self._paper[rows], cfg)

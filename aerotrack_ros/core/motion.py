@@ -55,13 +55,6 @@ def warp_boxes(h: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return np.concatenate([c2 - half * s, c2 + half * s], axis=1)
 
 
-def in_view(boxes: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
-    """Per box (N, 4): does it overlap the H x W image? (``lia.camera_motion``: a track whose camera-moved
-    box left the image is no candidate, so its last observed box at the border cannot take a newcomer.)"""
-    h, w = image_size
-    return (boxes[:, 2] > 0) & (boxes[:, 0] < w) & (boxes[:, 3] > 0) & (boxes[:, 1] < h)
-
-
 class CameraGate:
     """Which camera-motion estimates move the LIA bank: only *consistent* ones (each frame's displacement
     field over the image corners and centre agrees with the previous frame's within ``CAMERA_AGREE``; a
