@@ -34,6 +34,7 @@ from aerotrack_ros.core.baselines import make_associator
 from aerotrack_ros.core.boxes import box_iou_matrix
 from aerotrack_ros.core.lia import LIAConfig
 from aerotrack_ros.eval.hota import SeqData, hota_combine, hota_sequence, identity_counts, idf1
+from aerotrack_ros.params import LIA_PROFILES
 
 SIZE = (540, 1024)  # UAVDT frames, H x W
 # UAVDT ground truth is not redistributed with the project: pass --data or set UAVDT_GT_DIR
@@ -46,6 +47,8 @@ METHODS: dict[str, dict] = {
     "LIA + camera motion": {"camera_motion": True},
     "LIA + motion model": {"motion_model": True},
     "LIA + both": {"camera_motion": True, "motion_model": True},
+    # the node's lia.profile: uav (params.LIA_PROFILES: both switches, gate_growth 0)
+    "LIA uav profile": {k.removeprefix("lia."): v for k, v in LIA_PROFILES["uav"].items()},
 }
 DELTAS = (10, 25, 50)
 MISSES = (0.0, 0.1, 0.3)
