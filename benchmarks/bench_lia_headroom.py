@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import bench_association as ba
 
 from aerotrack_ros.bag import detections_from_msg, open_bag
+from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.core import engine as engine_mod
 from aerotrack_ros.core.boxes import box_iou_matrix
 from aerotrack_ros.core.lia import LIA
@@ -192,7 +193,7 @@ def job(item: tuple) -> tuple[str, str, dict]:
     """One run, in a fresh process (the flow Segmenter's GrabCut draws from OpenCV's per-process RNG, so
     every run starts where aerotrack-replay's does)."""
     name, bag, cam_args, seg, prof = item
-    gt_path = ba.gt_of(bag)
+    gt_path = gt_beside(bag)
     row, extra = run(bag, prof, seg, gt_path)
     log = extra.pop("_log", None)
     truth = None
