@@ -16,6 +16,7 @@ from aerotrack_ros.backends.flow_state import (
     _mask_iou,
     _Object,
     _tight,
+    object_bins,
 )
 
 log = logging.getLogger("aerotrack_ros.backends.flow_segmenter")  # one logger: the end reasons are read from it
@@ -94,9 +95,12 @@ class KeyframeMasks:
         contrast = float(np.linalg.norm(ref - roi[ring].mean(axis=0))) if ring.any() else 0.0
         tol = float(np.clip(cfg.color_tol * contrast, cfg.color_tol_min, cfg.color_tol_max))
         rigid = area < cfg.rigid_area_px
-        return _Object(local_id, x0, y0, m, area, np.array([bx0, by0, bx1, by1], float), color, tol,
-                       np.zeros(2), np.zeros(2), rigid, np.array([x0, y0], float), m,
-                       *self._anchor(m, x0, y0))
+        obj = _Object(local_id, x0, y0, m, area, np.array([bx0, by0, bx1, by1], float), color, tol,
+                      np.zeros(2), np.zeros(2), rigid, np.array([x0, y0], float), m,
+                      *self._anchor(m, x0, y0))
+        if cfg.trim_bg:
+            obj.fg_bins = object_bins(roi, mask, ring)
+        return obj
 
     def _anchor(self, m: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, np.ndarray]:
         """Keyframe gray patch around the mask (1 px border, edge-replicated) and its match weights."""

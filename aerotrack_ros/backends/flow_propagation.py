@@ -19,7 +19,8 @@ from aerotrack_ros.backends.flow_kernels import (
     segment_medians,
     subpixel_peaks,
 )
-from aerotrack_ros.backends.flow_state import FlowSegmenterConfig, _Object, _tight, _with_pixels
+from aerotrack_ros.backends.flow_state import FlowSegmenterConfig, _Object, _tight, _with_pixels, color_bins
+from aerotrack_ros.core.types import CropMask
 
 log = logging.getLogger("aerotrack_ros.backends.flow_segmenter")  # one logger: the end reasons are read from it
 
@@ -80,7 +81,9 @@ class Propagation:
         counts = np.array([mv[5].size for mv in moved])
         rows = np.concatenate([mv[5] + mv[3] for mv in moved])
         cols = np.concatenate([mv[6] + mv[2] for mv in moved])
-        mean = segment_means(image.reshape(-1, 3)[rows * w + cols], counts)
+        pix = image.reshape(-1, 3)[rows * w + cols]
+        mean = segment_means(pix, counts)
+        keep = self._object_pixels(objs, idx, counts, pix) if cfg.trim_bg else None
         color = np.array([objs[i].color for i in idx])
         diff = mean - color
         drift = np.sqrt(np.vecdot(diff, diff))  # == np.linalg.norm per row, bit for bit
@@ -104,10 +107,37 @@ class Propagation:
                 self.counts["ended_hidden"] += int(o.hidden > 0)
                 continue
             o.mask, o.x0, o.y0, o.area, o.ys, o.xs = m, x0, y0, area, ys, xs
+            o.shown = None if keep is None or keep[k] is None else self._trimmed(o, keep[k])
             if x0 > 0 and y0 > 0 and x0 + m.shape[1] < w and y0 + m.shape[0] < h:
                 o.ext = np.array([x0, y0, x0 + m.shape[1], y0 + m.shape[0]], float)
             live.append(o)
         return live
+
+    def _object_pixels(self, objs: list[_Object], idx: np.ndarray, counts: np.ndarray,
+                       pix: np.ndarray) -> list[np.ndarray | None]:
+        """Per moved object: which of its mask pixels have a colour its keyframe saw on the object (None:
+        all of them, or the object has no colour bins)."""
+        luts = [objs[i].fg_bins for i in idx]
+        with_lut = np.array([lut is not None for lut in luts])
+        out: list[np.ndarray | None] = [None] * len(idx)
+        if not with_lut.any():
+            return out
+        table = np.stack([lut if lut is not None else np.ones(512, bool) for lut in luts])
+        ok = table[np.repeat(np.arange(len(idx)), counts), color_bins(pix)]
+        starts = np.concatenate(([0], np.cumsum(counts)))
+        bad = np.add.reduceat(~ok, starts[:-1]) if ok.size else np.zeros(len(idx), int)
+        for k in np.flatnonzero(bad > 0):
+            out[k] = ok[starts[k]:starts[k + 1]]
+        return out
+
+    def _trimmed(self, o: _Object, keep: np.ndarray) -> CropMask:
+        """The mask without its background-coloured pixels, holes filled (an object's dark glass or shade stays in)."""
+        crop = np.zeros(o.mask.shape, np.uint8)
+        crop[o.ys[keep], o.xs[keep]] = 1
+        contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(crop, contours, -1, 1, thickness=cv2.FILLED)
+        filled = crop.astype(bool) & o.mask
+        return CropMask.from_crop(filled, o.x0, o.y0, self._shape)
 
     def _median_flows(self, objs: list[_Object], flow: np.ndarray) -> np.ndarray:
         """Median forward displacement of the dense flow where each mask lands (2 fixed-point steps)."""

@@ -164,8 +164,15 @@ class FlowSegmenter(KeyframeMasks, Propagation):
     def _crop_masks(self) -> dict[int, CropMask]:
         """The live masks as CropMasks (already tight and inside the image: no scan, no copy)."""
         size = self._shape
-        return {o.local_id: CropMask(o.x0, o.y0, o.mask, size, o.area)  # type: ignore[arg-type]
-                for o in self._objects if not o.hidden}
+        out: dict[int, CropMask] = {}
+        for o in self._objects:
+            if o.hidden:
+                continue
+            if o.shown is None:
+                out[o.local_id] = CropMask(o.x0, o.y0, o.mask, size, o.area)  # type: ignore[arg-type]
+            elif o.shown.area >= self.config.min_area_px:  # trimmed: nothing of the object's colour left → withheld
+                out[o.local_id] = o.shown
+        return out
 
 
 def box_prompt_segmenter(

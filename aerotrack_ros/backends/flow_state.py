@@ -56,6 +56,8 @@ class FlowSegmenterConfig:
     warp_min: float = 0.02  # ... once the accumulated scale change or rotation (rad) exceeds this
     hide_frames: int = 12  # colour over the tolerance: the mask is withheld (hidden, coasting on the object's own
     # motion) and comes back where the colour matches again; ends after this many hidden frames (0: ends by strikes)
+    trim_bg: bool = True  # published masks drop the pixels whose colour the keyframe saw on the background, not on
+    # the object (occluder over it, mask slipped onto the road); the tracked template is kept whole
 
     def __post_init__(self) -> None:
         if self.flow_preset not in _PRESETS:
@@ -109,6 +111,9 @@ class _Object:
     hidden: int = 0  # consecutive frames withheld (the colour under the mask is no longer the object's)
     scale: float = 1.0  # image scale change since the keyframe (camera similarity, rigid objects)
     angle: float = 0.0  # image rotation since the keyframe, radians
+    fg_bins: np.ndarray | None = None  # bool (512,): colour bins (8 per channel) seen on the object, not the
+    # background, at the keyframe (None: the colours do not tell them apart; no trimming)
+    shown: object = None  # the published CropMask when trimming changed it this frame (None: ``mask`` itself)
     # caches: pixel rows/cols of `mask` and of `template`, the matching template of `patch`
     ys: np.ndarray = field(init=False, repr=False)
     xs: np.ndarray = field(init=False, repr=False)
@@ -125,6 +130,29 @@ class _Object:
     def set_patch(self, patch: np.ndarray) -> None:
         self.patch = patch
         self.ncc = ncc_template(patch, self.weights)
+
+
+def color_bins(rgb: np.ndarray) -> np.ndarray:
+    """Colour bin (0..511, 8 levels per channel) of each uint8 RGB pixel of ``rgb`` (..., 3)."""
+    q = (rgb >> 5).astype(np.int32)
+    return (q[..., 0] << 6) | (q[..., 1] << 3) | q[..., 2]
+
+
+def object_bins(roi: np.ndarray, mask: np.ndarray, ring: np.ndarray, min_own: float = 0.9) -> np.ndarray | None:
+    """Bins that are the object's at the keyframe: seen under ``mask`` (or next to such a bin, so that a
+    shade across a bin edge stays the object's) at least as often, by share, as in the background ``ring``.
+    None when they would keep under ``min_own`` of the mask's own pixels (colours shared with the road)."""
+    if not ring.any() or not mask.any():
+        return None
+    b_in = color_bins(roi[mask])
+    h_in = np.bincount(b_in, minlength=512).reshape(8, 8, 8) / float(b_in.size)
+    h_out = np.bincount(color_bins(roi[ring]), minlength=512).reshape(8, 8, 8) / float(np.count_nonzero(ring))
+    pad = np.pad(h_in, 1)
+    near = np.max([pad[z:z + 8, y:y + 8, x:x + 8] for z in range(3) for y in range(3) for x in range(3)], axis=0)
+    lut = ((near > 0) & (near >= h_out)).reshape(512)
+    if np.count_nonzero(lut[b_in]) < min_own * b_in.size:
+        return None
+    return lut
 
 
 def _ellipse(h: int, w: int) -> np.ndarray:
