@@ -44,13 +44,11 @@ def segment_medians(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
     seg = np.repeat(np.arange(b * k, dtype=np.uint64).reshape(k, b), counts, axis=1)  # (k, P)
     keys = (seg << np.uint64(32)) | _order_key(np.ascontiguousarray(values.T)).astype(np.uint64)
     keys = np.sort(keys.ravel())
-    v = _from_order_key((keys & _LOW).astype(np.uint32))
     starts = starts_of(counts)
     lo, hi = starts + (counts - 1) // 2, starts + counts // 2
-    out = np.empty((b, k), np.float32)
-    for c in range(k):
-        out[:, c] = (v[c * n + lo] + v[c * n + hi]) / 2  # np.median: mean of the middle pair, in float32
-    return out
+    at = (np.arange(k)[:, None] * n + np.stack([lo, hi], axis=1)[:, None, :]).reshape(-1)  # (b, k, 2) → flat
+    v = _from_order_key((keys[at] & _LOW).astype(np.uint32)).reshape(b, k, 2)  # only the middle pairs decoded
+    return (v[..., 0] + v[..., 1]) / 2  # np.median: mean of the middle pair, in float32
 
 
 def segment_means(values: np.ndarray, counts: np.ndarray) -> np.ndarray:

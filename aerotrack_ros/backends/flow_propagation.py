@@ -17,6 +17,7 @@ from aerotrack_ros.backends.flow_kernels import (
     masked_ncc_maps,
     segment_means,
     segment_medians,
+    starts_of,
     subpixel_peaks,
 )
 from aerotrack_ros.backends.flow_state import FlowSegmenterConfig, _Object, _tight, _with_pixels, color_bins
@@ -135,9 +136,17 @@ class Propagation:
         crop = np.zeros(o.mask.shape, np.uint8)
         crop[o.ys[keep], o.xs[keep]] = 1
         contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return CropMask.empty(self._shape)  # type: ignore[arg-type]
         cv2.drawContours(crop, contours, -1, 1, thickness=cv2.FILLED)
-        filled = crop.astype(bool) & o.mask
-        return CropMask.from_crop(filled, o.x0, o.y0, self._shape)
+        x, y, bw, bh = cv2.boundingRect(np.concatenate(contours))  # the kept pixels' box (filled ⊆ it)
+        filled = crop[y:y + bh, x:x + bw].view(bool) & o.mask[y:y + bh, x:x + bw]
+        rows, cols = filled.any(axis=1), filled.any(axis=0)  # & mask can still empty a border row / column
+        r0, r1 = int(rows.argmax()), bh - int(rows[::-1].argmax())
+        c0, c1 = int(cols.argmax()), bw - int(cols[::-1].argmax())
+        filled = filled[r0:r1, c0:c1]
+        filled.flags.writeable = False
+        return CropMask(o.x0 + x + c0, o.y0 + y + r0, filled, self._shape, int(np.count_nonzero(filled)))  # type: ignore[arg-type]
 
     def _median_flows(self, objs: list[_Object], flow: np.ndarray) -> np.ndarray:
         """Median forward displacement of the dense flow where each mask lands (2 fixed-point steps)."""
@@ -147,11 +156,21 @@ class Propagation:
         xs = np.concatenate([o.xs for o in objs]) + np.repeat([o.x0 for o in objs], counts)
         samples = flow.reshape(-1, 2)
         d = np.array([o.vel for o in objs])
+        where = None
         for _ in range(2):
             at = np.repeat(d, counts, axis=0)
             sx = np.clip(np.rint(xs + at[:, 0]).astype(np.intp), 0, w - 1)
             sy = np.clip(np.rint(ys + at[:, 1]).astype(np.intp), 0, h - 1)
-            d = -segment_medians(samples[sy * w + sx], counts)
+            flat = sy * w + sx
+            if where is None:
+                d = -segment_medians(samples[flat], counts)
+            else:  # the second step re-reads only objects whose sample pixels moved: the others keep their median
+                moved = np.add.reduceat(flat != where, starts_of(counts)) > 0
+                if moved.any():
+                    sel = np.repeat(moved, counts)
+                    d = d.copy()
+                    d[moved] = -segment_medians(samples[flat[sel]], counts[moved])
+            where = flat
         return d
 
     def _match(self, objs: list[_Object], gray: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

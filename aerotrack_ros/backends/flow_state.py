@@ -144,11 +144,14 @@ def object_bins(roi: np.ndarray, mask: np.ndarray, ring: np.ndarray, min_own: fl
     None when they would keep under ``min_own`` of the mask's own pixels (colours shared with the road)."""
     if not ring.any() or not mask.any():
         return None
-    b_in = color_bins(roi[mask])
+    bins = color_bins(roi)
+    b_in = bins[mask]
     h_in = np.bincount(b_in, minlength=512).reshape(8, 8, 8) / float(b_in.size)
-    h_out = np.bincount(color_bins(roi[ring]), minlength=512).reshape(8, 8, 8) / float(np.count_nonzero(ring))
-    pad = np.pad(h_in, 1)
-    near = np.max([pad[z:z + 8, y:y + 8, x:x + 8] for z in range(3) for y in range(3) for x in range(3)], axis=0)
+    h_out = np.bincount(bins[ring], minlength=512).reshape(8, 8, 8) / float(np.count_nonzero(ring))
+    near = np.pad(h_in, 1)  # max over the 3 x 3 x 3 bin neighbourhood, one axis at a time
+    near = np.maximum(np.maximum(near[:-2], near[1:-1]), near[2:])
+    near = np.maximum(np.maximum(near[:, :-2], near[:, 1:-1]), near[:, 2:])
+    near = np.maximum(np.maximum(near[:, :, :-2], near[:, :, 1:-1]), near[:, :, 2:])
     lut = ((near > 0) & (near >= h_out)).reshape(512)
     if np.count_nonzero(lut[b_in]) < min_own * b_in.size:
         return None
