@@ -522,3 +522,24 @@ def test_camera_similarity_recovers_rotation_and_scale() -> None:
 def test_bad_hiding_and_warp_params_raise(bad: dict) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         FlowSegmenterConfig(**bad)
+
+
+def test_published_mask_drops_the_occluders_pixels() -> None:
+    """While the car slides under the canopy its published mask keeps the car's visible part only: the
+    pixels of the canopy's colour (never seen on the car, seen beside it at the keyframe) are dropped;
+    the tracked template stays whole (the car is shown again on itself). ``trim_bg: false``: the whole
+    template is published, canopy included."""
+    clip = _under_canopy_clip()
+    dets = prompts(clip)[:1]
+    canopy = clip.masks[0][1]
+    vis = [m[0].sum() / clip.masks[0][0].sum() for m in clip.masks]
+    on, off = (run(make_segmenter("flow", {"trim_bg": v}), clip, dets) for v in (True, False))
+    partial = [t for t in range(1, 36) if 0.4 <= vis[t] < 0.95 and 1 in on[t] and 1 in off[t]]
+    assert len(partial) >= 3
+    for t in partial:
+        assert np.count_nonzero(full(on[t][1]) & canopy) <= 0.05 * on[t][1].area
+        assert np.count_nonzero(full(off[t][1]) & canopy) >= 0.1 * off[t][1].area
+        assert iou(on[t][1], clip.masks[t][0]) >= iou(off[t][1], clip.masks[t][0]) + 0.05
+    unoccluded = [t for t in range(1, 36) if vis[t] == 1.0 and 1 in on[t]]
+    assert unoccluded and all(on[t][1].area == off[t][1].area for t in unoccluded)  # nothing to drop
+    assert [sorted(o) for o in on] == [sorted(o) for o in off]  # the same objects shown in every frame

@@ -8,9 +8,12 @@ warped with ``cv2.remap`` on their ROI. An object ends when its mask vanishes or
 leaves the image. When the colour under its mask no longer matches its keyframe colour (occluded by a
 tree or a bridge, or gone) its mask is withheld: the object is hidden, coasts on its own recent motion
 and is shown again where the colour under it and the template match are the object's again; it ends
-after ``hide_frames`` hidden frames (``counts`` tallies hidden / shown again / ended hidden). With
-``camera_warp`` rigid masks also follow the image's rotation and scale (a similarity fitted to the
-flow field). State is the previous grayscale frame plus the current ROI masks only.
+after ``hide_frames`` hidden frames (``counts`` tallies hidden / shown again / ended hidden). The
+published mask (``trim_bg``) leaves out the pixels whose colour the keyframe saw on the background
+around the box and not on the object (an occluder over part of it, a template corner slipped onto the
+road as the object turns); the tracked template stays whole. With ``camera_warp`` rigid masks also
+follow the image's rotation and scale (a similarity fitted to the flow field). State is the previous
+grayscale frame plus the current ROI masks only.
 
 Files: flow_state.py (parameters, object state), flow_keyframe.py (box → mask), flow_propagation.py
 (moving the masks), flow_kernels.py (batched numeric kernels); this module is the Segmenter itself.
