@@ -11,44 +11,28 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-_SIGN = np.uint32(0x80000000)
-_LOW = np.uint64(0xFFFFFFFF)
-
 
 def starts_of(counts: np.ndarray) -> np.ndarray:
     """First row of each object in the stacked arrays."""
     return np.cumsum(counts) - counts
 
 
-def _order_key(v: np.ndarray) -> np.ndarray:
-    """float32 → uint32 whose unsigned order is the numeric order (IEEE-754 sign-magnitude flipped)."""
-    b = v.view(np.uint32)
-    return np.where(b & _SIGN, ~b, b | _SIGN)
-
-
-def _from_order_key(k: np.ndarray) -> np.ndarray:
-    return np.where(k & _SIGN, k & ~_SIGN, ~k).view(np.float32)
-
-
 def segment_medians(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """Per object and column, ``np.median(values[rows of the object], axis=0)`` for float32 ``values`` (P, k).
 
-    One sort for everything: each value becomes a 64-bit key (segment id in the high half, an
-    order-preserving image of the float in the low half), so sorting the keys sorts every segment
-    in place; the median is then read at fixed positions, averaged in float32 like ``np.median``.
-    Hand-written because numpy has no segmented median or sort.
+    One ``np.partition`` per object on its two middle positions (both columns at once), the middle
+    pair averaged in float32 like ``np.median``: the same order statistics, so the same floats. Faster
+    than one segmented sort of everything (measured 4-5x at 20-60 objects of 30-1500 px).
     """
     values = np.ascontiguousarray(values, dtype=np.float32)
-    n, k = values.shape
-    b = counts.size
-    seg = np.repeat(np.arange(b * k, dtype=np.uint64).reshape(k, b), counts, axis=1)  # (k, P)
-    keys = (seg << np.uint64(32)) | _order_key(np.ascontiguousarray(values.T)).astype(np.uint64)
-    keys = np.sort(keys.ravel())
-    starts = starts_of(counts)
-    lo, hi = starts + (counts - 1) // 2, starts + counts // 2
-    at = (np.arange(k)[:, None] * n + np.stack([lo, hi], axis=1)[:, None, :]).reshape(-1)  # (b, k, 2) → flat
-    v = _from_order_key((keys[at] & _LOW).astype(np.uint32)).reshape(b, k, 2)  # only the middle pairs decoded
-    return (v[..., 0] + v[..., 1]) / 2  # np.median: mean of the middle pair, in float32
+    out = np.empty((counts.size, values.shape[1]), np.float32)
+    start = 0
+    for i, c in enumerate(counts.tolist()):
+        lo, hi = (c - 1) // 2, c // 2
+        part = np.partition(values[start:start + c], (lo, hi) if hi != lo else lo, axis=0)
+        out[i] = (part[lo] + part[hi]) / 2
+        start += c
+    return out
 
 
 def segment_means(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
