@@ -437,7 +437,7 @@ class FrameProcessor:
             log.warning(text)
 
     def finish(self) -> None:
-        """End the stream (the engine's live segment ends, tracks age); the runner stops."""
+        """End the stream (the engine's live segment ends, tracks age); the Recognizer calls stop."""
         self.engine.finish()
 
     # -- diagnostics ------------------------------------------------------------------------------
@@ -472,7 +472,7 @@ class FrameProcessor:
 
     def _health_state(self) -> tuple[bool, int, int, str]:
         st = self.engine.stats
-        return (bool(getattr(self.engine.runner, "hung", False)), st.recognizer_failed_in_a_row, st.recognizer_ok,
+        return (bool(getattr(self.engine.calls, "hung", False)), st.recognizer_failed_in_a_row, st.recognizer_ok,
                 st.last_error)
 
     def diagnostic_values(self, at: FrameOutput | None = None) -> dict[str, object]:

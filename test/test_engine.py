@@ -15,6 +15,7 @@ import pytest
 from aerotrack_ros.core.engine import AeroTrackEngine, EngineConfig
 from aerotrack_ros.core.lia import LIAConfig
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
+from aerotrack_ros.core.recognizer_calls import ThreadedCalls
 from aerotrack_ros.core.types import Detection
 
 H, W = 120, 160
@@ -140,12 +141,12 @@ def test_no_query_means_empty_segments_and_tracks_age() -> None:
 def test_late_result_catch_up_policy() -> None:
     gate = threading.Event()
     rec, seg = ScriptedRecognizer(DETS, gate=gate), BoxSegmenter()
-    eng = AeroTrackEngine(rec, seg, EngineConfig(query="car", keyframe_interval=10), threaded=True)
+    eng = AeroTrackEngine(rec, seg, EngineConfig(query="car", keyframe_interval=10), calls=ThreadedCalls(rec))
     out = [eng.push(frame(i)) for i in range(3)]
-    assert eng.runner.busy and not gate.is_set()  # push returned while the recognizer was still blocked
+    assert eng.calls.busy and not gate.is_set()  # push returned while the recognizer was still blocked
     assert all(not r.instances for r in out)  # no segment yet
     gate.set()
-    assert eng.runner.wait(5)  # the worker finishes
+    assert eng.calls.wait(5)  # the worker finishes
     r3 = eng.push(frame(3))
     # the segment started on the keyframe image (frame 0), caught up over frames 1-2, output at 3
     assert seg.start_images == [0]
@@ -159,19 +160,19 @@ def test_too_late_results_are_discarded_and_busy_keyframes_skipped() -> None:
     gate = threading.Event()
     rec = ScriptedRecognizer(DETS, gate=gate)
     eng = AeroTrackEngine(rec, BoxSegmenter(), EngineConfig(query="car", keyframe_interval=4, max_latency_frames=2),
-                          threaded=True)
+                          calls=ThreadedCalls(rec))
     for i in range(6):  # keyframe 4 finds the worker busy with keyframe 0
         eng.push(frame(i))
     assert eng.stats.late_results_discarded == 1 and eng.stats.keyframes_skipped_busy == 1
     gate.set()
-    assert eng.runner.wait(5)
+    assert eng.calls.wait(5)
     assert not eng.push(frame(6)).instances  # the stale result of keyframe 0 is not applied
     assert eng.stats.segments == 0
     eng.push(frame(7))
     gate.clear()  # keyframe 8's job waits for the gate: its result cannot land within push(8) (it did, 1 in 6)
     eng.push(frame(8))  # keyframe 8 is served normally, its result lands at frame 9
     gate.set()
-    assert eng.runner.wait(5)
+    assert eng.calls.wait(5)
     out = eng.push(frame(9))
     assert eng.stats.segments == 1 and out.instances and eng.stats.late_results == 1
     eng.finish()
@@ -316,25 +317,26 @@ def test_recognizer_timeout_abandons_the_keyframe_inline_and_threaded() -> None:
         gate = threading.Event()
         rec = ScriptedRecognizer(DETS, gate=gate)
         eng = AeroTrackEngine(rec, BoxSegmenter(), EngineConfig(query="car", keyframe_interval=3,
-                                                                recognizer_timeout_s=0.2), threaded=threaded)
+                                                                recognizer_timeout_s=0.2),
+                              calls=ThreadedCalls(rec, 0.2) if threaded else None)
         out = [eng.push(frame(0))]  # inline: this push waits the 0.2 s, then abandons the keyframe
         if threaded:  # the worker is polled at every frame: one frame after the deadline sees the timeout
             time.sleep(0.3)
             out.append(eng.push(frame(1)))
         assert eng.stats.recognizer_timeouts == 1, threaded
         assert eng.stats.recognizer_errors == 1 and "timeout_s" in eng.stats.last_error
-        assert eng.runner.hung and eng.runner.busy  # the abandoned call is never run twice at once
+        assert eng.calls.hung and eng.calls.busy  # the abandoned call is never run twice at once
         n = len(out)
         for i in range(n, n + 6):
             out.append(eng.push(frame(i)))
         assert eng.stats.keyframes_skipped_busy >= 1 and all(not r.instances for r in out)
         gate.set()
-        assert wait_for(lambda: not eng.runner.hung)  # noqa: B023
+        assert wait_for(lambda: not eng.calls.hung)  # noqa: B023
         k = len(out)
         while not out[-1].instances:  # the next keyframe is served again
             out.append(eng.push(frame(len(out))))
-            if threaded and eng.runner.busy:
-                assert eng.runner.wait(30)  # let the worker run: no race with a tight push loop
+            if threaded and eng.calls.busy:
+                assert eng.calls.wait(30)  # let the worker run: no race with a tight push loop
             assert len(out) < k + 10
         eng.finish()
 

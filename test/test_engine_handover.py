@@ -10,7 +10,7 @@ engine must publish the same ids and boxes on every frame. With a late Recognize
 the same loop with segment s published from j_s and ending on j_{s+1} is the engine's contract.
 
 Test doubles (labelled as such): a recognizer that reads the frame index from the image, a segmenter
-whose output is a pure function of (its start frame, frame, local id), and a runner whose results land
+whose output is a pure function of (its start frame, frame, local id), and Recognizer calls whose results land
 a scripted number of frames late.
 """
 
@@ -25,7 +25,7 @@ import pytest
 from aerotrack_ros.core.engine import AeroTrackEngine, EngineConfig
 from aerotrack_ros.core.lia import LIAConfig
 from aerotrack_ros.core.recognizer import RecognizerConfig, postprocess
-from aerotrack_ros.core.scheduler import RecognizerResult, run_job
+from aerotrack_ros.core.recognizer_calls import RecognizerResult, run_job
 from aerotrack_ros.core.types import Detection
 
 H, W = 96, 128
@@ -125,8 +125,8 @@ class Segmenter:
         self.k, self.objs = -1, []
 
 
-class LateRunner:
-    """Test double for the runner: the result of keyframe k lands ``delay(k)`` frames late (0 = inline)."""
+class LateCalls:
+    """Test double for the Recognizer calls: the result of keyframe k lands ``delay(k)`` frames late (0 = inline)."""
 
     def __init__(self, recognizer, delay) -> None:
         self.recognizer, self.delay, self.job, self.polls, self.busy = recognizer, delay, None, 0, False
@@ -283,7 +283,7 @@ def engine_outputs(world: World, rec: Recognizer, rcfg: RecognizerConfig, c: LIA
     eng = AeroTrackEngine(rec, Segmenter(world), EngineConfig(query="car", keyframe_interval=delta,
                                                               max_latency_frames=delta), rcfg, c)
     if delay is not None:
-        eng.runner = LateRunner(rec, delay)
+        eng.calls = LateCalls(rec, delay)
     out = []
     for t in range(world.frames):
         r = eng.push(image(t), t)

@@ -4,12 +4,12 @@
 ahead) and used unchanged by the offline replay and the live node.
 
 Late Recognizer results (policy "late-apply with catch-up"): keyframes lie on the fixed grid
-0, Δ, 2Δ, … of accepted frames. At a keyframe the job is submitted to the runner; until its result
+0, Δ, 2Δ, … of accepted frames. At a keyframe the job is submitted to the Recognizer calls; until its result
 lands, the previous segment keeps propagating and its frames are output (nothing waits for the
 model). The keyframe and every frame since are kept in a bounded buffer; when the result lands at
 frame j, the new segment starts on the keyframe image with the prompts, the Segmenter catches up
 over the buffered frames k+1 … j−1 (state only) and frame j is the new segment's first output, so
-the LIA segment boundary falls at j. With the inline runner j = k, which is exactly the paper's
+the LIA segment boundary falls at j. With inline calls j = k, which is exactly the paper's
 schedule.
 
 Segment hand-over, as the released loop: its ``propagate_in_video(start_frame_idx=k,
@@ -45,13 +45,12 @@ from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
 from aerotrack_ros.core.lifecycle import lifecycle_report
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
-from aerotrack_ros.core.scheduler import RecognizerJob, RecognizerResult, SyncRunner, ThreadedRunner
+from aerotrack_ros.core.recognizer_calls import InlineCalls, RecognizerCalls, RecognizerJob, RecognizerResult
 from aerotrack_ros.core.types import (
     CropMask,
     Detection,
     FrameResult,
     Instance,
-    LifecycleState,
     TrackState,
     TrackStatus,
     as_crop_mask,
@@ -125,15 +124,16 @@ class AeroTrackEngine:
         config: EngineConfig | None = None,
         recognizer_config: RecognizerConfig | None = None,
         lia_config: LIAConfig | None = None,
-        threaded: bool = False,
         motion_estimator: MotionEstimator | None = None,
+        calls: RecognizerCalls | None = None,
     ) -> None:
+        """``calls``: where the Recognizer's keyframe jobs run (``core/recognizer_calls.py``), chosen by
+        ``pipeline.build_pipeline``; default inline, with ``recognizer.timeout_s``."""
         self.config = config or EngineConfig()
         self.recognizer_config = recognizer_config or RecognizerConfig()
         self.lia_config = lia_config or LIAConfig()
         self.segmenter = segmenter
-        timeout = self.config.recognizer_timeout_s
-        self.runner = ThreadedRunner(recognizer, timeout) if threaded else SyncRunner(recognizer, timeout)
+        self.calls = calls if calls is not None else InlineCalls(recognizer, self.config.recognizer_timeout_s)
         self.stats = EngineStats()
         self._phrases: list[str] = parse_query(self.config.query) if self.config.query.strip(" ,") else []
         self._next_phrases: list[str] | None = None
@@ -180,16 +180,16 @@ class AeroTrackEngine:
             self.recognizer_config = recognizer_config
 
     def finish(self) -> None:
-        """End the live segment (ages tracks) and stop the runner; call once after the last frame."""
+        """End the live segment (ages tracks) and stop the Recognizer calls; call once after the last frame."""
         if self.lia is not None and self._segment >= 0:
             self.lia.end_segment(self._segment)
-        self.runner.close()
+        self.calls.close()
 
     def reset_stream(self) -> None:
         """Start a new stream (a looped bag, a clock reset): the live segment ends, the LIA bank is
         cleared (tracks of before cannot be matched to a scene that jumped) but global ids keep counting
         up, so an id is never issued twice; the keyframe grid restarts at the next frame, which may
-        have another size. The runner stays; a result of the old stream still in flight is ignored."""
+        have another size. The Recognizer calls stay; a result of the old stream still in flight is ignored."""
         if self.lia is not None and self._segment >= 0:
             self.lia.end_segment(self._segment)
         next_gid = self.lia.next_id if self.lia is not None else 1
@@ -266,13 +266,13 @@ class AeroTrackEngine:
         self.stats.keyframes += 1
         if self._next_phrases is not None:
             self._phrases, self._next_phrases = self._next_phrases, None
-        if self.runner.busy:
+        if self.calls.busy:
             self.stats.keyframes_skipped_busy += 1
             log.warning("keyframe %d skipped: the recognizer is still busy with an earlier keyframe", i)
             return
         self._pending = _Pending(i, list(self._phrases), deque([image]))
         if self._phrases:
-            self.runner.submit(RecognizerJob(i, image, list(self._phrases), stamp))
+            self.calls.submit(RecognizerJob(i, image, list(self._phrases), stamp))
 
     def _advance(self, image: np.ndarray, i: int) -> dict[int, object]:
         """Masks of frame ``i``: from a new segment if a keyframe result landed, else propagated."""
@@ -282,11 +282,11 @@ class AeroTrackEngine:
             if not pending.phrases:  # no query: an empty segment starts at once (all tracks age)
                 result = RecognizerResult(pending.keyframe_index)
             else:
-                result = self.runner.poll()
+                result = self.calls.poll()
                 if result is not None and result.keyframe_index != pending.keyframe_index:
                     result = None  # an abandoned job finished; its keyframe is gone
-        elif self.runner.busy is False:
-            self.runner.poll()  # drop the result of a discarded (too late) job
+        elif self.calls.busy is False:
+            self.calls.poll()  # drop the result of a discarded (too late) job
         if result is None:
             return self._masks(self._track(image)), None
         self._pending = None
@@ -388,7 +388,7 @@ class AeroTrackEngine:
             if gid < 0:
                 continue
             p = described[lo]
-            state = LifecycleState.NEW if gid in self.lia.new_ids else LifecycleState.ACTIVE
+            state = TrackState.NEW if gid in self.lia.new_ids else TrackState.ACTIVE
             instances.append(
                 Instance(gid, lo, p.label, p.score, masks[lo], boxes[lo], state, self.lia.frames_seen(gid))  # type: ignore[arg-type]
             )
@@ -413,7 +413,3 @@ class AeroTrackEngine:
         assert self.lia is not None
         out, self._reported = lifecycle_report(self.lia, instances, i, self._track_last, self._reported)
         return out
-
-    @property
-    def segment_index(self) -> int:
-        return self._segment

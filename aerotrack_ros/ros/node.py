@@ -14,7 +14,7 @@ when the vision_msgs interface package is installed, else aerotrack_msgs/Detecti
 (mono16), ``~/overlay`` and ``~/overlay/compressed`` (rate-limited), ``~/camera_info``; ``/diagnostics``;
 serves ``~/set_query`` (docs/node.md has the topic table). Input names are relative: under ``-r __ns:=/uav1`` every topic is the drone's own.
 ``use_sim_time:=true`` stamps diagnostics from ``/clock``. The detections Recognizer never holds frames up
-(``ros/runner.py``): a late detector's result is applied through the engine's late-result path.
+(``core/detections_calls.py``): a late detector's result is applied through the engine's late-result path.
 Lifecycle: configure builds the pipeline (loads models), activate starts processing, deactivate
 stops it and ends the stream, cleanup frees the models; ``auto_start`` (default true) configures and
 activates at start-up (a failure leaves the node unconfigured, the reason logged and on /diagnostics).
@@ -84,7 +84,7 @@ from aerotrack_ros.ros.node_params import (
     with_node_defaults,
 )
 from aerotrack_ros.ros.qos import profile, silent_topic_hint
-from aerotrack_ros.ros.runner import PromptRunner, install_runner
+from aerotrack_ros.core.detections_calls import DetectionsCalls
 from aerotrack_ros.ros.worker import FrameWorker, RclpySink
 from aerotrack_ros.transport import image_input
 
@@ -187,14 +187,10 @@ class AeroTrackNode(NodeParams, LifecycleNode):
 
     # -- lifecycle --------------------------------------------------------------------------------
     def _build(self, recognizer: Recognizer | None = None, segmenter: Segmenter | None = None) -> Pipeline:
-        """The pipeline from the parameters as they are now; the Recognizer never runs inline unless
-        ``recognizer.threaded:=false`` (see ``ros/runner.py``: a late detector must not stall frames)."""
-        settings = resolve(self.settings_params())
-        threaded = str(settings.node["recognizer.threaded"]).lower() != "false"
-        pipeline = build_pipeline(settings, threaded=threaded, recognizer=recognizer or self._recognizer_override,
-                                  segmenter=segmenter or self._segmenter_override)
-        install_runner(pipeline.engine, threaded)
-        return pipeline
+        """The pipeline from the parameters as they are now; ``live``: the Recognizer never runs inline unless
+        ``recognizer.threaded:=false`` (``core/detections_calls.py``: a late detector must not stall frames)."""
+        return build_pipeline(resolve(self.settings_params()), recognizer=recognizer or self._recognizer_override,
+                              segmenter=segmenter or self._segmenter_override, live=True)
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Apply the structural parameters as they are now: a back-end changed while unconfigured gets its
@@ -276,17 +272,17 @@ class AeroTrackNode(NodeParams, LifecycleNode):
         if getattr(self, "_camera_info_raw", None):  # a one-shot / latched CameraInfo outlives re-activation
             self.processor.stage(camera_info=self._camera_info_raw)
         self.worker = FrameWorker(self.processor, msgtype, self.value("queue_size"))
-        runner = self.pipeline.engine.runner
-        if isinstance(runner, PromptRunner):  # a keyframe waits for its detections only while no frame is queued
-            runner.more_input = self.worker.has_input
-            self.worker.wake = runner.nudge
+        calls = self.pipeline.engine.calls
+        if isinstance(calls, DetectionsCalls):  # a keyframe waits for its detections only while no frame is queued
+            calls.more_input = self.worker.has_input
+            self.worker.wake = calls.nudge
         self.worker.start()
         self._image_msgtype = msgtype
         self._subs = []
         if self.pipeline.settings.recognizer_backend == "detections":
             # created first: rclpy's executor serves ready subscriptions in creation order, so a keyframe's
             # detections waiting beside the next image are stored before that image can end the
-            # keyframe's wait for them (ros/runner.py)
+            # keyframe's wait for them (core/detections_calls.py)
             self._subscribe_detections()
             self._subscribe_label_info()
         self._subs[0:0] = [  # _subs[0] is the image subscription

@@ -47,14 +47,12 @@ class RclpySink:
 class FrameWorker:
     """Owns the frame queue and the processing thread of one activation of the node."""
 
-    def __init__(self, processor: FrameProcessor, msgtype: str, queue_size: int,
-                 on_frame: Callable[[], None] | None = None) -> None:
+    def __init__(self, processor: FrameProcessor, msgtype: str, queue_size: int) -> None:
         self.processor = processor
         self.counters = processor.counters
         self.msgtype = msgtype
         self.queue_size = max(1, int(queue_size))
-        self.on_frame = on_frame
-        self.wake: Callable[[], None] | None = None  # called when input arrives or stop is asked (runner)
+        self.wake: Callable[[], None] | None = None  # called when input arrives or stop is asked (DetectionsCalls.nudge)
         self._queue: deque[InputFrame] = deque()
         self._cond = threading.Condition()
         self._stop = threading.Event()
@@ -80,7 +78,7 @@ class FrameWorker:
 
     def has_input(self) -> bool:
         """A frame is waiting in the queue, or the worker is stopping: a keyframe's wait for its detections
-        ends (ros/runner.py)."""
+        ends (core/detections_calls.py)."""
         return bool(self._queue) or self._stop.is_set()
 
     # -- thread --------------------------------------------------------------------------------------
@@ -112,5 +110,3 @@ class FrameWorker:
             self.processor.process(frame)  # never raises: bad frames are skipped and counted
             if self.wake is not None:  # the frame moved from the queue into the frame path: re-check
                 self.wake()
-            if self.on_frame is not None:
-                self.on_frame()

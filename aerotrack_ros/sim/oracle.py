@@ -9,7 +9,7 @@
 - :class:`RecordingSegmenter`: wraps a real Segmenter unchanged and records its prompts and outputs.
 
 The engine's Segmenter protocol does not pass frame indices, so the harness sets ``frame`` (the index
-of the frame it is about to push) before every ``engine.push``; with the inline Recognizer runner each
+of the frame it is about to push) before every ``engine.push``; with inline Recognizer calls each
 ``start``/``track`` call then belongs to that frame.
 """
 

@@ -1,9 +1,10 @@
-"""Where the Recognizer runs: inline (offline replay) or in a worker thread (live node).
+"""Recognizer calls: where the engine's keyframe jobs run — inline (offline replay) or in a worker
+thread (live node). ``pipeline.build_pipeline`` picks one and hands it to the engine (``calls=``).
 
-Both runners take a keyframe job and hand back its result when polled; the engine decides what a
-late result means (see ``engine.py``). A runner runs at most one job at a time, so a model is never
-called concurrently. With ``timeout_s`` > 0 a job that runs longer is abandoned: its result is an
-error (``timed_out``), the stream goes on, and the runner stays ``busy`` (later keyframes are
+Both take a keyframe job and hand back its result when polled; the engine decides what a late
+result means (see ``engine.py``). They run at most one job at a time, so a model is never called
+concurrently. With ``timeout_s`` > 0 a job that runs longer is abandoned: its result is an
+error (``timed_out``), the stream goes on, and the calls stay ``busy`` (later keyframes are
 skipped) until the abandoned call returns — threads cannot be killed, so a hung model is reported
 (``hung``), never called a second time.
 """
@@ -15,6 +16,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -39,6 +41,19 @@ class RecognizerResult:
     latency_s: float = 0.0
     error: str | None = None
     timed_out: bool = False
+
+
+class RecognizerCalls(Protocol):
+    """What the engine calls (:class:`InlineCalls`, :class:`ThreadedCalls`, ``DetectionsCalls``)."""
+
+    @property
+    def busy(self) -> bool: ...
+
+    def submit(self, job: RecognizerJob) -> None: ...
+
+    def poll(self) -> RecognizerResult | None: ...
+
+    def close(self) -> None: ...
 
 
 def run_job(recognizer: Recognizer, job: RecognizerJob) -> RecognizerResult:
@@ -73,7 +88,8 @@ class _Call:
                                 f"TimeoutError: no result within recognizer.timeout_s = {timeout_s:g} s", True)
 
 
-class _Runner:
+class _Calls:
+
     def __init__(self, recognizer: Recognizer, timeout_s: float = 0.0) -> None:
         self.recognizer = recognizer
         self.timeout_s = float(timeout_s)
@@ -87,7 +103,7 @@ class _Runner:
         return self._abandoned is not None
 
 
-class SyncRunner(_Runner):
+class InlineCalls(_Calls):
     """Runs the Recognizer at submit: the result is ready at the keyframe itself (the paper)."""
 
     def __init__(self, recognizer: Recognizer, timeout_s: float = 0.0) -> None:
@@ -117,7 +133,7 @@ class SyncRunner(_Runner):
         self._result = None
 
 
-class ThreadedRunner(_Runner):
+class ThreadedCalls(_Calls):
     """Runs the Recognizer in a worker thread; ``poll`` never waits for the model."""
 
     def __init__(self, recognizer: Recognizer, timeout_s: float = 0.0) -> None:

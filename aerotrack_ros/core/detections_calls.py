@@ -1,10 +1,10 @@
-"""How the live node runs the ``detections`` Recognizer: waiting for detections never holds up a frame.
+"""How the live node calls the ``detections`` Recognizer: waiting for detections never holds up a frame.
 
 A live detector publishes each image's detections some time after the image (its own latency).
 Looking them up inline (``recognizer.threaded:=false``) makes the processing thread wait for them,
 up to ``recognizer.wait_s`` per keyframe, while the camera keeps sending: a detector slower than
-the camera fills the frame queue and frames are dropped. With :class:`PromptRunner` (the node's
-default, ``recognizer.threaded: auto``) a keyframe is handled like this:
+the camera fills the frame queue and frames are dropped. With :class:`DetectionsCalls` (the node's
+default, ``recognizer.threaded: auto``; ``pipeline.build_pipeline(live=True)`` picks it) a keyframe is handled like this:
 
 * its detections are already in (or a later stamp's are, so they will not come): answered at once,
   the keyframe starts the segment (the paper's schedule, the offline replay's);
@@ -29,7 +29,7 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from aerotrack_ros.core.scheduler import RecognizerJob, RecognizerResult, ThreadedRunner, run_job
+from aerotrack_ros.core.recognizer_calls import RecognizerJob, RecognizerResult, ThreadedCalls, run_job
 from aerotrack_ros.core.types import Detection
 
 
@@ -49,8 +49,8 @@ class _Notifying:
                 self.wake.notify_all()
 
 
-class PromptRunner(ThreadedRunner):
-    """A worker-thread runner that answers at submit when it can, and otherwise lets the keyframe's
+class DetectionsCalls(ThreadedCalls):
+    """Recognizer calls in a worker thread that answer at submit when it can, and otherwise lets the keyframe's
     frame wait for the answer while, and only while, no other input is waiting.
 
     The Recognizer must have ``decided(stamp) -> bool`` (``DetectionsRecognizer``): true when
@@ -69,7 +69,6 @@ class PromptRunner(ThreadedRunner):
         self.more_input: Callable[[], bool] = more_input or (lambda: False)
         self._ready: RecognizerResult | None = None
         self._fresh = False  # a job submitted by the current frame, not polled yet
-        self.inline_results = 0  # keyframes answered at submit
 
     def nudge(self) -> None:
         with self._wake:
@@ -80,7 +79,6 @@ class PromptRunner(ThreadedRunner):
             raise RuntimeError("recognizer worker is busy; check `busy` before submitting")
         if self.inner.decided(job.stamp):
             self._ready = run_job(self.inner, job)
-            self.inline_results += 1
         else:
             self._expect = self._notifying.returned + 1
             self._stamp = job.stamp
@@ -108,11 +106,3 @@ class PromptRunner(ThreadedRunner):
         super().close()
         self.nudge()
 
-
-def install_runner(engine: Any, threaded: bool) -> PromptRunner | None:
-    """Give a threaded engine whose Recognizer can tell ``decided`` a :class:`PromptRunner`."""
-    rec = engine.runner.recognizer
-    if threaded and callable(getattr(rec, "decided", None)):
-        engine.runner = PromptRunner(rec, engine.runner.timeout_s)
-        return engine.runner
-    return None
