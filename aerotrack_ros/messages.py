@@ -31,12 +31,13 @@ from aerotrack_ros.bag.names import (  # noqa: F401 - re-exported for callers of
     TRACKS_TYPE,
     VISION_DETECTIONS,
 )
-from aerotrack_ros.core.types import FrameResult, LifecycleState, TrackState
+from aerotrack_ros.core.types import FrameResult, TrackState
 from aerotrack_ros.msg_encode import annotations_cdr, detections_cdr, instances_cdr, tracks_cdr
 from aerotrack_ros.overlay import id_colour, outline_polygons
 
-STATE_CODE = {LifecycleState.NEW: 0, LifecycleState.ACTIVE: 1, LifecycleState.LOST: 2}
+# aerotrack_msgs/Instance STATE_* (an instance is NEW or ACTIVE; LOST kept for the wire's value) and
 # aerotrack_msgs/Track STATE_* (NEW, ACTIVE, LOST share Instance's values)
+STATE_CODE = {TrackState.NEW: 0, TrackState.ACTIVE: 1, TrackState.LOST: 2}
 TRACK_STATE_CODE = {TrackState.NEW: 0, TrackState.ACTIVE: 1, TrackState.LOST: 2, TrackState.RECOVERED: 3,
                     TrackState.ENDED: 4}
 LINE_LOOP = 2  # foxglove_msgs/PointsAnnotation.LINE_LOOP

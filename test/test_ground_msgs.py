@@ -12,7 +12,7 @@ import pytest
 from rclpy.serialization import deserialize_message
 
 from aerotrack_ros.bag.msgdefs import FOXGLOVE_MSGS, VISION_MSGS, jazzy_typestore
-from aerotrack_ros.core.types import CropMask, FrameResult, Instance, LifecycleState, TrackState, TrackStatus
+from aerotrack_ros.core.types import CropMask, FrameResult, Instance, TrackState, TrackStatus
 from aerotrack_ros.messages import (
     IMAGE_ANNOTATIONS_TYPE,
     TRACK_STATE_CODE,
@@ -47,8 +47,8 @@ def _result() -> FrameResult:
     crop[4:, :] = True
     a = CropMask.from_crop(crop, 10, 20, (48, 64))
     b = CropMask.from_crop(np.ones((1, 1), bool), 63, 0, (48, 64))
-    insts = [Instance(3, 1, "car", 0.75, a, a.box, LifecycleState.ACTIVE, 9),  # type: ignore[arg-type]
-             Instance(70000, 2, "red truck", 0.5, b, b.box, LifecycleState.NEW, 1)]  # type: ignore[arg-type]
+    insts = [Instance(3, 1, "car", 0.75, a, a.box, TrackState.ACTIVE, 9),  # type: ignore[arg-type]
+             Instance(70000, 2, "red truck", 0.5, b, b.box, TrackState.NEW, 1)]  # type: ignore[arg-type]
     tracks = [TrackStatus(3, TrackState.RECOVERED, "car", 0.75, a.box, 9, 0, 4, True),  # type: ignore[arg-type]
               TrackStatus(5, TrackState.LOST, "person", 0.25, (1.0, 2.0, 3.0, 4.0), 12, 2, 1, False),
               TrackStatus(6, TrackState.ENDED, "person", 0.5, (5.0, 6.0, 7.5, 8.0), 2, 3, 0, False),

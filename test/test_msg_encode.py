@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aerotrack_ros.core.types import CropMask, FrameResult, Instance, LifecycleState, TrackState, TrackStatus
+from aerotrack_ros.core.types import CropMask, FrameResult, Instance, TrackState, TrackStatus
 from aerotrack_ros.messages import (
     IMAGE_ANNOTATIONS_TYPE,
     INSTANCES_TYPE,
@@ -32,7 +32,7 @@ def _frames() -> list[FrameResult]:
                 continue
             gid = int(rng.integers(1, 100_000))
             insts.append(Instance(gid, j + 1, labels[(k + j) % len(labels)], float(rng.random()), m, m.box,
-                                  list(LifecycleState)[j % 3], int(rng.integers(1, 500))))
+                                  list(TrackState)[j % 3], int(rng.integers(1, 500))))
             tracks.append(TrackStatus(gid, list(TrackState)[j % 5], labels[j % len(labels)], float(rng.random()),
                                       (1.5, 2.25, 3.0 + j, 4.0), j, j % 3, 7 * j, bool(j % 2)))
         out.append(FrameResult(k, 1_700_000_000_000_000_000 + k * 33_333_333, "cam" + "x" * (k % 4), (h, w),

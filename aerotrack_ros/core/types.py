@@ -11,22 +11,14 @@ from aerotrack_ros.core.boxes import Box, check_box
 from aerotrack_ros.core.errors import ImageTooLarge, InputError
 
 __all__ = ["LABEL_IMAGE_MAX_ID", "MAX_IMAGE_PIXELS", "Box", "CropMask", "Detection", "FrameResult", "Instance",
-           "LifecycleState", "TrackState", "TrackStatus", "as_crop_mask", "check_box", "check_image", "label_value"]
+           "TrackState", "TrackStatus", "as_crop_mask", "check_box", "check_image", "label_value"]
 
 MAX_IMAGE_PIXELS = 4096 * 4096
 LABEL_IMAGE_MAX_ID = 65535  # mono16: ids wrap around to 1 after this (0 stays background)
 
 
-class LifecycleState(str, Enum):
-    """Lifecycle of a global track as published: first frame, seen, or carried while unobserved."""
-
-    NEW = "new"
-    ACTIVE = "active"
-    LOST = "lost"
-
-
 class TrackState(str, Enum):
-    """Lifecycle event of a global track in one frame (``FrameResult.tracks``).
+    """Lifecycle state of a global track in one frame (``FrameResult.tracks``; an ``Instance`` is NEW or ACTIVE).
 
     NEW: issued on this frame. ACTIVE: matched in the current segment. LOST: in LIA's bank but not
     matched in the current segment (still matchable). RECOVERED: matched again on this frame after
@@ -153,7 +145,7 @@ class Instance:
     score: float
     mask: CropMask
     box: Box  # ValidBBox of the mask
-    state: LifecycleState = LifecycleState.ACTIVE
+    state: TrackState = TrackState.ACTIVE  # NEW on the frame its id is issued
     frames_seen: int = 1
 
 
