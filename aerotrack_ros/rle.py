@@ -10,27 +10,21 @@ from pycocotools import mask as mask_utils
 from aerotrack_ros.core.types import CropMask
 
 
-def encode(mask: np.ndarray | CropMask, box: tuple[float, float, float, float] | None = None) -> dict:
+def encode(mask: np.ndarray | CropMask) -> dict:
     """Mask → ``{"size": [H, W], "counts": str}`` (COCO compressed RLE).
 
-    ``mask``: a :class:`CropMask` (only its crop is scanned) or a bool/uint8 H x W array. For an array,
-    ``box`` (x1, y1, x2, y2 covering every set pixel, e.g. the ValidBBox) restricts the scan to that
-    region. The runs are found in the region and placed in the full frame's column-major order, then
-    pycocotools compresses them: the same bytes as pycocotools' full-frame scan, ~20x faster for small
-    objects (hand-written because pycocotools only encodes whole frames).
+    ``mask``: a :class:`CropMask` (only its crop is scanned: the runs are found in the crop and placed in
+    the full frame's column-major order, then pycocotools compresses them — the same bytes as pycocotools'
+    full-frame scan, ~20x faster for small objects; hand-written because pycocotools only encodes whole
+    frames) or a bool/uint8 H x W array (pycocotools' full-frame scan).
     """
     if isinstance(mask, CropMask):
         return encode_many([mask])[0]
     if mask.ndim != 2:
         raise ValueError(f"mask must be 2-D (H, W), got shape {mask.shape}")
     h, w = mask.shape
-    if box is None:
-        rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8, copy=False)))
-        return {"size": [h, w], "counts": rle["counts"].decode("ascii")}
-    x0, y0 = max(0, int(box[0])), max(0, int(box[1]))
-    x1, y1 = min(w, int(np.ceil(box[2]))), min(h, int(np.ceil(box[3])))
-    region = mask[y0:y1, x0:x1] if y1 > y0 and x1 > x0 else np.zeros((0, 0), bool)
-    return encode_many([CropMask(x0, y0, region, (h, w), int(np.count_nonzero(region)))])[0]
+    rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8, copy=False)))
+    return {"size": [h, w], "counts": rle["counts"].decode("ascii")}
 
 
 def encode_many(masks: Sequence[CropMask]) -> list[dict]:

@@ -1,4 +1,4 @@
-"""RLE: the box-region encoder gives the same bytes as pycocotools' full scan."""
+"""RLE: the crop-mask encoder gives the same bytes as pycocotools' full scan."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ import pytest
 
 from aerotrack_ros import rle
 from aerotrack_ros.core.lia import valid_bbox
+from aerotrack_ros.core.types import CropMask
 
 
 @pytest.mark.parametrize("seed", range(30))
-def test_box_encoder_equals_full_scan(seed: int) -> None:
+def test_full_frame_encode_round_trips(seed: int) -> None:
     rng = np.random.default_rng(seed)
     h, w = int(rng.integers(1, 60)), int(rng.integers(1, 60))
     m = np.zeros((h, w), bool)
@@ -20,18 +21,16 @@ def test_box_encoder_equals_full_scan(seed: int) -> None:
     if seed % 5 == 0:
         m[:, x0:x1] = True  # full-height columns: runs join across column boundaries
     full = rle.encode(m)
-    box = valid_bbox(m, 1.0)
-    if box is not None:
-        assert rle.encode(m, box) == full
+    assert rle.encode(CropMask.from_full(m)) == full
     assert (rle.decode(full) == m).all()
     assert rle.area(full) == int(m.sum())
 
 
 def test_empty_and_full_masks() -> None:
     z = np.zeros((7, 5), bool)
-    assert rle.encode(z, (0, 0, 0, 0)) == rle.encode(z)
+    assert rle.encode(CropMask.empty((7, 5))) == rle.encode(CropMask.from_full(z)) == rle.encode(z)
     o = np.ones((7, 5), bool)
-    assert rle.encode(o, (0, 0, 5, 7)) == rle.encode(o)
+    assert rle.encode(CropMask.from_full(o)) == rle.encode(o)
     with pytest.raises(ValueError, match="2-D"):
         rle.encode(np.zeros((2, 2, 2), bool))
 
@@ -39,8 +38,6 @@ def test_empty_and_full_masks() -> None:
 @pytest.mark.parametrize("seed", range(20))
 def test_crop_mask_encoder_equals_full_scan(seed: int) -> None:
     """Masks travel as (box, crop): the RLE from the crop is pycocotools' full-frame RLE, byte for byte."""
-    from aerotrack_ros.core.types import CropMask
-
     rng = np.random.default_rng(100 + seed)
     h, w = int(rng.integers(1, 80)), int(rng.integers(1, 80))
     ch, cw = int(rng.integers(1, 30)), int(rng.integers(1, 30))

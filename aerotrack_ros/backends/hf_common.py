@@ -10,6 +10,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from aerotrack_ros.core.types import check_image  # noqa: F401 - the back-ends' image check is core's
+
 logger = logging.getLogger(__name__)
 
 
@@ -98,13 +100,6 @@ def load_pretrained(cls: Any, model: str, param: str, **kwargs: Any) -> Any:
     except (OSError, ValueError) as exc:
         raise RuntimeError(f"{param}={model!r}: {cls.__name__} could not load safetensors weights "
                            f"({type(exc).__name__}: {str(exc)[:200]})") from exc
-
-
-def check_image(image: Any, name: str = "image") -> None:
-    """Raise ``ValueError`` unless ``image`` is an RGB uint8 H x W x 3 numpy array (core's check)."""
-    from aerotrack_ros.core.types import check_image as core_check_image
-
-    core_check_image(image)
 
 
 def writable(image: Any) -> Any:

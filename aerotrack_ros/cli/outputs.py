@@ -69,12 +69,12 @@ class BagSink:
 
     def __init__(self, output: Path | None, ytvis: Path | None, results: YtvisResults, factory: MessageFactory,
                  fmt: str = "mcap", overlay_video: Path | None = None, publish_overlay: bool = True,
-                 node_name: str = "aerotrack", video_fps: float = 30.0, camera_info: bool = False,
+                 video_fps: float = 30.0, camera_info: bool = False,
                  extra_outputs: dict[str, str] | None = None, keys: Sequence[str] | None = None) -> None:
         self.results = results
         self.keep_results = ytvis is not None
         types = {**OUTPUTS, **(extra_outputs or {})}  # extra: the geo outputs when geo.fix_topic is set
-        names = output_topics(node_name, extra_outputs)
+        names = output_topics(extra_outputs=extra_outputs)
         self.topics = {k: names[k] for k in (keys if keys is not None else names)} if output is not None else {}
         for key in (OVERLAYS if not publish_overlay else ()) + (("camera_info",) if not camera_info else ()):
             self.topics.pop(key, None)
@@ -89,7 +89,6 @@ class BagSink:
         self._video_path = self._files[-1].tmp if overlay_video else None
         self._video: VideoSink | None = None
         self.video_fps = video_fps
-        self.written = {k: 0 for k in self.topics}
         self.stamps = array("q")  # stamps of the processed images (8 bytes each: flat memory on long bags)
 
     def wants(self, key: str) -> bool:
@@ -100,7 +99,6 @@ class BagSink:
             return
         stamp = frame.log_time_ns if frame.log_time_ns is not None else stamp_ns
         self.writer.write(self.topics[key], stamp, data)  # type: ignore[union-attr]
-        self.written[key] += 1
 
     def frame_done(self, frame: InputFrame, out: FrameOutput | None) -> None:
         if self.keep_results:

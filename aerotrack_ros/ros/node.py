@@ -52,6 +52,7 @@ from aerotrack_ros.backends.detections import nearest_stamp
 from aerotrack_ros.backends.labels import label_info_map
 from aerotrack_ros.bag import detections_from_msg
 from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE
+from aerotrack_ros.core.detections_calls import DetectionsCalls
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.frames import OUTPUTS, WARN_PERIOD_S, FrameCounters, FrameOptions, FrameProcessor
@@ -84,7 +85,6 @@ from aerotrack_ros.ros.node_params import (
     with_node_defaults,
 )
 from aerotrack_ros.ros.qos import profile, silent_topic_hint
-from aerotrack_ros.core.detections_calls import DetectionsCalls
 from aerotrack_ros.ros.worker import FrameWorker, RclpySink
 from aerotrack_ros.transport import image_input
 
