@@ -16,7 +16,7 @@ import numpy as np
 from rosbags.typesys.store import Typestore
 
 from aerotrack_ros import rle
-from aerotrack_ros.bag import jazzy_typestore, register_msgdefs
+from aerotrack_ros.bag import jazzy_typestore, make_detections_msg, register_msgdefs
 from aerotrack_ros.bag.names import (  # noqa: F401 - re-exported for callers of messages
     CAMERA_INFO_TYPE,
     COMPRESSED_TYPE,
@@ -31,7 +31,7 @@ from aerotrack_ros.bag.names import (  # noqa: F401 - re-exported for callers of
     TRACKS_TYPE,
     VISION_DETECTIONS,
 )
-from aerotrack_ros.core.types import FrameResult, TrackState
+from aerotrack_ros.core.types import Detection, FrameResult, TrackState
 from aerotrack_ros.msg_encode import annotations_cdr, detections_cdr, instances_cdr, tracks_cdr
 from aerotrack_ros.overlay import id_colour, outline_polygons
 
@@ -158,27 +158,8 @@ class MessageFactory:
     def detections(self, r: FrameResult) -> object:
         """vision_msgs/Detection2DArray: one Detection2D per instance, ``id`` = global id (decimal),
         ``results[0].hypothesis`` = (label, score), ``bbox`` = the mask's box (centre, size), pose unset."""
-        t = self._t
-        header = self.header(r.stamp, r.frame_id)
-        out = []
-        for inst in r.instances:
-            x1, y1, x2, y2 = (float(v) for v in inst.box)
-            pose = t("geometry_msgs/msg/PoseWithCovariance")(
-                pose=t("geometry_msgs/msg/Pose")(position=t("geometry_msgs/msg/Point")(x=0.0, y=0.0, z=0.0),
-                                                 orientation=t("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=0.0,
-                                                                                                w=1.0)),
-                covariance=np.zeros(36, dtype=np.float64))
-            hyp = t("vision_msgs/msg/ObjectHypothesisWithPose")(
-                hypothesis=t("vision_msgs/msg/ObjectHypothesis")(class_id=inst.label, score=float(inst.score)),
-                pose=pose)
-            bbox = t("vision_msgs/msg/BoundingBox2D")(
-                center=t("vision_msgs/msg/Pose2D")(position=t("vision_msgs/msg/Point2D")(x=(x1 + x2) / 2,
-                                                                                        y=(y1 + y2) / 2),
-                                                   theta=0.0),
-                size_x=x2 - x1, size_y=y2 - y1)
-            out.append(t("vision_msgs/msg/Detection2D")(header=header, results=[hyp], bbox=bbox,
-                                                         id=str(inst.global_id)))
-        return t(VISION_DETECTIONS)(header=header, detections=out)
+        return make_detections_msg(self.store, [Detection(i.box, i.label, i.score) for i in r.instances], r.stamp,
+                                   r.frame_id, ids=[str(i.global_id) for i in r.instances])
 
     def tracks(self, r: FrameResult) -> object:
         """aerotrack_msgs/TrackArray: the frame's track lifecycle (``FrameResult.tracks``)."""

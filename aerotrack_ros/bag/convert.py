@@ -8,6 +8,7 @@ from __future__ import annotations
 import logging
 import math
 import struct
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -193,14 +194,26 @@ def detections_from_msg(msg: object) -> tuple[int, list[Detection]]:
                 label, score = str(getattr(d, "label", "")), float(getattr(d, "score", 1.0))
             else:
                 raise BagError(f"detection {i} has neither bbox nor x1,y1,x2,y2")
-            box = check_box(box, name=f"detection {i} box")
-            if not math.isfinite(score):
-                raise ValueError(f"detection {i} score is {score}")
         except ValueError as err:
             log.warning("stamp %d: skipping detection: %s", stamp, err)
             continue
-        out.append(Detection(box=box, label=label, score=score))
+        det = _checked(stamp, i, box, label, score)
+        if det is not None:
+            out.append(det)
     return stamp, out
+
+
+def _checked(stamp: int, i: int, box: tuple, label: str, score: float) -> Detection | None:
+    """Detection ``i`` of the message stamped ``stamp``, or None (logged) for a degenerate or non-finite
+    box or score: the skip rule of both readers (:func:`detections_from_msg`, :func:`detections_from_cdr`)."""
+    try:
+        box = check_box(box, name=f"detection {i} box")
+        if not math.isfinite(score):
+            raise ValueError(f"detection {i} score is {score}")
+    except ValueError as err:
+        log.warning("stamp %d: skipping detection: %s", stamp, err)
+        return None
+    return Detection(box=box, label=label, score=score)
 
 
 _U32, _STAMP, _F64, _BOX = struct.Struct("<I"), struct.Struct("<iI"), struct.Struct("<d"), struct.Struct("<5d")
@@ -278,14 +291,10 @@ def _detection2d_array(buf: memoryview) -> tuple[int, list[Detection]]:
     ok = valid_rows(np.asarray(rows, np.float64).reshape(-1, 4)) & np.isfinite(np.asarray(scores, np.float64))
     out: list[Detection] = []
     for i, (box, label, score, good) in enumerate(zip(rows, labels, scores, ok.tolist(), strict=True)):
-        if not good:  # the slow path names the reason (and logs it) exactly as detections_from_msg
-            try:
-                check_box(box, name=f"detection {i} box")
-                raise ValueError(f"detection {i} score is {score}")
-            except ValueError as err:
-                log.warning("stamp %d: skipping detection: %s", stamp, err)
-            continue
-        out.append(Detection(box=box, label=label, score=score))
+        # the rows the vectorised check refused go through the one skip rule (its reason logged)
+        det = Detection(box=box, label=label, score=score) if good else _checked(stamp, i, box, label, score)
+        if det is not None:
+            out.append(det)
     return stamp, out
 
 
@@ -335,27 +344,28 @@ def make_compressed_msg(ts: Typestore, image_rgb: np.ndarray, stamp_ns: int, fra
     return ts.types[COMPRESSED_TYPE](header=_header(ts, stamp_ns, frame_id), format=fmt, data=enc.reshape(-1))
 
 
-def make_detections_msg(ts: Typestore, detections: list[Detection], stamp_ns: int,
-                        frame_id: str = "camera") -> object:
-    """Detections (x1, y1, x2, y2, label, score) → vision_msgs/msg/Detection2DArray."""
+def make_detections_msg(ts: Typestore, detections: Sequence[Detection], stamp_ns: int,
+                        frame_id: str = "camera", ids: Sequence[str] | None = None) -> object:
+    """Detections (x1, y1, x2, y2, label, score) → vision_msgs/msg/Detection2DArray: ``results[0].hypothesis`` =
+    (label, score), ``bbox`` = the box (centre, size), pose unset; ``Detection2D.id`` = ``ids[i]`` ('' without)."""
     t = ts.types
     hdr = _header(ts, stamp_ns, frame_id)
-    cov = np.zeros(36, dtype=np.float64)
     out = []
-    for d in detections:
-        x1, y1, x2, y2 = d.box
+    for i, d in enumerate(detections):
+        x1, y1, x2, y2 = (float(v) for v in d.box)
         pose = t["geometry_msgs/msg/PoseWithCovariance"](
             pose=t["geometry_msgs/msg/Pose"](
                 position=t["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
                 orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
-            covariance=cov)
+            covariance=np.zeros(36, dtype=np.float64))
         hyp = t["vision_msgs/msg/ObjectHypothesisWithPose"](
             hypothesis=t["vision_msgs/msg/ObjectHypothesis"](class_id=d.label, score=float(d.score)), pose=pose)
         bbox = t["vision_msgs/msg/BoundingBox2D"](
             center=t["vision_msgs/msg/Pose2D"](
                 position=t["vision_msgs/msg/Point2D"](x=(x1 + x2) / 2, y=(y1 + y2) / 2), theta=0.0),
-            size_x=float(x2 - x1), size_y=float(y2 - y1))
-        out.append(t["vision_msgs/msg/Detection2D"](header=hdr, results=[hyp], bbox=bbox, id=""))
+            size_x=x2 - x1, size_y=y2 - y1)
+        out.append(t["vision_msgs/msg/Detection2D"](header=hdr, results=[hyp], bbox=bbox,
+                                                     id=ids[i] if ids is not None else ""))
     return t[DETECTIONS_TYPE](header=hdr, detections=out)
 
 
