@@ -20,9 +20,8 @@ import dataclasses
 import logging
 import threading
 import time
-from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -31,6 +30,8 @@ from aerotrack_ros.bag import image_to_rgb, stamp_to_ns
 from aerotrack_ros.core.errors import DeserializeError, DuplicateStamp, InputError, StampOutOfOrder, cause_of
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.core.types import FrameResult
+from aerotrack_ros.frame_counters import FrameCounters
+from aerotrack_ros.frame_health import FrameDiagnostics
 from aerotrack_ros.geo.stage import GeoStage
 from aerotrack_ros.geo_frames import emit_geo
 from aerotrack_ros.messages import (
@@ -47,6 +48,7 @@ from aerotrack_ros.messages import (
 )
 from aerotrack_ros.overlay import render
 from aerotrack_ros.pipeline import Pipeline
+from aerotrack_ros.throttle import Throttle
 
 log = logging.getLogger("aerotrack_ros.frames")
 
@@ -65,10 +67,6 @@ OUTPUTS: dict[str, str] = {
     "diagnostics": DIAGNOSTICS_TYPE,
 }
 OVERLAYS = ("overlay", "overlay/compressed")  # one rendering, one rate limit
-DIAG_OK, DIAG_WARN, DIAG_ERROR = 0, 1, 2
-RECOGNIZER_ERROR_AFTER = 3  # failed keyframes in a row that raise the diagnostic to ERROR
-SKIP_ERROR_AFTER = 30  # frames skipped in a row (none processed) that raise the diagnostic to ERROR
-WARN_PERIOD_S = 5.0
 
 
 @dataclass
@@ -130,97 +128,6 @@ class Sink(Protocol):
 
 
 @dataclass
-class FrameCounters:
-    """What happened to the input: received, processed, dropped unprocessed, skipped as bad (thread-safe)."""
-
-    frames_in: int = 0
-    frames_out: int = 0
-    dropped: Counter = field(default_factory=Counter)  # cause → frames dropped unprocessed (queue, shutdown)
-    skipped: Counter = field(default_factory=Counter)  # cause → bad inputs skipped (frames and other messages)
-    other_inputs: Counter = field(default_factory=Counter)  # cause → skipped messages that are not frames
-    skipped_in_a_row: int = 0  # frames skipped since the last one processed (sustained: ERROR)
-    built: Counter = field(default_factory=Counter)  # output key → messages built
-    last_image_mono: float = 0.0
-    latencies_ms: deque = field(default_factory=lambda: deque(maxlen=512))  # receive → emitted
-    process_ms: deque = field(default_factory=lambda: deque(maxlen=512))
-    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
-    _mark: tuple[float, int, int, int] = (0.0, 0, 0, 0)  # time, frames_in, frames_out, problems
-
-    def image_in(self) -> None:
-        with self._lock:
-            self.frames_in += 1
-            self.last_image_mono = time.monotonic()
-
-    def frame_out(self, latency_ms: float | None, process_ms: float) -> None:
-        with self._lock:
-            self.frames_out += 1
-            self.skipped_in_a_row = 0
-            if latency_ms is not None:
-                self.latencies_ms.append(latency_ms)
-            self.process_ms.append(process_ms)
-
-    def drop(self, cause: str, n: int = 1) -> None:
-        with self._lock:
-            self.dropped[cause] += n
-
-    def skip(self, cause: str) -> None:
-        """A frame skipped as bad input (``frames_in = frames_out + dropped_frames + skipped_frames``)."""
-        with self._lock:
-            self.skipped[cause] += 1
-            self.skipped_in_a_row += 1
-
-    def skip_input(self, cause: str) -> None:
-        """A message that is not a frame (query, detections, camera info) skipped as bad input."""
-        with self._lock:
-            self.skipped[cause] += 1
-            self.other_inputs[cause] += 1
-
-    @property
-    def skipped_frames(self) -> int:
-        return sum(self.skipped.values()) - sum(self.other_inputs.values())
-
-    def mark_built(self, key: str) -> None:
-        with self._lock:
-            self.built[key] += 1
-
-    @property
-    def problems(self) -> int:
-        return sum(self.dropped.values()) + sum(self.skipped.values())
-
-    def totals(self) -> dict[str, object]:
-        """Counts only (deterministic for a given input: what replay writes)."""
-        with self._lock:
-            out: dict[str, object] = {
-                "frames_in": self.frames_in, "frames_out": self.frames_out,
-                "dropped_frames": sum(self.dropped.values()), "skipped_inputs": sum(self.skipped.values()),
-                "skipped_frames": self.skipped_frames, "skipped_other_inputs": sum(self.other_inputs.values()),
-            }
-            out.update({f"dropped.{k}": v for k, v in sorted(self.dropped.items())})
-            out.update({f"skipped.{k}": v for k, v in sorted(self.skipped.items())})
-            out.update({f"built.{k}": v for k, v in sorted(self.built.items())})
-            return out
-
-    def rates(self) -> dict[str, object]:
-        """Rates and latencies since the previous call (live node only: they depend on the clock)."""
-        with self._lock:
-            now = time.monotonic()
-            t0, fin0, fout0, prob0 = self._mark
-            problems = sum(self.dropped.values()) + sum(self.skipped.values())
-            dt = now - t0 if t0 else 0.0
-            lat = np.array(self.latencies_ms) if self.latencies_ms else np.zeros(1)
-            proc = np.array(self.process_ms) if self.process_ms else np.zeros(1)
-            self._mark = (now, self.frames_in, self.frames_out, problems)
-            return {
-                "input_fps": round((self.frames_in - fin0) / dt, 2) if dt else 0.0,
-                "output_fps": round((self.frames_out - fout0) / dt, 2) if dt else 0.0,
-                "latency_p50_ms": round(float(np.percentile(lat, 50)), 2),
-                "latency_p99_ms": round(float(np.percentile(lat, 99)), 2),
-                "process_mean_ms": round(float(proc.mean()), 2),
-                "new_problems": problems - prob0,
-            }
-
-
-@dataclass
 class FrameOptions:
     """Frame-path settings (node parameters of the same names)."""
 
@@ -241,7 +148,7 @@ class FrameOptions:
                    float(node["stamp_jump_s"]), int(node["overlay_jpeg_quality"]), float(node["annotations_simplify_px"]))
 
 
-class FrameProcessor:
+class FrameProcessor(FrameDiagnostics):
     """decode → check → ``engine.push`` → encode → ``sink.emit``, one frame at a time, in order.
 
     ``process`` never raises for a bad frame: it is skipped and counted under its cause (a log line,
@@ -265,7 +172,7 @@ class FrameProcessor:
         self._last_stamp: int | None = None
         self._last_overlay: int | None = None
         self._camera_info: object | None = None  # the last CameraInfo staged (stage 2 hands it to its frame)
-        self._last_warn: dict[str, float] = {}
+        self._warns = Throttle()
         self.last_result: FrameResult | None = None  # the last frame emitted
         self._engine_result: FrameResult | None = None  # the last frame through the engine
         self.first_skip = ""  # the first skipped frame and why (replay's error line)
@@ -431,86 +338,9 @@ class FrameProcessor:
                                                         r.frame_id), COMPRESSED_TYPE)
 
     def warn_throttled(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -1e9) >= WARN_PERIOD_S:
-            self._last_warn[key] = now
+        if self._warns.ready(key):
             log.warning(text)
 
     def finish(self) -> None:
         """End the stream (the engine's live segment ends, tracks age); the Recognizer calls stop."""
         self.engine.finish()
-
-    # -- diagnostics ------------------------------------------------------------------------------
-    def stream_values(self) -> dict[str, object]:
-        """The stream's state as of the frame the engine processed last: engine counters, tracks, skips, query."""
-        c = self.counters
-        with c._lock:
-            vals: dict[str, object] = {"dropped_frames": sum(c.dropped.values()), "skipped_inputs": sum(c.skipped.values()),
-                                       "skipped_frames": c.skipped_frames,
-                                       "skipped_other_inputs": sum(c.other_inputs.values())}
-            vals.update({f"dropped.{k}": v for k, v in sorted(c.dropped.items())})
-            vals.update({f"skipped.{k}": v for k, v in sorted(c.skipped.items())})
-        st = self.engine.stats
-        r = self._engine_result
-        vals.update({
-            "segments": st.segments, "keyframes": st.keyframes, "late_results": st.late_results,
-            "late_results_discarded": st.late_results_discarded, "keyframes_skipped_busy": st.keyframes_skipped_busy,
-            "recognizer_errors": st.recognizer_errors, "recognizer_timeouts": st.recognizer_timeouts,
-            "recognizer_failed_in_a_row": st.recognizer_failed_in_a_row, "segmenter_errors": st.segmenter_errors,
-            "invalid_detections": st.invalid_detections, "stream_restarts": st.streams - 1,
-            "active_tracks": r.active_tracks if r else 0, "lost_tracks": r.lost_tracks if r else 0,
-            "query": self._query_text(),
-        })
-        if self.geo is not None:
-            vals.update(self.geo.values())
-        rec = self.pipeline.recognizer
-        if hasattr(rec, "missing_stamps"):
-            vals["keyframes_without_detections"] = rec.missing_stamps
-        if hasattr(rec, "unmatched_detections"):  # detections whose label matched no query phrase
-            vals["unmatched_detections"] = rec.unmatched_detections
-        return vals
-
-    def _health_state(self) -> tuple[bool, int, int, str]:
-        st = self.engine.stats
-        return (bool(getattr(self.engine.calls, "hung", False)), st.recognizer_failed_in_a_row, st.recognizer_ok,
-                st.last_error)
-
-    def diagnostic_values(self, at: FrameOutput | None = None) -> dict[str, object]:
-        """Counts of input, engine and tracks. ``at``: the frame just emitted (replay: frames_in = frames read up
-        to it, not the images read ahead) — deterministic for a given input; else the live values (node)."""
-        vals = {"frames_in": self.counters.frames_in if at is None else at.frame.index + 1,
-                "frames_out": self.counters.frames_out, **self.stream_values()}
-        with self.counters._lock:
-            vals.update({f"built.{k}": v for k, v in sorted(self.counters.built.items())})
-        return vals
-
-    def _query_text(self) -> str:
-        """The query in force from the next keyframe (a staged one included)."""
-        with self._staged_lock:
-            staged = self._staged.get("query")
-        return ", ".join(parse_query(staged)) if staged is not None else ", ".join(self.engine.phrases)
-
-    def health(self, new_problems: int, at: FrameOutput | None = None) -> tuple[int, str]:
-        """(level, message) of the pipeline: ERROR when the Recognizer keeps failing or hangs. ``at``: replay's
-        frame (its totals: no in-a-row skip ERROR)."""
-        hung, failed, ok, last_error = self._health_state()
-        if hung:
-            return DIAG_ERROR, f"recognizer hung: no result within recognizer.timeout_s; {last_error}"
-        if failed >= RECOGNIZER_ERROR_AFTER or (failed and ok == 0):
-            return DIAG_ERROR, f"recognizer failed on {failed} keyframe(s) in a row: {last_error}"
-        in_a_row = self.counters.skipped_in_a_row if at is None else 0  # live values only (replay: its totals)
-        if in_a_row >= SKIP_ERROR_AFTER:
-            return DIAG_ERROR, f"the last {in_a_row} frames were all skipped; first: {self.first_skip}"
-        if failed or new_problems:
-            v = self.stream_values()
-            return DIAG_WARN, (f"{v['dropped_frames']} dropped, {v['skipped_frames']} frames and "
-                               f"{v['skipped_other_inputs']} other inputs skipped in total"
-                               + (f"; recognizer failed: {last_error}" if failed else ""))
-        return DIAG_OK, "ok"
-
-    def diagnostics_message(self, stamp_ns: int, name: str, hardware_id: str, values: dict[str, object],
-                            new_problems: int, at: FrameOutput | None = None) -> bytes:
-        level, message = self.health(new_problems, at)
-        msg = self.factory.diagnostics(stamp_ns, name, level, message, values, hardware_id)
-        self.counters.mark_built("diagnostics")
-        return self.factory.serialize(msg, DIAGNOSTICS_TYPE)

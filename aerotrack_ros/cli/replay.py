@@ -187,7 +187,6 @@ def _run(args: argparse.Namespace, bag: BagInput, pipe: Any, sink: BagSink, fact
     node = pipe.settings.node
     diag_period_ns = int(1e9 * node["diagnostics_period"])
     last_diag: int | None = None
-    diag_problems = 0
     total = bag.image_count()
     if args.max_frames:
         total = min(total or args.max_frames, args.max_frames)
@@ -202,15 +201,13 @@ def _run(args: argparse.Namespace, bag: BagInput, pipe: Any, sink: BagSink, fact
 
     def diagnostics(out: Any | None, frame: InputFrame, stamp: int) -> None:
         """As of ``out`` (frames_in: the frames up to it, not those read ahead), or live (the end)."""
-        nonlocal last_diag, diag_problems
+        nonlocal last_diag
         last_diag = stamp
         if not sink.wants("diagnostics"):
             return
         vals = proc.diagnostic_values(out)
-        problems = int(vals["dropped_frames"]) + int(vals["skipped_inputs"])
-        data = proc.diagnostics_message(stamp, f"{NODE_NAME}: pipeline", NODE_NAME, vals, problems - diag_problems,
+        data = proc.diagnostics_message(stamp, f"{NODE_NAME}: pipeline", NODE_NAME, vals, counters.new_problems(),
                                         out)
-        diag_problems = problems
         sink.emit("diagnostics", data, frame, stamp)
 
     def on_output(out: Any) -> None:  # after each emitted frame, in frame order
@@ -241,8 +238,7 @@ def _run(args: argparse.Namespace, bag: BagInput, pipe: Any, sink: BagSink, fact
     if progress is not None:
         progress.close()
     summary.frames_out = counters.frames_out
-    summary.skipped = {**{f"skipped.{k}": v for k, v in counters.skipped.items()},
-                       **{f"dropped.{k}": v for k, v in counters.dropped.items()}}
+    summary.skipped = counters.flat("skipped", "dropped")
     summary.skipped_frames = counters.skipped_frames + sum(counters.dropped.values())
     summary.skipped_other = sum(counters.other_inputs.values())
     tol_ns = round(float(pipe.settings.recognizer_params.get("stamp_tolerance_s", 0.0)) * 1e9)

@@ -1,4 +1,4 @@
-"""Process figures the live node reports on /diagnostics (its counters are ``frames.FrameCounters``)."""
+"""Process figures the live node reports on /diagnostics (its counters are ``frame_counters.FrameCounters``)."""
 
 from __future__ import annotations
 

@@ -55,7 +55,8 @@ from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE
 from aerotrack_ros.core.detections_calls import DetectionsCalls
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import parse_query
-from aerotrack_ros.frames import OUTPUTS, WARN_PERIOD_S, FrameCounters, FrameOptions, FrameProcessor
+from aerotrack_ros.frame_counters import FrameCounters
+from aerotrack_ros.frames import OUTPUTS, FrameOptions, FrameProcessor
 from aerotrack_ros.messages import DIAGNOSTICS_TYPE, MessageFactory
 from aerotrack_ros.params import CORE_PARAMS, NODE_NAME, known_params, resolve
 from aerotrack_ros.pipeline import Pipeline, build_pipeline
@@ -86,6 +87,7 @@ from aerotrack_ros.ros.node_params import (
 )
 from aerotrack_ros.ros.qos import profile, silent_topic_hint
 from aerotrack_ros.ros.worker import FrameWorker, RclpySink
+from aerotrack_ros.throttle import Throttle
 from aerotrack_ros.transport import image_input
 
 log = logging.getLogger("aerotrack_ros.node")
@@ -134,11 +136,10 @@ class AeroTrackNode(NodeParams, LifecycleNode):
         self._det_pending: OrderedDict[int, None] = OrderedDict()  # detection stamps not matched yet
         self._image_stamps: OrderedDict[int, None] = OrderedDict()  # recent image stamps
         self._lock = threading.Lock()
-        self._last_warn: dict[str, float] = {}
+        self._warns = Throttle()
         self._det_type = AEROTRACK_DETECTIONS
         self._det_tol_ns = 0
         self._activated_mono = 0.0
-        self._diag_problems = 0
         self.last_error = ""  # why configure / activate failed (diagnostics)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # steady timers: with use_sim_time the node keeps reporting (and its watchdog keeps watching)
@@ -156,9 +157,7 @@ class AeroTrackNode(NodeParams, LifecycleNode):
 
     # -- helpers ----------------------------------------------------------------------------------
     def warn_throttled(self, key: str, text: str, error: bool = False) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -1e9) >= WARN_PERIOD_S:
-            self._last_warn[key] = now
+        if self._warns.ready(key):
             if error:  # rclpy refuses two severities from one call site
                 self.get_logger().error(text)
             else:
@@ -523,8 +522,7 @@ class AeroTrackNode(NodeParams, LifecycleNode):
 
     def _on_diagnostics(self) -> None:
         vals = self.diagnostics_values()
-        problems = self.counters.problems
-        new, self._diag_problems = problems - self._diag_problems, problems
+        new = int(vals["new_problems"])  # since the previous report (FrameCounters.rates)
         name = f"{self.get_fully_qualified_name()}: pipeline"
         hw = str(self.value("hardware_id")) or self.get_fully_qualified_name()
         stamp = self.get_clock().now().nanoseconds
