@@ -35,7 +35,7 @@ from __future__ import annotations
 import logging
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,8 +44,9 @@ from aerotrack_ros.core.errors import BadStamp, SizeChanged
 from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
 from aerotrack_ros.core.lifecycle import lifecycle_report
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
-from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query, postprocess
+from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
 from aerotrack_ros.core.recognizer_calls import InlineCalls, RecognizerCalls, RecognizerJob, RecognizerResult
+from aerotrack_ros.core.segments import SegmentHandover, _Pending
 from aerotrack_ros.core.types import (
     CropMask,
     Detection,
@@ -107,14 +108,7 @@ class EngineStats:
     last_error: str = ""
 
 
-@dataclass
-class _Pending:
-    keyframe_index: int
-    phrases: list[str]
-    frames: deque = field(default_factory=deque)  # images since the keyframe, keyframe first
-
-
-class AeroTrackEngine:
+class AeroTrackEngine(SegmentHandover):
     """Recognizer → Segmenter → LIA, one frame at a time."""
 
     def __init__(
@@ -295,80 +289,6 @@ class AeroTrackEngine:
         if result.error is None and (masks or self._prompts):
             handed_over = None
         return masks, handed_over
-
-    def _end_live_segment(self, image: np.ndarray) -> list[Instance]:
-        """The segment hand-over as released: the live segment propagates onto this frame (the released
-        ``propagate_in_video(start_frame_idx=k, max_frame_num_to_track=next_k - k)`` covers ``next_k``), its
-        boxes go through LIA (Observe) and the segment ends; the new segment's first frame is then associated
-        against the bank on the same frame. Returns the live segment's instances of this frame."""
-        assert self.lia is not None
-        instances: list[Instance] = []
-        # a segmenter that keeps one session across segments (native mode, ``reset_per_segment: false``)
-        # must not see the frame twice: its new segment's start processes it
-        cfg = getattr(self.segmenter, "config", None)
-        one_session = getattr(cfg, "reset_per_segment", True) is False
-        if self._segment >= 0 and self._tracking and not one_session:
-            masks = self._masks(self._track(image))
-            if self.motion_estimator is not None:
-                self._compensate(image, masks)
-            instances = self._assign(masks)
-        if self._segment >= 0:
-            self.lia.end_segment(self._segment)
-        return instances
-
-    def _start_segment(self, result: RecognizerResult, pending: _Pending, i: int) -> dict[int, object]:
-        assert self.lia is not None and self._size is not None
-        self.stats.last_recognizer_latency_s = result.latency_s
-        if result.error is not None:  # as released: the segment ends, tracks age, no prompts until the next keyframe
-            self.stats.recognizer_errors += 1
-            self.stats.recognizer_timeouts += int(result.timed_out)
-            self.stats.recognizer_failed_in_a_row += 1
-            self.stats.last_error = result.error
-            prompts: list[Detection] = []
-        else:
-            if pending.phrases:
-                self.stats.recognizer_failed_in_a_row = 0
-                self.stats.recognizer_ok += 1
-            prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
-            self.stats.invalid_detections += rejected
-        self._segment += 1
-        self.stats.segments += 1
-        self._prompts = prompts
-        self._tracking = False
-        if result.error is not None:  # as released: no instances until a keyframe succeeds
-            self.segmenter.reset()
-            return {}
-        frames = list(pending.frames)
-        if len(frames) > 1:
-            self.stats.late_results += 1
-            self.stats.catchup_frames += len(frames) - 2
-        try:
-            self.segmenter.reset()
-            if hasattr(self.segmenter, "set_phrases"):  # text-promptable segmenters detect the query themselves
-                self.segmenter.set_phrases(list(pending.phrases))
-            masks = self.segmenter.start(frames[0], prompts)
-            for img in frames[1:]:
-                masks = self.segmenter.track(img)
-        except Exception as exc:  # noqa: BLE001 - a failing segmenter costs this segment, not the stream
-            return self._segmenter_failed(exc)
-        self._tracking = bool(masks) or bool(prompts)
-        return masks
-
-    def _track(self, image: np.ndarray) -> dict[int, object]:
-        if self._segment < 0 or not self._tracking:
-            return {}
-        try:
-            return self.segmenter.track(image)
-        except Exception as exc:  # noqa: BLE001
-            return self._segmenter_failed(exc)
-
-    def _segmenter_failed(self, exc: Exception) -> dict[int, object]:
-        log.warning("segmenter failed: %s; segment %d ends early", exc, self._segment)
-        self.stats.segmenter_errors += 1
-        self.stats.last_error = f"{type(exc).__name__}: {exc}"
-        self._prompts, self._tracking = [], False
-        self.segmenter.reset()
-        return {}
 
     def _assign(self, masks: dict[int, CropMask]) -> list[Instance]:
         """LIA on one frame's masks of the live segment; the instances that got a global id."""

@@ -21,6 +21,8 @@ activates at start-up (a failure leaves the node unconfigured, the reason logged
 Structural parameters are settable while unconfigured and apply at configure (the reconfigure cycle:
 deactivate, cleanup, set, configure); runtime ones apply from the next frame (``ros/node_params.py``).
 QoS: rclpy's ``qos_overrides.<topic>.<publisher|subscription>.<policy>`` parameters (start-up only).
+The node's parts: parameters ``ros/node_params.py``, inputs (subscriptions, callbacks) ``ros/node_inputs.py``,
+/diagnostics and the watchdog ``ros/diagnostics.py``, the processing thread ``ros/worker.py``.
 """
 
 from __future__ import annotations
@@ -42,22 +44,16 @@ from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import String
 
-from aerotrack_ros.backends.detections import nearest_stamp
-from aerotrack_ros.backends.labels import label_info_map
-from aerotrack_ros.bag import detections_from_msg
-from aerotrack_ros.bag.names import COMPRESSED_TYPE, IMAGE_TYPE
 from aerotrack_ros.core.detections_calls import DetectionsCalls
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
 from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.frame_counters import FrameCounters
 from aerotrack_ros.frames import OUTPUTS, FrameOptions, FrameProcessor
-from aerotrack_ros.messages import DIAGNOSTICS_TYPE, MessageFactory
+from aerotrack_ros.messages import MessageFactory
 from aerotrack_ros.params import CORE_PARAMS, NODE_NAME, known_params, resolve
 from aerotrack_ros.pipeline import Pipeline, build_pipeline
 from aerotrack_ros.ros.cli_args import (
@@ -70,34 +66,27 @@ from aerotrack_ros.ros.cli_args import (
     usage,
     wants_help,
 )
-from aerotrack_ros.ros.diagnostics import rss_bytes
+from aerotrack_ros.ros.diagnostics import NodeDiagnostics
 from aerotrack_ros.ros.geo_node import attach_geo, geo_config, geo_publishers
 from aerotrack_ros.ros.msgtypes import (
     AEROTRACK_DETECTIONS,
-    LABEL_INFO_TYPE,
-    VISION_DETECTIONS,
-    cdr_stamp_ns,
     rclpy_class,
 )
+from aerotrack_ros.ros.node_inputs import QOS_OVERRIDES, NodeInputs
 from aerotrack_ros.ros.node_params import (
     NodeParams,
     bad_reason,
     override,
     with_node_defaults,
 )
-from aerotrack_ros.ros.qos import profile, silent_topic_hint
+from aerotrack_ros.ros.qos import profile
 from aerotrack_ros.ros.worker import FrameWorker, RclpySink
 from aerotrack_ros.throttle import Throttle
-from aerotrack_ros.transport import image_input
-
-log = logging.getLogger("aerotrack_ros.node")
 
 _bad_reason = bad_reason
-# rclpy's standard QoS parameters (qos_overrides.<topic>.<publisher|subscription>.<policy>), start-up only
-QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
 
-class AeroTrackNode(NodeParams, LifecycleNode):
+class AeroTrackNode(NodeInputs, NodeDiagnostics, NodeParams, LifecycleNode):
     """The AeroTrack pipeline as a managed ROS 2 node.
 
     ``params``: parameter overrides on top of the command line's; ``explicit``: names given on the
@@ -242,23 +231,6 @@ class AeroTrackNode(NodeParams, LifecycleNode):
             self._camera_info_sub = self.create_subscription(CameraInfo, topic, self._on_camera_info,
                                                              self._image_qos, raw=True)
 
-    def _on_camera_info(self, raw: bytes) -> None:
-        """The latest CameraInfo goes with the next processed image (re-stamped with its header)."""
-        self._camera_info_raw = raw  # a new activation's processor may be handed it (stage(camera_info=...))
-        if self.processor is not None:
-            self.processor.stage(camera_info=raw)
-
-    def _image_input(self) -> tuple[str, type, str]:
-        """(topic, class, type) of the image subscription by image_transport's rule (``transport.py``):
-        ``compressed`` reads ``<image_topic>/compressed``."""
-        # resolve_topic_name applies the namespace and the -r from:=to remaps (as the subscription will)
-        base = self.resolve_topic_name(self.value("image_topic"))
-        advertised = dict(self.get_topic_names_and_types()).get(base, [])
-        topic, msgtype = image_input(base, str(self.value("image_transport")), advertised)
-        if topic == base:  # by the parameter's own name, so that rcl applies remaps once, as before
-            topic = str(self.value("image_topic"))
-        return topic, (CompressedImage if msgtype == COMPRESSED_TYPE else Image), msgtype
-
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.pipeline is not None
         if self.pipeline.engine.stats.frames or self.worker is not None:
@@ -295,85 +267,6 @@ class AeroTrackNode(NodeParams, LifecycleNode):
                                f"{self._pubs['instances'].topic_name}")
         return super().on_activate(state)
 
-    def _subscribe_detections(self, msgtype: str | None = None) -> None:
-        name = str(self.pipeline.settings.recognizer_params["detections_topic"])  # type: ignore[union-attr]
-        topic = self.resolve_topic_name(name)  # namespace and remaps applied, as for the subscription
-        advertised = dict(self.get_topic_names_and_types()).get(topic, [])
-        vision = rclpy_class(VISION_DETECTIONS)
-        # vision_msgs (the common detector output) when it is installed, unless the topic already
-        # carries the project's own DetectionArray; DDS matches by type, so one type per topic
-        if msgtype is None:
-            msgtype = VISION_DETECTIONS if (vision is not None and AEROTRACK_DETECTIONS not in advertised) \
-                else AEROTRACK_DETECTIONS
-        self._det_type = msgtype
-        # subscribe by the parameter's name (rcl resolves and remaps it once); the graph look-ups
-        # (type following, hints) then use the name the subscription really got
-        self._det_sub = self.create_subscription(rclpy_class(msgtype), name, self._on_detections,
-                                                 self._detections_qos(), raw=True)
-        self._det_topic = self._det_sub.topic_name
-        tol = self.pipeline.settings.recognizer_params.get("stamp_tolerance_s", 0.0)  # type: ignore[union-attr]
-        self._det_tol_ns = round(float(tol) * 1e9)
-        self._subs.append(self._det_sub)
-
-    def _subscribe_label_info(self) -> None:
-        """``recognizer.label_info_topic``: the detector's vision_msgs/LabelInfo (class id → name), transient-local
-        as vision_msgs asks pipelines to publish it, so a map published once before this node started arrives."""
-        rec = self.pipeline.recognizer  # type: ignore[union-attr]
-        if hasattr(rec, "labels"):  # unmatched detections WARN through this node's logger (and /rosout)
-            rec.labels.warn = lambda text: self.get_logger().warn(text)
-        name = str(self.pipeline.settings.recognizer_params.get("label_info_topic", ""))  # type: ignore[union-attr]
-        if not name or not hasattr(rec, "set_label_info"):
-            return
-        cls = rclpy_class(LABEL_INFO_TYPE)
-        if cls is None:
-            self.get_logger().warn(f"recognizer.label_info_topic {name!r} not subscribed: {LABEL_INFO_TYPE} is not "
-                                   "installed for rclpy (scripts/build_vision_msgs.sh builds it); use "
-                                   "recognizer.class_names instead")
-            return
-        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-        def on_label_info(msg: Any) -> None:
-            names = label_info_map(msg)
-            rec.set_label_info(names)
-            self.get_logger().info(f"class map from {sub.topic_name}: {len(names)} classes")
-
-        sub = self.create_subscription(cls, name, on_label_info, qos, qos_overriding_options=QOS_OVERRIDES)
-        self._subs.append(sub)
-
-    def _follow_image_type(self) -> None:
-        """``image_transport: auto``: re-subscribe when the image topic is published only with the other
-        image type (a camera that came up after this node activated, so the type was not known yet)."""
-        if str(self.value("image_transport")).lower() != "auto" or self.worker is None or not self._subs:
-            return
-        sub = self._subs[0]
-        if sub.get_publisher_count() > 0:
-            return
-        offered = {p.topic_type for p in self.get_publishers_info_by_topic(sub.topic_name)}  # not our own sub's
-        other = IMAGE_TYPE if self._image_msgtype == COMPRESSED_TYPE else COMPRESSED_TYPE
-        if other not in offered or self._image_msgtype in offered:
-            return
-        self.get_logger().info(f"{sub.topic_name} is published as {other}: subscribing with that type")
-        self.destroy_subscription(sub)
-        self._subs[0] = self.create_subscription(CompressedImage if other == COMPRESSED_TYPE else Image,
-                                                 self.value("image_topic"), self._on_image, self._image_qos, raw=True,
-                                                 qos_overriding_options=QOS_OVERRIDES)
-        self._image_msgtype = self.worker.msgtype = other
-
-    def _follow_detections_type(self) -> None:
-        """Re-subscribe when the detections topic is published only with the other accepted type."""
-        if self.count_publishers(self._det_topic) == 0 or self._det_sub.get_publisher_count() > 0:
-            return
-        advertised = dict(self.get_topic_names_and_types()).get(self._det_topic, [])
-        other = AEROTRACK_DETECTIONS if self._det_type == VISION_DETECTIONS else VISION_DETECTIONS
-        if other in advertised and rclpy_class(other) is not None:
-            self.get_logger().info(f"{self._det_topic} is published as {other}: subscribing with that type")
-            self._subs.remove(self._det_sub)
-            self.destroy_subscription(self._det_sub)
-            self._subscribe_detections(other)
-
-    def _detections_qos(self) -> Any:
-        return profile(self.value("image_qos.reliability"), max(50, int(self.value("image_qos.depth"))))
-
     def _stop_processing(self) -> None:
         for s in self._subs:
             self.destroy_subscription(s)
@@ -406,45 +299,6 @@ class AeroTrackNode(NodeParams, LifecycleNode):
         self._stop_processing()
 
     # -- callbacks (executor thread): cheap, never wait on processing -----------------------------------
-    def _on_image(self, raw: bytes) -> None:
-        self.counters.image_in()
-        stamp = cdr_stamp_ns(raw)
-        if stamp is not None:
-            with self._lock:
-                self._image_stamps[stamp] = None
-                self._det_pending.pop(stamp, None)
-                if self._det_tol_ns and self._det_pending:  # detections stamped near this image match it
-                    near = nearest_stamp(self._det_pending, stamp, self._det_tol_ns)
-                    if near is not None:
-                        del self._det_pending[near]
-                while len(self._image_stamps) > 1024:
-                    self._image_stamps.popitem(last=False)
-        worker = self.worker
-        if worker is not None:
-            worker.put(raw, time.monotonic_ns())
-        else:
-            self.counters.drop("inactive")
-
-    def _on_detections(self, raw: bytes) -> None:
-        rec = self.pipeline.recognizer if self.pipeline else None
-        try:
-            msg = self.factory.store.deserialize_cdr(raw, self._det_type)
-            stamp, dets = detections_from_msg(msg)
-        except Exception as exc:  # noqa: BLE001 - a bad message is skipped, not fatal
-            self.counters.skip_input("bad_detections")
-            self.warn_throttled("det", f"detections message skipped: {_bad_reason(exc)}")
-            return
-        if rec is not None and hasattr(rec, "add"):
-            rec.add(stamp, dets)
-        with self._lock:
-            known = stamp in self._image_stamps or (self._det_tol_ns > 0 and nearest_stamp(
-                reversed(self._image_stamps), stamp, self._det_tol_ns) is not None)
-            if not known:
-                self._det_pending[stamp] = None
-                while len(self._det_pending) > 1024:
-                    self._det_pending.popitem(last=False)
-                    self.counters.skip_input("detections_unknown_stamp")
-
     def _on_query(self, msg: String) -> None:
         ok, reason = self.apply_query(msg.data)
         if not ok:
@@ -472,71 +326,6 @@ class AeroTrackNode(NodeParams, LifecycleNode):
         names = [p.name for p in parameter_list if p.name not in self._parameters]
         if names and not self._allow_undeclared_parameters:
             raise ParameterNotDeclaredException([n + unknown_hint(n, list(self._known)) for n in names])
-
-    # -- timers -----------------------------------------------------------------------------------
-    def _on_watchdog(self) -> None:
-        if self.worker is None:
-            return
-        self._follow_image_type()
-        limit = float(self.value("no_image_warn_s"))
-        last = self.counters.last_image_mono or self._activated_mono
-        if limit > 0 and time.monotonic() - last > limit:
-            topic = self._subs[0].topic_name if self._subs else self.value("image_topic")
-            hint = silent_topic_hint(self, topic, self._image_qos, self._image_msgtype)
-            self.warn_throttled("noimage", f"no image on {topic} for {time.monotonic() - last:.0f} s: {hint}")
-        if self.pipeline is not None and self.pipeline.settings.recognizer_backend == "detections":
-            self._follow_detections_type()
-            if self._det_type == AEROTRACK_DETECTIONS:
-                advertised = dict(self.get_topic_names_and_types()).get(self._det_topic, [])
-                if VISION_DETECTIONS in advertised:
-                    self.warn_throttled("vision", (
-                        f"{self._det_topic} is published as {VISION_DETECTIONS}, but the vision_msgs interface "
-                        f"package is not installed, so this node cannot subscribe to it; publish "
-                        f"{AEROTRACK_DETECTIONS} instead (aerotrack-play converts), or install vision_msgs"))
-
-    def diagnostics_values(self) -> dict[str, object]:
-        with self._lock:
-            # images come in stamp order: a detection stamp older than the newest image never matches
-            newest = max(self._image_stamps) if self._image_stamps else None
-            stale = [s for s in self._det_pending if newest is not None and s + self._det_tol_ns < newest]
-            for s in stale:
-                del self._det_pending[s]
-        for _ in stale:
-            self.counters.skip_input("detections_unknown_stamp")
-        proc = self.processor
-        vals = proc.diagnostic_values() if proc is not None else self.counters.totals()
-        vals.update(self.counters.rates())
-        w = self.worker
-        eng = proc.engine if proc is not None else None
-        vals.update({
-            "state": "active" if w is not None else ("inactive" if self.pipeline is not None else "unconfigured"),
-            "queue_depth": w.queue_depth if w else 0,
-            "queue_size": int(self.value("queue_size")),
-            "rss_mb": round(rss_bytes() / 2**20, 1),
-        })
-        if eng is not None:
-            vals["recognizer_latency_ms"] = round(1e3 * eng.stats.last_recognizer_latency_s, 2)
-        if self.last_error:
-            vals["error"] = self.last_error
-        return vals
-
-    def _on_diagnostics(self) -> None:
-        vals = self.diagnostics_values()
-        new = int(vals["new_problems"])  # since the previous report (FrameCounters.rates)
-        name = f"{self.get_fully_qualified_name()}: pipeline"
-        hw = str(self.value("hardware_id")) or self.get_fully_qualified_name()
-        stamp = self.get_clock().now().nanoseconds
-        if self.processor is not None:
-            data = self.processor.diagnostics_message(stamp, name, hw, vals, new)
-            level, message = self.processor.health(new)
-        else:
-            level, message = (2, f"not configured: {self.last_error}") if self.last_error else (0, "not active")
-            data = self.factory.serialize(self.factory.diagnostics(stamp, name, level, message, vals, hw),
-                                          DIAGNOSTICS_TYPE)
-        if level >= 2:
-            self.warn_throttled("health", f"diagnostics ERROR: {message}", error=True)
-        self._diag_pub.publish(data)
-
 
 def run_node(params: Mapping[str, Any] | None = None, *, recognizer: Recognizer | None = None,
              segmenter: Segmenter | None = None, stop: threading.Event | None = None,
