@@ -32,6 +32,7 @@ from aerotrack_ros.core.recognizer import parse_query
 from aerotrack_ros.core.types import FrameResult
 from aerotrack_ros.frame_counters import FrameCounters
 from aerotrack_ros.frame_health import FrameDiagnostics
+from aerotrack_ros.frame_options import FrameOptions
 from aerotrack_ros.geo.stage import GeoStage
 from aerotrack_ros.geo_frames import emit_geo
 from aerotrack_ros.messages import (
@@ -125,27 +126,6 @@ class Sink(Protocol):
     def frame_done(self, frame: InputFrame, out: FrameOutput | None) -> None:
         """After every input frame: its output, or ``None`` when it was skipped."""
         ...
-
-
-@dataclass
-class FrameOptions:
-    """Frame-path settings (node parameters of the same names)."""
-
-    max_image_pixels: int = 4096 * 4096
-    publish_overlay: bool = True
-    overlay_max_rate: float = 5.0  # Hz of stamp time; 0 = every frame
-    stamp_jump_s: float = 1.0
-
-    overlay_jpeg_quality: int = 80  # ~/overlay/compressed
-    annotations_simplify_px: float = 0.5  # ~/annotations outlines
-
-    @classmethod
-    def from_settings(cls, node: dict[str, Any]) -> FrameOptions:
-        if int(node.get("threads", 1)) != 1:
-            log.warning("parameter threads:=%s is deprecated and ignored: the frame path is serial (threads did not "
-                        "pay on 2 cores: GIL-bound); it will be removed in the next release", node["threads"])
-        return cls(int(node["max_image_pixels"]), bool(node["publish_overlay"]), float(node["overlay_max_rate"]),
-                   float(node["stamp_jump_s"]), int(node["overlay_jpeg_quality"]), float(node["annotations_simplify_px"]))
 
 
 class FrameProcessor(FrameDiagnostics):

@@ -339,10 +339,9 @@ def test_grabcut_refinement_is_deterministic_and_switchable_by_parameter() -> No
     assert sum(not np.array_equal(first[k].full(), plain[k].full()) for k in first) >= 5  # it does refine
 
 
-@pytest.mark.parametrize("bad", [{"refine": "snake"}, {"refine_pad": -0.1},
-                                 {"color_strikes": 0}, {"color_locked": 0.5}, {"color_hard": 0.9},
-                                 {"template_rate": 1.5}, {"rel_decay": -0.1}, {"match_prior": -1.0},
-                                 {"color_ratio": 0.0}, {"match_core": 2.0}])
+@pytest.mark.parametrize("bad", [{"refine": "snake"}, {"refine_pad": -0.1}, {"color_strikes": 0},
+                                 {"mask_nms_iou": 1.5}, {"flow_scale": 0.0}, {"flow_preset": "slow"},
+                                 {"color_ratio": 0.0}, {"grabcut_iters": 2.5}])
 def test_bad_tracking_params_raise(bad: dict) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         FlowSegmenterConfig(**bad)

@@ -247,5 +247,6 @@ def test_deprecated_threads_warns_once_and_changes_nothing(tmp_path: Path) -> No
     assert outs[1] == outs[3]
     assert "threads" not in errs[1]
     assert [ln for ln in errs[3].splitlines() if "threads" in ln] == [
-        ("WARNING aerotrack_ros.frames: parameter threads:=3 is deprecated and ignored: the frame path is serial "
-        "(threads did not pay on 2 cores: GIL-bound); it will be removed in the next release")]
+        ("WARNING aerotrack_ros.params: parameter threads:=3 was removed and is ignored (still accepted for one "
+         "release, then refused): the frame path is serial (threads did not pay on 2 cores: GIL-bound); delete it "
+         "from your parameters")]

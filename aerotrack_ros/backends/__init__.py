@@ -2,12 +2,16 @@
 
 Every backend class names its config dataclass in one class attribute, ``Config``; the class is built
 as ``cls(cls.Config(**fields))`` from the ``recognizer.*`` / ``segmenter.*`` parameters, converted by
-the same rule as every other parameter (``aerotrack_ros.params.coerce``). Optional class attributes:
+the same rule as every other parameter (``aerotrack_ros.values.coerce``). Optional class attributes:
 
 - ``threshold_field``: the config field holding the back-end's own score threshold (recognizers); the
   engine's score filter follows it (``aerotrack_ros.params.resolve``);
 - ``preset_fields``: config field → column of ``backends.presets.CategoryPreset`` set by
-  ``recognizer.preset``.
+  ``recognizer.preset``;
+- ``removed_fields``: former config field → the value now fixed in the code; the parameter table
+  (``aerotrack_ros.params``) still accepts them for one release, with a WARN.
+
+The parameter table imports this registry; this package never imports the table.
 
 To add a backend, add one line to ``SEGMENTERS`` or ``RECOGNIZERS``.
 """
@@ -20,6 +24,7 @@ import typing
 from typing import Any
 
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
+from aerotrack_ros.values import coerce
 
 SEGMENTERS: dict[str, str] = {
     "flow": "aerotrack_ros.backends.flow_segmenter:FlowSegmenter",
@@ -40,10 +45,8 @@ RECOGNIZERS: dict[str, str] = {
 def config_from_params(cls: type, params: dict[str, Any]) -> Any:
     """Build dataclass ``cls`` from a flat dict; unknown keys and bad values raise ``ValueError`` naming them.
 
-    Values are converted by ``aerotrack_ros.params.coerce`` from each field's declared type.
+    Values are converted by ``aerotrack_ros.values.coerce`` from each field's declared type.
     """
-    from aerotrack_ros.params import coerce
-
     if not dataclasses.is_dataclass(cls):
         raise ValueError(f"{cls!r} is not a dataclass")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}

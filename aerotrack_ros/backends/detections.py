@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import bisect
 import logging
-import math
 import threading
 from collections import OrderedDict
 from collections.abc import Iterable, Sequence
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from aerotrack_ros.backends.labels import LabelMatcher, label_info_map, parse_aliases, parse_class_names
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import Detection
 
 log = logging.getLogger(__name__)
@@ -35,9 +35,9 @@ class DetectionsRecognizerConfig:
     """``recognizer.*`` parameters of the ``detections`` backend."""
 
     detections_topic: str = "detections"  # relative: resolves in the node's namespace
-    wait_s: float = 0.5  # how long detect() waits for the keyframe's detections to arrive (live node)
-    max_stamps: int = 512  # stamps kept; older ones are evicted (memory stays bounded)
-    stamp_tolerance_s: float = 0.0  # detections stamped within this of the image match it (0 = exact)
+    wait_s: float = spec(0.5, lo=0.0)  # how long detect() waits for the keyframe's detections (live node)
+    max_stamps: int = spec(512, lo=1)  # stamps kept; older ones are evicted (memory stays bounded)
+    stamp_tolerance_s: float = spec(0.0, lo=0.0)  # detections stamped within this of the image match it (0 = exact)
     class_names: list[str] = field(default_factory=list)  # class id i (0-based) → class_names[i]
     label_info_topic: str = ""  # vision_msgs/LabelInfo (transient-local; wins over class_names); '' = none
     label_aliases: str = ""  # "car:vehicle, truck:vehicle": detector label → query phrase
@@ -45,13 +45,7 @@ class DetectionsRecognizerConfig:
     def __post_init__(self) -> None:
         self.class_names = parse_class_names(self.class_names)
         parse_aliases(self.label_aliases)  # a bad entry is refused here, naming the parameter
-        if not (self.wait_s >= 0):
-            raise ValueError(f"recognizer.wait_s must be >= 0, got {self.wait_s!r}")
-        if self.max_stamps < 1:
-            raise ValueError(f"recognizer.max_stamps must be >= 1, got {self.max_stamps!r}")
-        t = self.stamp_tolerance_s
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not (0 <= t < math.inf):
-            raise ValueError(f"recognizer.stamp_tolerance_s must be a finite number >= 0, got {t!r}")
+        check_fields(self, "recognizer.")
 
     @property
     def tolerance_ns(self) -> int:

@@ -10,6 +10,11 @@ import cv2
 import numpy as np
 
 from aerotrack_ros.backends.flow_state import (
+    COLOR_TOL,
+    COLOR_TOL_MAX,
+    COLOR_TOL_MIN,
+    MATCH_CORE,
+    MIN_FILL,
     FlowSegmenterConfig,
     _ellipse,
     _largest_filled,
@@ -71,7 +76,7 @@ class KeyframeMasks:
                         else self._color_model(roi, inbox))
             except cv2.error as exc:  # degenerate ROI for GrabCut: use the fallback
                 log.debug("local id %d: %s failed (%s), using ellipse", local_id, cfg.mask_method, exc)
-            if mask is not None and np.count_nonzero(mask) < cfg.min_fill * bw * bh:
+            if mask is not None and np.count_nonzero(mask) < MIN_FILL * bw * bh:
                 mask = None
         if mask is None:  # the box itself, or its inscribed ellipse
             mask = np.zeros(roi.shape[:2], bool)
@@ -80,7 +85,7 @@ class KeyframeMasks:
         base = mask  # the colour model's mask: the drift tolerance comes from it, refined or not
         if cfg.refine == "grabcut" and cfg.mask_method == "color" and min(bw, bh) >= cfg.tiny_px:
             refined = self._refine(roi, inbox, mask, (bx0 - rx0, by0 - ry0, bw, bh))
-            if refined is not None and np.count_nonzero(refined) >= cfg.min_fill * bw * bh:
+            if refined is not None and np.count_nonzero(refined) >= MIN_FILL * bw * bh:
                 mask = refined
         tight = _tight(mask, rx0, ry0)
         if tight is None:
@@ -93,7 +98,7 @@ class KeyframeMasks:
         # a tighter (refined) mask must not tighten the drift check: its tolerance is the colour mask's
         ref = color if base is mask else roi[base].mean(axis=0)
         contrast = float(np.linalg.norm(ref - roi[ring].mean(axis=0))) if ring.any() else 0.0
-        tol = float(np.clip(cfg.color_tol * contrast, cfg.color_tol_min, cfg.color_tol_max))
+        tol = float(np.clip(COLOR_TOL * contrast, COLOR_TOL_MIN, COLOR_TOL_MAX))
         rigid = area < cfg.rigid_area_px
         obj = _Object(local_id, x0, y0, m, area, np.array([bx0, by0, bx1, by1], float), color, tol,
                       np.zeros(2), np.zeros(2), rigid, np.array([x0, y0], float), m,
@@ -109,7 +114,7 @@ class KeyframeMasks:
         patch = self._padded[y0:y0 + m.shape[0] + 2, x0:x0 + m.shape[1] + 2].astype(np.float32)
         inner = np.pad(m, 1)
         if float(patch[inner].std()) >= 4.0:  # textured object: match the object's own pixels only ...
-            k = int(self.config.match_core * min(m.shape))  # ... its core: mask edges may hold background
+            k = int(MATCH_CORE * min(m.shape))  # ... its core: mask edges may hold background
             core = cv2.erode(inner.astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8)) if k else inner
             return patch, (core if np.count_nonzero(core) >= 16 else inner).astype(np.float32)
         ring = cv2.dilate(inner.astype(np.uint8), np.ones((3, 3), np.uint8))  # flat blob: its outline

@@ -20,7 +20,26 @@ from aerotrack_ros.backends.flow_kernels import (
     starts_of,
     subpixel_peaks,
 )
-from aerotrack_ros.backends.flow_state import FlowSegmenterConfig, _Object, _tight, _with_pixels, color_bins
+from aerotrack_ros.backends.flow_state import (
+    COLOR_HARD,
+    COLOR_LOCKED,
+    MATCH_MIN,
+    MATCH_PRIOR,
+    MAX_ACCEL_PX,
+    MAX_GROWTH,
+    MIN_INSIDE,
+    REL_DECAY,
+    REL_GAIN,
+    SEARCH_PX,
+    TEMPLATE_MIN,
+    TEMPLATE_MIN_AREA,
+    TEMPLATE_RATE,
+    FlowSegmenterConfig,
+    _Object,
+    _tight,
+    _with_pixels,
+    color_bins,
+)
 from aerotrack_ros.core.types import CropMask
 
 log = logging.getLogger("aerotrack_ros.backends.flow_segmenter")  # one logger: the end reasons are read from it
@@ -42,16 +61,16 @@ class Propagation:
         med = self._median_flows(objs, flow)  # (n, 2) float32
         rel = np.array([o.rel for o in objs])
         d, locked = self._match(objs, gray, med + rel)
-        step = np.clip(d - med - rel, -cfg.max_accel_px, cfg.max_accel_px)
+        step = np.clip(d - med - rel, -MAX_ACCEL_PX, MAX_ACCEL_PX)
         # own motion from a confident match, limited to a plausible acceleration; unverified: it fades
         hid = np.array([o.hidden > 0 for o in objs])  # hidden objects coast on their own motion (no fading)
-        rel = np.where(locked[:, None], rel + cfg.rel_gain * step, np.where(hid[:, None], rel, rel * cfg.rel_decay))
+        rel = np.where(locked[:, None], rel + REL_GAIN * step, np.where(hid[:, None], rel, rel * REL_DECAY))
         ext = np.array([o.ext for o in objs]) + d[:, [0, 1, 0, 1]]
         ext_area = (ext[:, 2] - ext[:, 0]) * (ext[:, 3] - ext[:, 1])
         inside = (np.maximum(0.0, np.minimum(ext[:, 2], w) - np.maximum(ext[:, 0], 0))
                   * np.maximum(0.0, np.minimum(ext[:, 3], h) - np.maximum(ext[:, 1], 0)))
         with np.errstate(divide="ignore", invalid="ignore"):
-            leaving = (ext_area <= 0) | (inside / ext_area < cfg.min_inside)
+            leaving = (ext_area <= 0) | (inside / ext_area < MIN_INSIDE)
         pos = np.array([o.pos for o in objs]) + d
         corner = np.rint(pos).astype(np.int64)  # round half to even, as round() per object
         moved: list[tuple[int, np.ndarray, int, int, int, np.ndarray, np.ndarray]] = []
@@ -72,7 +91,7 @@ class Propagation:
                 log.debug("local id %d vanished", o.local_id)
                 continue
             m, x0, y0, area, ys, xs = new
-            if area < cfg.min_area_px or not 1.0 / cfg.max_growth <= area / o.area <= cfg.max_growth:
+            if area < cfg.min_area_px or not 1.0 / MAX_GROWTH <= area / o.area <= MAX_GROWTH:
                 log.debug("local id %d area %d -> %d: ends", o.local_id, o.area, area)
                 continue
             moved.append((i, m, x0, y0, area, ys, xs))
@@ -88,13 +107,13 @@ class Propagation:
         color = np.array([objs[i].color for i in idx])
         diff = mean - color
         drift = np.sqrt(np.vecdot(diff, diff))  # == np.linalg.norm per row, bit for bit
-        tol = np.array([objs[i].tol for i in idx]) * np.where(locked[idx], cfg.color_locked, 1.0)
+        tol = np.array([objs[i].tol for i in idx]) * np.where(locked[idx], COLOR_LOCKED, 1.0)
         over = drift > tol  # a confident match vouches for the object (color_locked)
         live: list[_Object] = []
         for k, (i, m, x0, y0, area, ys, xs) in enumerate(moved):
             o = objs[i]
             o.strikes = o.strikes + 1 if over[k] else 0
-            drifted = drift[k] > cfg.color_hard * tol[k] or o.strikes >= cfg.color_strikes
+            drifted = drift[k] > COLOR_HARD * tol[k] or o.strikes >= cfg.color_strikes
             if o.hidden:  # back where the colour under the coasting mask is the object's again
                 o.hidden = 0 if drift[k] <= o.tol and locked[i] else o.hidden + 1
                 self.counts["reappeared"] += int(not o.hidden)
@@ -182,8 +201,7 @@ class Propagation:
         ``guess`` (locked False) when its patch is flat, its window leaves the image, or the peak is
         weak or on the border of the search window (the true peak may lie outside it).
         """
-        cfg = self.config
-        r = cfg.search_px
+        r = SEARCH_PX
         d, locked = guess.copy(), np.zeros(len(objs), bool)
         if r <= 0:
             return d, locked
@@ -202,14 +220,14 @@ class Propagation:
             [gray[sy0[i]:sy0[i] + size[i, 0] + 2 * r, sx0[i]:sx0[i] + size[i, 1] + 2 * r] for i in sel],
             [(c[0], objs[i].weights) for c, i in zip(ncc, sel, strict=True)],  # type: ignore[index]
             np.array([c[1] for c in ncc]), np.array([c[2] for c in ncc]), 2 * r + 1)  # type: ignore[index]
-        prior = self._prior(r) if cfg.match_prior > 0 else None  # far from the prediction: needs a clearly better match
+        prior = self._prior(r) if MATCH_PRIOR > 0 else None  # far from the prediction: needs a clearly better match
         ix, iy, peak, sub = subpixel_peaks(res, prior)
-        ok = (peak >= cfg.match_min) & (ix > 0) & (ix < 2 * r) & (iy > 0) & (iy < 2 * r)
-        a = cfg.template_rate
+        ok = (peak >= MATCH_MIN) & (ix > 0) & (ix < 2 * r) & (iy > 0) & (iy < 2 * r)
+        a = TEMPLATE_RATE
         for k in np.flatnonzero(ok):  # follow slow appearance change (turning, shading) of a confident match
             i = sel[k]
             o = objs[i]
-            if a > 0 and peak[k] >= cfg.template_min and o.area >= cfg.template_min_area:
+            if a > 0 and peak[k] >= TEMPLATE_MIN and o.area >= TEMPLATE_MIN_AREA:
                 y, x = sy0[i] + iy[k], sx0[i] + ix[k]
                 now = gray[y:y + size[i, 0], x:x + size[i, 1]].astype(np.float32)
                 o.set_patch(cv2.addWeighted(o.patch, 1.0 - a, now, a, 0.0))
@@ -227,7 +245,7 @@ class Propagation:
         if self._prior_map is None or self._prior_map.shape != (n, n):
             yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
             c = (n - 1) / 2.0
-            self._prior_map = self.config.match_prior * ((yy - c) ** 2 + (xx - c) ** 2) / float(r * r)
+            self._prior_map = MATCH_PRIOR * ((yy - c) ** 2 + (xx - c) ** 2) / float(r * r)
         return self._prior_map
 
     def _place(self, o: _Object, x0: int, y0: int) -> tuple | None:

@@ -41,6 +41,7 @@ from aerotrack_ros.backends.flow_state import (
     _MASK_METHODS,
     _PRESETS,
     _REFINE,
+    REMOVED_FIELDS,
     FlowSegmenterConfig,
     _ellipse,
     _largest_filled,
@@ -62,6 +63,7 @@ class FlowSegmenter(KeyframeMasks, Propagation):
     """Segmenter protocol on the CPU: keyframe colour/GrabCut masks, DIS-flow propagation."""
 
     Config = FlowSegmenterConfig  # the registry builds FlowSegmenter(Config(**segmenter.* params))
+    removed_fields = REMOVED_FIELDS  # former segmenter.* fields: accepted with a WARN for one release (params)
 
     def __init__(self, config: FlowSegmenterConfig | None = None) -> None:
         self.config = config or FlowSegmenterConfig()

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 
 from aerotrack_ros.backends.flow_kernels import ncc_template
+from aerotrack_ros.core.fields import check_fields, spec
 
 _PRESETS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -17,75 +18,62 @@ _PRESETS = {
 _MASK_METHODS = ("grabcut", "color", "box")
 _REFINE = ("grabcut", "none")
 
+# Fixed tracking constants: once config fields (segmenter.<name>) that no preset, test or recipe set; the
+# former parameters stay accepted (ignored, a WARN) for one release: FlowSegmenter.removed_fields.
+MIN_FILL = 0.3  # model mask must cover at least this fraction of the box, else ellipse
+MAX_GROWTH = 2.0  # area changing by more than this factor in one frame → the object ends
+MIN_INSIDE = 0.5  # fraction of the (unclipped) object box inside the image, else it ends
+SEARCH_PX = 4  # template-match search radius around the flow prediction
+MATCH_MIN = 0.5  # template-match peak (normalised correlation) below this → median flow
+MATCH_CORE = 0.1  # match weights: the mask eroded by this fraction of its smaller side
+MATCH_PRIOR = 0.25  # NCC penalty at SEARCH_PX from the prediction (quadratic)
+MAX_ACCEL_PX = 1.0  # own-motion change accepted from one match (px/frame²)
+REL_DECAY = 0.95  # own-motion factor per frame without a confident match
+REL_GAIN = 0.5  # own-motion smoothing: share of a confident match's correction taken
+TEMPLATE_RATE = 0.2  # confident match: blend the appearance patch this far to the new one
+TEMPLATE_MIN = 0.7  # ... when its peak is at least this
+TEMPLATE_MIN_AREA = 0  # ... and the object has at least this many pixels
+COLOR_TOL = 0.5  # max colour drift as a fraction of the keyframe object/background contrast
+COLOR_TOL_MIN = 12.0  # colour drift bounds (RGB L2, 0..255 units)
+COLOR_TOL_MAX = 45.0
+COLOR_LOCKED = 1.3  # drift tolerance factor while the appearance match is confident
+COLOR_HARD = 1.5  # one frame over this many times the tolerance ends the object
+REMOVED_FIELDS: dict[str, object] = {
+    "min_fill": MIN_FILL, "max_growth": MAX_GROWTH, "min_inside": MIN_INSIDE, "search_px": SEARCH_PX,
+    "match_min": MATCH_MIN, "match_core": MATCH_CORE, "match_prior": MATCH_PRIOR, "max_accel_px": MAX_ACCEL_PX,
+    "rel_decay": REL_DECAY, "rel_gain": REL_GAIN, "template_rate": TEMPLATE_RATE, "template_min": TEMPLATE_MIN,
+    "template_min_area": TEMPLATE_MIN_AREA, "color_tol": COLOR_TOL, "color_tol_min": COLOR_TOL_MIN,
+    "color_tol_max": COLOR_TOL_MAX, "color_locked": COLOR_LOCKED, "color_hard": COLOR_HARD,
+}
+
+
 @dataclass
 class FlowSegmenterConfig:
-    """Parameters (ROS params ``segmenter.<name>``)."""
+    """Parameters (ROS params ``segmenter.<name>``; rules: ``core/fields.py``)."""
 
-    flow_preset: str = "ultrafast"  # DIS preset: ultrafast | fast | medium
-    flow_scale: float = 1.0  # flow computed on the image resized by this factor (0 < s <= 1)
-    mask_method: str = "color"  # keyframe box → mask: color | grabcut | box (color: best on the bundled bags)
-    color_ratio: float = 3.0  # colour mask: in-box / ring colour frequency needed for foreground
-    grabcut_iters: int = 2  # GrabCut iterations (on the padded ROI only)
-    refine: str = "grabcut"  # colour mask → GrabCut seeded by it (grabcut) or kept as it is (none)
-    refine_pad: float = 0.25  # GrabCut refinement ROI: the box padded by this fraction of its size (>= 3 px)
-    roi_pad: float = 0.5  # keyframe ROI padding around the box, fraction of the box size
-    tiny_px: int = 10  # boxes with a side below this get the inscribed ellipse, no colour model
-    min_fill: float = 0.3  # model mask must cover at least this fraction of the box, else ellipse
-    mask_nms_iou: float = 1.0  # greedy mask-NMS by prompt score on the keyframe (1.0 = off)
-    min_area_px: int = 4  # mask area below this → the object ends
-    max_growth: float = 2.0  # area changing by more than this factor in one frame → the object ends
-    min_inside: float = 0.5  # fraction of the (unclipped) object box inside the image, else it ends
-    rigid_area_px: int = 1600  # masks smaller than this move rigidly (shape kept), larger are warped
-    search_px: int = 4  # template-match search radius around the flow prediction (0 = flow only)
-    match_min: float = 0.5  # template-match peak (normalised correlation) below this → median flow
-    match_core: float = 0.1  # match weights: the mask eroded by this fraction of its smaller side
-    match_prior: float = 0.25  # NCC penalty at search_px from the prediction (quadratic; 0 = none)
-    max_accel_px: float = 1.0  # own-motion change accepted from one match (px/frame²)
-    rel_decay: float = 0.95  # own-motion factor per frame without a confident match
-    rel_gain: float = 0.5  # own-motion smoothing: share of a confident match's correction taken
-    template_rate: float = 0.2  # confident match: blend the appearance patch this far to the new one
-    template_min: float = 0.7  # ... when its peak is at least this
-    template_min_area: int = 0  # ... and the object has at least this many pixels
-    color_tol: float = 0.5  # max colour drift as a fraction of the keyframe object/background contrast
-    color_tol_min: float = 12.0  # colour drift bounds (RGB L2, 0..255 units)
-    color_tol_max: float = 45.0
-    color_locked: float = 1.3  # drift tolerance factor while the appearance match is confident
-    color_strikes: int = 2  # consecutive frames over the tolerance that end the object ...
-    color_hard: float = 1.5  # ... or one frame over this many times the tolerance
-    camera_warp: bool = False  # rigid masks follow the image's rotation and scale (similarity fitted to the flow)
-    warp_min: float = 0.02  # ... once the accumulated scale change or rotation (rad) exceeds this
-    hide_frames: int = 12  # colour over the tolerance: the mask is withheld (hidden, coasting on the object's own
-    # motion) and comes back where the colour matches again; ends after this many hidden frames (0: ends by strikes)
-    trim_bg: bool = True  # published masks drop the pixels whose colour the keyframe saw on the background, not on
-    # the object (occluder over it, mask slipped onto the road); the tracked template is kept whole
+    flow_preset: str = spec("ultrafast", choices=tuple(_PRESETS))  # DIS preset: ultrafast | fast | medium
+    flow_scale: float = spec(1.0, lo=0.0, hi=1.0, lo_open=True)  # flow computed on the image resized by this factor
+    mask_method: str = spec("color", choices=_MASK_METHODS)  # keyframe box → mask (color: best on the bundled bags)
+    color_ratio: float = spec(3.0, lo=0.0, lo_open=True)  # colour mask: in-box / ring colour frequency for foreground
+    grabcut_iters: int = spec(2, lo=0)  # GrabCut iterations (on the padded ROI only)
+    refine: str = spec("grabcut", choices=_REFINE)  # colour mask → GrabCut seeded by it (grabcut) or kept (none)
+    refine_pad: float = spec(0.25, lo=0.0)  # GrabCut refinement ROI: the box padded by this fraction of its size
+    roi_pad: float = spec(0.5, lo=0.0)  # keyframe ROI padding around the box, fraction of the box size
+    tiny_px: int = spec(10, lo=0)  # boxes with a side below this get the inscribed ellipse, no colour model
+    mask_nms_iou: float = spec(1.0, lo=0.0, hi=1.0)  # greedy mask-NMS by prompt score on the keyframe (1.0 = off)
+    min_area_px: int = spec(4, lo=0)  # mask area below this → the object ends
+    rigid_area_px: int = spec(1600, lo=0)  # masks smaller than this move rigidly (shape kept), larger are warped
+    color_strikes: int = spec(2, lo=1)  # consecutive frames over the colour tolerance that end the object
+    camera_warp: bool = spec(False)  # rigid masks follow the image's rotation and scale (similarity fitted to the flow)
+    warp_min: float = spec(0.02, lo=0.0)  # ... once the accumulated scale change or rotation (rad) exceeds this
+    hide_frames: int = spec(12, lo=0)  # colour over the tolerance: the mask is withheld (hidden, coasting on the
+    # object's own motion) and comes back where the colour matches again; ends after this many hidden frames
+    # (0: ends by strikes)
+    trim_bg: bool = spec(True)  # published masks drop the pixels whose colour the keyframe saw on the background, not
+    # on the object (occluder over it, mask slipped onto the road); the tracked template is kept whole
 
     def __post_init__(self) -> None:
-        if self.flow_preset not in _PRESETS:
-            raise ValueError(f"flow_preset {self.flow_preset!r} not in {sorted(_PRESETS)}")
-        if self.mask_method not in _MASK_METHODS:
-            raise ValueError(f"mask_method {self.mask_method!r} not in {list(_MASK_METHODS)}")
-        if self.refine not in _REFINE:
-            raise ValueError(f"refine {self.refine!r} not in {list(_REFINE)}")
-        if not 0.0 < self.flow_scale <= 1.0:
-            raise ValueError(f"flow_scale must be in (0, 1], got {self.flow_scale!r}")
-        if self.color_ratio <= 0:
-            raise ValueError(f"color_ratio must be > 0, got {self.color_ratio!r}")
-        if self.max_growth <= 1.0:
-            raise ValueError(f"max_growth must be > 1, got {self.max_growth!r}")
-        for name in ("grabcut_iters", "refine_pad", "roi_pad", "tiny_px", "min_area_px", "rigid_area_px",
-                     "search_px", "max_accel_px", "match_prior", "template_min_area", "hide_frames", "warp_min"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("min_fill", "min_inside", "mask_nms_iou", "rel_decay", "match_core", "rel_gain", "template_rate",
-                     "template_min"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
-        if self.color_strikes < 1 or self.color_locked < 1.0 or self.color_hard < 1.0:
-            raise ValueError(f"need color_strikes >= 1, color_locked >= 1, color_hard >= 1, got "
-                             f"{self.color_strikes!r}, {self.color_locked!r}, {self.color_hard!r}")
-        if not 0.0 <= self.color_tol_min <= self.color_tol_max:
-            raise ValueError(f"need 0 <= color_tol_min <= color_tol_max, got "
-                             f"{self.color_tol_min!r}, {self.color_tol_max!r}")
+        check_fields(self, "segmenter.")
 
 
 @dataclass(eq=False)

@@ -41,6 +41,7 @@ import numpy as np
 
 from aerotrack_ros.core.baselines import make_associator
 from aerotrack_ros.core.errors import BadStamp, SizeChanged
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.lia import LIA, LIAConfig, valid_bbox
 from aerotrack_ros.core.lifecycle import lifecycle_report
 from aerotrack_ros.core.protocols import Recognizer, Segmenter
@@ -67,23 +68,15 @@ MotionEstimator = Callable[[np.ndarray, np.ndarray, dict[int, CropMask]], "np.nd
 @dataclass
 class EngineConfig:
     """Engine parameters: ``query``, ``keyframe_interval`` (Δ), ``recognizer.max_latency_frames``,
-    ``recognizer.timeout_s`` (0 = no limit)."""
+    ``recognizer.timeout_s`` (0 = no limit). Rules: ``core/fields.py``, shared with the parameter table."""
 
-    query: str = ""
-    keyframe_interval: int = 25
-    max_latency_frames: int = 25
-    recognizer_timeout_s: float = 0.0
+    query: str = spec("")
+    keyframe_interval: int = spec(25, lo=1, hi=100_000)
+    max_latency_frames: int = spec(25, lo=0, hi=100_000, name="recognizer.max_latency_frames")
+    recognizer_timeout_s: float = spec(30.0, lo=0.0, hi=86_400.0, name="recognizer.timeout_s")
 
     def __post_init__(self) -> None:
-        k = self.keyframe_interval
-        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-            raise ValueError(f"keyframe_interval must be an integer >= 1, got {k!r}")
-        m = self.max_latency_frames
-        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
-            raise ValueError(f"recognizer.max_latency_frames must be an integer >= 0, got {m!r}")
-        t = self.recognizer_timeout_s
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not t >= 0 or t == float("inf"):
-            raise ValueError(f"recognizer.timeout_s must be a finite number >= 0, got {t!r}")
+        check_fields(self)
         if self.query.strip(" ,"):
             parse_query(self.query)
 

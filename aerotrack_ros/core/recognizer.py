@@ -7,39 +7,34 @@ Candidates from any detector go through: confidence filter (score strictly above
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from aerotrack_ros.core.boxes import box_iou_matrix, clip_to_image, valid_rows
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import Detection
 
 log = logging.getLogger(__name__)
 
 MAX_QUERY_CHARS = 1000
 MAX_PHRASES = 64
+MAX_COUNT = 2**31 - 1  # the largest ROS integer range bound of a count
 
 
 @dataclass
 class RecognizerConfig:
-    """``recognizer.*`` parameters shared by every backend (defaults: the paper's ``car`` row)."""
+    """``recognizer.*`` parameters shared by every backend (defaults: the paper's ``car`` row).
+    Rules: ``core/fields.py``, shared with the parameter table."""
 
-    score_threshold: float = 0.25
-    nms_iou: float = 0.25
-    max_detections: int = 80
-    budget: int = 60
+    score_threshold: float = spec(0.25, lo=0.0, hi=1.0)
+    nms_iou: float = spec(0.25, lo=0.0, hi=1.0)
+    max_detections: int = spec(80, lo=0, hi=MAX_COUNT)
+    budget: int = spec(60, lo=0, hi=MAX_COUNT)
 
     def __post_init__(self) -> None:
-        for name in ("score_threshold", "nms_iou"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise ValueError(f"recognizer.{name} must be in [0, 1], got {v!r}")
-        for name in ("max_detections", "budget"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ValueError(f"recognizer.{name} must be an integer >= 0, got {v!r}")
+        check_fields(self, "recognizer.")
 
 
 # The paper's per-category presets (N, max detections, each back-end's thresholds) live with the back-ends:

@@ -7,7 +7,6 @@ out-of-range values are refused before the node starts (the same table as every 
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,10 +14,16 @@ from aerotrack_ros.params import (
     CORE_PARAMS,
     NODE_NAME,
     NODE_PARAMS,
+    RETIRED,
     load_params_file,
     parse_overrides,
     resolve,
+    retired_doc,
+    unknown_hint,
 )
+
+__all__ = ["ArgsError", "RosArgs", "check_params", "is_ros_param", "own_params", "parse_ros_args", "unknown_hint",
+           "usage", "wants_help"]
 
 TOPICS_HELP = """\
 topics (relative names resolve in the node's namespace; shown at the root namespace):
@@ -76,7 +81,9 @@ class ArgsError(ValueError):
 def usage(doc: str) -> str:
     lines = [doc.strip(), "", "parameters (name, default: meaning):"]
     for name, p in {**CORE_PARAMS, **NODE_PARAMS}.items():
-        lines.append(f"  {name} = {p.default!r}: {p.doc}")
+        note = f" ({retired_doc(RETIRED[name])})" if name in RETIRED else ""
+        lines.append(f"  {name} = {p.default!r}: {p.doc}{note}")
+    lines += [f"  {name} = {r.default!r}: {retired_doc(r)}" for name, r in RETIRED.items() if r.removed]
     lines += ["  recognizer.<field>, segmenter.<field>: the chosen back-end's own fields",
               "  use_sim_time = False: (standard ROS parameter) the node's clock follows /clock", "", TOPICS_HELP]
     return "\n".join(lines)
@@ -184,8 +191,3 @@ def check_params(params: dict[str, Any]) -> None:
         resolve(own_params(params))
     except ValueError as exc:
         raise ArgsError(str(exc)) from None
-
-
-def unknown_hint(name: str, known: list[str]) -> str:
-    close = difflib.get_close_matches(name, known, n=3)
-    return f"; did you mean {', '.join(close)}?" if close else ""

@@ -77,7 +77,6 @@ from aerotrack_ros.ros.node_params import (
     NodeParams,
     bad_reason,
     override,
-    with_node_defaults,
 )
 from aerotrack_ros.ros.qos import profile
 from aerotrack_ros.ros.worker import FrameWorker, RclpySink
@@ -99,7 +98,7 @@ class AeroTrackNode(NodeInputs, NodeDiagnostics, NodeParams, LifecycleNode):
                  segmenter: Segmenter | None = None, node_name: str = NODE_NAME, explicit: Iterable[str] = (),
                  **kwargs: Any) -> None:
         params = dict(params or {})
-        check_params(with_node_defaults(params))  # accepts use_sim_time & co., which rclpy declares
+        check_params(params)  # accepts use_sim_time & co., which rclpy declares
         super().__init__(node_name, parameter_overrides=[override(k, v) for k, v in params.items()], **kwargs)
         self._recognizer_override = recognizer
         self._segmenter_override = segmenter
@@ -196,8 +195,6 @@ class AeroTrackNode(NodeInputs, NodeDiagnostics, NodeParams, LifecycleNode):
             self.pipeline = None
             return TransitionCallbackReturn.FAILURE
         self.last_error = ""
-        for text in self.deprecated_warnings():
-            self.get_logger().warn(text)
         period = float(self.value("diagnostics_period"))
         if self._diag_timer.timer_period_ns != round(period * 1e9):
             self._diag_timer.timer_period_ns = round(period * 1e9)
@@ -373,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         ros = parse_ros_args(args)
-        check_params(with_node_defaults(ros.params))
+        check_params(ros.params)
     except (ArgsError, ValueError) as exc:
         print(f"aerotrack-node: error: {_bad_reason(exc)}", file=sys.stderr)
         return 2

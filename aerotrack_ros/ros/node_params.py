@@ -19,33 +19,30 @@ from rclpy.parameter import Parameter
 
 from aerotrack_ros.core.lia import LIA, LIAConfig
 from aerotrack_ros.core.recognizer import RecognizerConfig, parse_query
-from aerotrack_ros.params import CORE_PARAMS, NODE_PARAMS, Param, known_params, resolve
-from aerotrack_ros.ros.cli_args import is_ros_param, unknown_hint
+from aerotrack_ros.params import (
+    CORE_PARAMS,
+    NODE_PARAMS,
+    RETIRED,
+    Param,
+    Retired,
+    backend_class,
+    known_params,
+    resolve,
+    retired_doc,
+    retired_params,
+    unknown_hint,
+)
+from aerotrack_ros.ros.cli_args import is_ros_param
 
-# Node defaults that differ from the offline ones: detections may arrive just after their image.
-NODE_DEFAULTS: dict[str, Any] = {"recognizer.wait_s": 0.5}
 # Parameters that may change in any state; they apply from the next frame / keyframe.
 RUNTIME_PARAMS = ({"query", "publish_overlay", "overlay_max_rate", "no_image_warn_s",
                    "recognizer.score_threshold", "recognizer.nms_iou", "recognizer.max_detections",
                    "recognizer.budget", "recognizer.class_names", "recognizer.label_aliases"}
                   | {f"lia.{f.name}" for f in dataclasses.fields(LIAConfig) if f.name not in LIA.STRUCTURAL})
-# Parameters that go: still accepted (a WARN names the replacement at configure) for one release.
-DEPRECATED: dict[str, str] = {
-    "image_qos.reliability": "qos_overrides.<image topic>.subscription.reliability",
-    "image_qos.depth": "qos_overrides.<image topic>.subscription.depth",
-    "output_qos.reliability": "qos_overrides.<output topic>.publisher.reliability",
-    "output_qos.depth": "qos_overrides.<output topic>.publisher.depth",
-}
 STRUCTURAL_NOTE = "structural: settable while unconfigured, applies at configure"
 RUNTIME_NOTE = "runtime: settable in any state, applies from the next frame"
 BACKENDS = ("recognizer.backend", "segmenter.backend")
 _TABLE: dict[str, Param] = {**CORE_PARAMS, **NODE_PARAMS}
-
-
-def with_node_defaults(params: Mapping[str, Any]) -> dict[str, Any]:
-    """``params`` plus the node defaults that apply to its back-ends (``recognizer.wait_s`` is the
-    ``detections`` back-end's own field)."""
-    return {**{k: v for k, v in NODE_DEFAULTS.items() if k in _known_for(params)}, **params}
 
 
 def _known_for(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -56,7 +53,6 @@ def check_backend_fields(settings: Any, kinds: set[str]) -> None:
     """The back-ends' own checks of their fields (their config dataclasses), without building them;
     ``kinds``: which of 'recognizer' / 'segmenter' to check."""
     from aerotrack_ros.backends import config_class, config_from_params
-    from aerotrack_ros.params import backend_class
 
     for kind, name, fields in (("recognizer", settings.recognizer_backend, settings.recognizer_params),
                                ("segmenter", settings.segmenter_backend, settings.segmenter_params)):
@@ -68,12 +64,14 @@ def bad_reason(exc: BaseException) -> str:
     return " ".join(str(exc).split()) if str(exc) else type(exc).__name__
 
 
-def descriptor(name: str, default: Any) -> ParameterDescriptor:
-    """Description (with when the parameter applies), ranges and choices; never ``read_only``."""
+def descriptor(name: str, default: Any, retired: Mapping[str, Retired] = RETIRED) -> ParameterDescriptor:
+    """Description (with when the parameter applies; a retired one says so), ranges and choices; never
+    ``read_only``. ``retired``: the retired parameters of the chosen back-ends."""
     p = _TABLE.get(name)
     doc = p.doc if p else f"{name.split('.')[0]} back-end field"
-    if name in DEPRECATED:
-        doc += f" (deprecated: use {DEPRECATED[name]})"
+    retired = retired.get(name)
+    if retired is not None:
+        doc = f"{doc} ({retired_doc(retired)})" if p else retired_doc(retired)
     note = RUNTIME_NOTE if name in RUNTIME_PARAMS else STRUCTURAL_NOTE
     string_list = is_string_list(default)  # recognizer.class_names: a typed (string array) parameter
     d = ParameterDescriptor(description=f"{doc} [{note}]", dynamic_typing=not string_list)
@@ -107,6 +105,7 @@ class NodeParams:
 
     _known: dict[str, Any]
     _explicit: set[str]
+    _retired: Mapping[str, Retired] = RETIRED
     _declaring = False
 
     def value(self, name: str) -> Any:
@@ -120,20 +119,21 @@ class NodeParams:
         try:
             if is_string_list(default):  # typed string array: an empty default has no type of its own
                 value = self.declare_parameter(name, Parameter.Type.STRING_ARRAY,  # type: ignore[attr-defined]
-                                               descriptor(name, default)).value
+                                               descriptor(name, default, self._retired)).value
                 if value is None:
                     self.set_parameters([Parameter(name, Parameter.Type.STRING_ARRAY, list(default))])  # type: ignore[attr-defined]
                     value = list(default)
                 return value
-            return self.declare_parameter(name, default, descriptor(name, default)).value  # type: ignore[attr-defined]
+            return self.declare_parameter(name, default, descriptor(name, default, self._retired)).value  # type: ignore[attr-defined]
         finally:
             self._declaring = False
 
     def declare_pipeline_params(self) -> None:
         """Declare the parameters of the back-ends named by ``recognizer.backend`` / ``segmenter.backend``
         (their fields); at configure, the fields of back-ends no longer chosen are undeclared."""
-        known = known_params(*(str(self.value(n)) for n in BACKENDS))
-        known.update({k: v for k, v in NODE_DEFAULTS.items() if k in known})
+        backends = [str(self.value(n)) for n in BACKENDS]
+        known = known_params(*backends)
+        self._retired = retired_params(*backends)
         for gone in set(getattr(self, "_known", {})) - set(known):
             self.undeclare_parameter(gone)  # type: ignore[attr-defined]
         self._known = known
@@ -145,20 +145,12 @@ class NodeParams:
 
     def settings_params(self, extra: Mapping[str, Any] | None = None,
                         known: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """The explicitly set parameters (command line, params file, runtime changes) and node defaults
-        (``known``: the names in force, default the declared ones)."""
+        """The explicitly set parameters (command line, params file, runtime changes; ``known``: the names
+        in force, default the declared ones)."""
         known = self._known if known is None else known
-        out = {k: v for k, v in NODE_DEFAULTS.items() if k in known and k not in self._explicit}
-        out.update({k: self.value(k) for k in self._explicit if k in known})
+        out = {k: self.value(k) for k in self._explicit if k in known}
         out.update(extra or {})
         return out
-
-    def deprecated_warnings(self) -> list[str]:
-        """One WARN text per deprecated parameter that is set (to a value other than its default)."""
-        return [f"parameter {n} is deprecated (accepted for one release): use {DEPRECATED[n]} instead, e.g. "
-                f"-p qos_overrides.{self.resolve_topic_name(self.value('image_topic'))}"  # type: ignore[attr-defined]
-                f".subscription.reliability:=reliable"
-                for n in sorted(self._explicit & set(DEPRECATED)) if self.value(n) != self._known[n]]
 
     def _refuse_structural(self, names: list[str]) -> SetParametersResult | None:
         state = self.lifecycle_state()
