@@ -3,7 +3,7 @@
 #   .venv/bin/aerotrack-replay IN.mcap --output OUT.mcap --ytvis R.json --params-file config/aerotrack.yaml
 # Nested keys are flattened by ROS into dotted names (recognizer.backend, lia.gamma, ...); the same names
 # work as -p name:=value on every CLI and as keys of aerotrack_ros.pipeline.build_pipeline(...).
-# Table behind this file: aerotrack_ros/params.py (test/test_config.py keeps the two equal).
+# Table behind this file: aerotrack_ros/params/ (test/test_config.py keeps the two equal).
 # The key /** applies the section to the node whatever its name and namespace (-r __ns:=/uav1).
 /**:
   ros__parameters:
@@ -23,7 +23,6 @@
     max_image_pixels: 16777216                # images above this many pixels are rejected before decoding
     no_image_warn_s: 5.0                      # WARN when no image arrived for this long (0 = never)
     stamp_jump_s: 1.0                         # a stamp this much older than the previous one starts a new stream
-    threads: 1                                # deprecated, ignored (serial frame path); other values WARN
     hardware_id: ""                           # diagnostics hardware_id ('' = the node's fully qualified name)
     recognizer:
       backend: detections                     # detections | grounding_dino | owlv2 | sam3 | yolo_world

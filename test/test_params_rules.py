@@ -105,8 +105,8 @@ def test_a_bad_value_is_one_line_and_exit_2_from_the_command_line(tmp_path: Path
     p = subprocess.run([sys.executable, "-m", "aerotrack_ros.cli.replay", str(BAG), "--ytvis", str(tmp_path / "r.json"),
                         "-p", "keyframe_interval:=0"], capture_output=True, text=True, check=False)
     assert p.returncode == 2
-    assert p.stderr.splitlines() == ["aerotrack-replay: error: parameter keyframe_interval must be an integer in "
-                                     "[1, 100000], got 0"]
+    want = "aerotrack-replay: error: parameter keyframe_interval must be an integer in [1, 100000], got 0"
+    assert p.stderr.splitlines() == [want]
 
 
 def _removed() -> dict[str, object]:
@@ -171,8 +171,7 @@ def test_every_removed_parameter_still_loads_with_a_warn(via: str, tmp_path: Pat
 def test_a_deprecated_parameter_warns_naming_its_replacement(caplog) -> None:
     s = resolve({"image_qos.depth": 7, "output_qos.reliability": "best_effort"})
     assert s.node["image_qos.depth"] == 7  # still applies
-    assert [w.split(":")[0] for w in s.warnings] == ["parameter image_qos.depth is deprecated (accepted for one release)",
-                                                    "parameter output_qos.reliability is deprecated (accepted for "
-                                                    "one release)"]
+    assert [w.split(":")[0] for w in s.warnings] == [
+        f"parameter {n} is deprecated (accepted for one release)" for n in ("image_qos.depth", "output_qos.reliability")]
     assert "qos_overrides./camera/image_raw.subscription.depth" in s.warnings[0]
     assert resolve({"image_qos.depth": 5}).warnings == []  # at its default: nothing to say
