@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from aerotrack_ros.backends import SEGMENTERS, config_class, load_class
+from aerotrack_ros.backends import RECOGNIZERS, SEGMENTERS, config_class, load_class
 from aerotrack_ros.backends.detections import DetectionsRecognizerConfig
 from aerotrack_ros.backends.flow_state import REMOVED_FIELDS, FlowSegmenterConfig
 from aerotrack_ros.cli import replay as replay_cli
@@ -34,6 +34,9 @@ TABLE = {**CORE_PARAMS, **NODE_PARAMS}
 # their config dataclasses directly (known_params)
 TABLE_CLASSES = [(EngineConfig, ""), (RecognizerConfig, "recognizer."), (LIAConfig, "lia."), (FrameOptions, "")]
 BACKEND_CLASSES = [(FlowSegmenterConfig, "segmenter."), (DetectionsRecognizerConfig, "recognizer.")]
+# every back-end's config: (class, prefix, the -p that selects the back-end)
+ALL_BACKENDS = [(config_class(load_class(reg, n, kind)), f"{kind}.", [f"{kind}.backend:={n}"])
+                for reg, kind in ((RECOGNIZERS, "recognizer"), (SEGMENTERS, "segmenter")) for n in reg]
 
 
 def test_every_table_default_is_its_dataclass_default() -> None:
@@ -58,10 +61,11 @@ def test_every_table_default_is_its_dataclass_default() -> None:
             {f.name: default_of(f) for f in dataclasses.fields(cls)}
 
 
-def _bad_values() -> list[tuple[type, str, str, object]]:
-    """(dataclass, field, parameter, a value its rule refuses) for every field with a bound or choices."""
-    out = []
-    for cls, prefix in TABLE_CLASSES + BACKEND_CLASSES:
+def _bad_values() -> list[tuple[type, str, str, object, list[str]]]:
+    """(dataclass, field, parameter, a value its rule refuses, the -p selecting its back-end) for every field
+    with a bound or choices, of the table's dataclasses and of every back-end's config."""
+    out, seen = [], set()
+    for cls, prefix, select in [(c, p, []) for c, p in TABLE_CLASSES] + ALL_BACKENDS:
         for f in dataclasses.fields(cls):
             r = rule_of(f)
             if r is None:
@@ -76,28 +80,32 @@ def _bad_values() -> list[tuple[type, str, str, object]]:
                 continue
             if isinstance(default_of(f), int) and not isinstance(default_of(f), bool):
                 bad = int(bad)  # type: ignore[call-overload]
-            if param_name(f, prefix) != "recognizer.wait_s":  # replay sets it to 0 itself (offline lookahead)
-                out.append((cls, f.name, param_name(f, prefix), bad))
+            name = param_name(f, prefix)
+            if name != "recognizer.wait_s" and (name, bad) not in seen:  # replay sets wait_s to 0 itself (offline)
+                seen.add((name, bad))
+                out.append((cls, f.name, name, bad, select))
     return out
 
 
 BAD = _bad_values()
 
 
-@pytest.mark.parametrize(("cls", "field", "name", "bad"), BAD, ids=[b[2] for b in BAD])
-def test_out_of_range_refused_alike_by_the_python_api_and_by_p(cls, field, name, bad, tmp_path, capsys) -> None:
+@pytest.mark.parametrize(("cls", "field", "name", "bad", "select"), BAD,
+                         ids=[f"{b[0].__name__}.{b[1]}" for b in BAD])
+def test_out_of_range_refused_alike_by_the_python_api_and_by_p(cls, field, name, bad, select, tmp_path,
+                                                               capsys) -> None:
     with pytest.raises(ValueError) as err:
         cls(**{field: bad})
     message = str(err.value)
     assert message.startswith(f"parameter {name} must be ") and message.endswith(f"got {bad!r}"), message
     raw = bad if isinstance(bad, str) else repr(bad)
-    args = [str(BAG), "--ytvis", str(tmp_path / "r.json"), "-p", f"{name}:={raw}"]
+    args = [str(BAG), "--ytvis", str(tmp_path / "r.json"), *[a for p in select for a in ("-p", p)], "-p",
+            f"{name}:={raw}"]
     assert replay_cli.main(args) == 2
-    want = [f"aerotrack-replay: error: {message}"]
-    if name in TABLE:  # the node refuses the table's before it starts (a back-end's field: at configure)
-        assert node_cli.main(["--ros-args", "-p", f"{name}:={raw}"]) == 2
-        want.append(f"aerotrack-node: error: {message}")
-    assert capsys.readouterr().err.splitlines() == want
+    # the node refuses it before it starts (rclpy is not initialised: main returns at once)
+    assert node_cli.main(["--ros-args", *args[3:]]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"aerotrack-replay: error: {message}",
+                                                    f"aerotrack-node: error: {message}"]
     assert not (tmp_path / "r.json").exists()
 
 

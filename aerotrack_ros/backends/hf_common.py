@@ -6,20 +6,12 @@ Everything here imports torch/transformers lazily so that importing the package 
 from __future__ import annotations
 
 import logging
-import math
 from pathlib import Path
 from typing import Any
 
 from aerotrack_ros.core.types import check_image  # noqa: F401 - the back-ends' image check is core's
 
 logger = logging.getLogger(__name__)
-
-
-def check_unit(param: str, value: Any) -> None:
-    """``ValueError`` naming ``param`` (e.g. ``recognizer.box_threshold``) unless ``value`` is a number in [0, 1]."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not 0.0 <= value <= 1.0:
-        raise ValueError(f"{param} must be a number in [0, 1], got {value!r}")
 
 
 def resolve_device(device: str, param: str = "device") -> Any:

@@ -8,7 +8,6 @@ target budget N afterwards. torch/transformers are imported only when a backend 
 from __future__ import annotations
 
 import logging
-import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,13 +18,13 @@ import numpy as np
 from aerotrack_ros.backends.hf_common import (
     check_image,
     check_phrases,
-    check_unit,
     load_config,
     load_pretrained,
     resolve_device,
     resolve_dtype,
     writable,
 )
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import Detection
 
 logger = logging.getLogger(__name__)
@@ -38,38 +37,31 @@ class HFRecognizerConfig:
     model: str = ""  # local save_pretrained/snapshot directory or hub id
     device: str = "cpu"  # 'cpu', 'cuda' or 'cuda:N'
     half: bool = False  # fp16 weights and inputs, CUDA only
-    box_threshold: float = 0.25
+    box_threshold: float = spec(0.25, lo=0.0, hi=1.0)
     local_files_only: bool = False  # never contact the hub (set on offline machines to fail fast)
 
     def __post_init__(self) -> None:
-        check_unit("recognizer.box_threshold", self.box_threshold)
+        check_fields(self, "recognizer.")  # every field with a rule, the subclasses' too
 
 
 @dataclass
 class GroundingDinoConfig(HFRecognizerConfig):
     model: str = "IDEA-Research/grounding-dino-tiny"
-    box_threshold: float = 0.25  # paper: per category, e.g. car 0.25, person 0.20
-    text_threshold: float = 0.25  # paper: 0.25 everywhere
-    infer_scale: float = 1.0  # input size × this (checkpoint: 800 / 1333 px edges); paper presets: 1.1
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        check_unit("recognizer.text_threshold", self.text_threshold)
-        v = self.infer_scale
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0.1 <= v <= 4.0:
-            raise ValueError(f"recognizer.infer_scale must be a number in [0.1, 4], got {v!r}")
+    box_threshold: float = spec(0.25, lo=0.0, hi=1.0)  # paper: per category, e.g. car 0.25, person 0.20
+    text_threshold: float = spec(0.25, lo=0.0, hi=1.0)  # paper: 0.25 everywhere
+    infer_scale: float = spec(1.0, lo=0.1, hi=4.0)  # input size × this (checkpoint: 800 / 1333 px edges); paper presets: 1.1
 
 
 @dataclass
 class Owlv2Config(HFRecognizerConfig):
     model: str = "google/owlv2-base-patch16-ensemble"
-    box_threshold: float = 0.1
+    box_threshold: float = spec(0.1, lo=0.0, hi=1.0)
 
 
 @dataclass
 class Sam3RecognizerConfig(HFRecognizerConfig):
     model: str = "facebook/sam3"
-    box_threshold: float = 0.5  # paper's "SAM3 det thr" column, e.g. car 0.80
+    box_threshold: float = spec(0.5, lo=0.0, hi=1.0)  # paper's "SAM3 det thr" column, e.g. car 0.80
 
 
 class _HFRecognizer:

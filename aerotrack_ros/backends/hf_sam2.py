@@ -22,7 +22,6 @@ first prompt's label and score, their box on this keyframe).
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -32,13 +31,13 @@ import numpy as np
 from aerotrack_ros.backends.hf_common import (
     SessionViews,
     check_image,
-    check_unit,
     load_config,
     load_pretrained,
     resolve_device,
     resolve_dtype,
     writable,
 )
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import Detection, check_box
 
 logger = logging.getLogger(__name__)
@@ -53,19 +52,15 @@ class Sam2SegmenterConfig:
     model: str = "facebook/sam2.1-hiera-large"  # local save_pretrained/snapshot dir or hub id (paper: Hiera-L)
     device: str = "cpu"  # 'cpu', 'cuda' or 'cuda:N'
     half: bool = False  # fp16 weights and session state, CUDA only
-    prompt: str = "mask"  # mask: keyframe masks prompt the video model (released SAM2 variant) | box: the boxes
-    mask_nms_iou: float = 0.2  # greedy keyframe mask-NMS IoU, full resolution (paper: per category); 1.0 = off
-    mask_threshold: float = 0.0  # mask logit threshold for binarisation
+    prompt: str = spec("mask", choices=PROMPT_KINDS)  # mask: keyframe masks prompt the video model (released SAM2 variant) | box: the boxes
+    mask_nms_iou: float = spec(0.2, lo=0.0, hi=1.0)  # greedy keyframe mask-NMS IoU, full resolution (paper: per category); 1.0 = off
+    mask_threshold: float = spec(0.0)  # mask logit threshold for binarisation
     prune_history: bool = True  # keep only the model's memory window inside a segment
     reset_per_segment: bool = True  # False: one session for the whole stream (native baseline, comparison only)
     local_files_only: bool = False  # never contact the hub
 
     def __post_init__(self) -> None:
-        check_unit("segmenter.mask_nms_iou", self.mask_nms_iou)
-        if not isinstance(self.mask_threshold, (int, float)) or not math.isfinite(self.mask_threshold):
-            raise ValueError(f"segmenter.mask_threshold must be a finite number, got {self.mask_threshold!r}")
-        if self.prompt not in PROMPT_KINDS:
-            raise ValueError(f"segmenter.prompt must be one of {', '.join(PROMPT_KINDS)}, got {self.prompt!r}")
+        check_fields(self, "segmenter.")
 
 
 @dataclass

@@ -32,13 +32,13 @@ import numpy as np
 from aerotrack_ros.backends.hf_common import (
     SessionViews,
     check_image,
-    check_unit,
     load_config,
     load_pretrained,
     resolve_device,
     resolve_dtype,
     writable,
 )
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import Detection, check_box
 
 logger = logging.getLogger(__name__)
@@ -52,18 +52,15 @@ class Sam3VideoSegmenterConfig:
     device: str = "cpu"  # 'cpu', 'cuda' or 'cuda:N'
     half: bool = False  # fp16 weights and session state, CUDA only
     box_prompts: bool = True  # add the Recognizer's boxes as objects (AeroTrack-SAM3); false: text prompts only
-    new_det_threshold: float = 0.7  # SAM3's threshold for a detection to become a new object (paper: per category)
-    detection_threshold: float = 0.5  # SAM3's detection score threshold (checkpoint default 0.5)
-    max_objects: int = 10000  # cap on live objects, SAM3's own included (paper: the budget N)
+    new_det_threshold: float = spec(0.7, lo=0.0, hi=1.0)  # SAM3's threshold for a detection to become a new object (paper: per category)
+    detection_threshold: float = spec(0.5, lo=0.0, hi=1.0)  # SAM3's detection score threshold (checkpoint default 0.5)
+    max_objects: int = spec(10000, lo=1)  # cap on live objects, SAM3's own included (paper: the budget N)
     prune_history: bool = True  # keep only the tracker's memory window inside a segment
     reset_per_segment: bool = True  # False: one session for the whole stream = the paper's Native SAM3
     local_files_only: bool = False  # never contact the hub
 
     def __post_init__(self) -> None:
-        check_unit("segmenter.new_det_threshold", self.new_det_threshold)
-        check_unit("segmenter.detection_threshold", self.detection_threshold)
-        if isinstance(self.max_objects, bool) or not isinstance(self.max_objects, int) or self.max_objects < 1:
-            raise ValueError(f"segmenter.max_objects must be an integer >= 1, got {self.max_objects!r}")
+        check_fields(self, "segmenter.")
         if not self.reset_per_segment and self.box_prompts:
             raise ValueError("segmenter.reset_per_segment:=false is the paper's Native SAM3, prompted by text only: "
                              "set segmenter.box_prompts:=false too")

@@ -15,7 +15,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from aerotrack_ros.backends.hf_common import check_image, check_phrases, check_unit, resolve_device
+from aerotrack_ros.backends.hf_common import check_image, check_phrases, resolve_device
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import Detection
 
 logger = logging.getLogger(__name__)
@@ -31,13 +32,11 @@ class YoloWorldConfig:
     model: str = "yolov8l-worldv2.pt"  # local weights file (ultralytics would otherwise download it); paper: -L
     device: str = "cpu"
     half: bool = False
-    box_threshold: float = 0.003  # paper's YOLO-World score threshold, car row
-    image_size: int = 640  # input side (paper presets: 1920 = 640 × infer scale 3.0)
+    box_threshold: float = spec(0.003, lo=0.0, hi=1.0)  # paper's YOLO-World score threshold, car row
+    image_size: int = spec(640, lo=32)  # input side (paper presets: 1920 = 640 × infer scale 3.0)
 
     def __post_init__(self) -> None:
-        check_unit("recognizer.box_threshold", self.box_threshold)
-        if isinstance(self.image_size, bool) or not isinstance(self.image_size, int) or self.image_size < 32:
-            raise ValueError(f"recognizer.image_size must be an integer >= 32, got {self.image_size!r}")
+        check_fields(self, "recognizer.")
 
 
 class YoloWorldRecognizer:

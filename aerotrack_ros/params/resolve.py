@@ -15,6 +15,8 @@ from typing import Any
 from aerotrack_ros.backends import RECOGNIZERS, SEGMENTERS, config_class, load_class
 from aerotrack_ros.backends.presets import CATEGORY_PRESETS, DEFAULT_SCORE_COLUMN, ENGINE_FIELDS
 from aerotrack_ros.core.engine import EngineConfig
+from aerotrack_ros.core.fields import Rule, check_value, rule_of
+from aerotrack_ros.core.fields import kinds as field_kinds
 from aerotrack_ros.core.lia import LIAConfig
 from aerotrack_ros.core.recognizer import RecognizerConfig
 from aerotrack_ros.params.files import resolve_topic
@@ -69,6 +71,19 @@ def backend_fields(kind: str, name: str) -> dict[str, Any]:
 
 def _backend_kinds(kind: str, name: str) -> dict[str, Any]:
     return typing.get_type_hints(config_class(backend_class(kind, name)))
+
+
+def backend_rules(rec_backend: str = "detections", seg_backend: str = "flow") -> dict[str, tuple[Rule, Any]]:
+    """``recognizer.<field>`` / ``segmenter.<field>`` → (its rule, its type) for the chosen back-ends."""
+    out: dict[str, tuple[Rule, Any]] = {}
+    for kind, backend in (("recognizer", rec_backend), ("segmenter", seg_backend)):
+        cfg = config_class(backend_class(kind, backend))
+        hints = field_kinds(cfg)
+        for f in dataclasses.fields(cfg):
+            r = rule_of(f)
+            if r is not None:
+                out[r.name or f"{kind}.{f.name}"] = (r, hints.get(f.name))
+    return out
 
 
 def retired_params(rec_backend: str = "detections", seg_backend: str = "flow") -> dict[str, Retired]:
@@ -190,10 +205,13 @@ def resolve(params: Mapping[str, Any] | None = None) -> Settings:
     kinds = param_kinds(rec_backend, seg_backend)
     values = dict(known)
     table = {**CORE_PARAMS, **NODE_PARAMS}
+    rules = backend_rules(rec_backend, seg_backend)
     for name, value in given.items():
         values[name] = coerce(name, value, kinds.get(name))
         if name in table:
             check_range(name, values[name], table[name])
+        elif name in rules:  # a back-end's field, by its config's rule (before it is followed anywhere)
+            check_value(name, values[name], *rules[name])
 
     def is_set(name: str) -> bool:
         return name in given and values[name] != known[name]
