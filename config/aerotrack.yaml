@@ -45,7 +45,7 @@
     segmenter:
       backend: flow                           # flow (embedded CPU default) | sam2 | sam3
       model: ""                               # local path or hub id of the Segmenter model ('' = the backend's own)
-      # segmenter.<field>: the flow back-end's fields (aerotrack_ros/backends/flow_segmenter.py)
+      # segmenter.<field>: the flow back-end's fields (FlowSegmenterConfig, aerotrack_ros/backends/flow_state.py)
     lia:
       enabled: true                           # false = the paper's w/o-LIA ablation (a fresh id per segment and local id)
       tau_life: 0.1                           # min association score S (after lost decay) to match a track

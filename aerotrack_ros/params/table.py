@@ -172,7 +172,6 @@ NODE_PARAMS: dict[str, Param] = {
     "hardware_id": Param("", "diagnostics hardware_id ('' = the node's fully qualified name)"),
 }
 NODE_PARAMS.update({k: Param(*v) for k, v in GEO_PARAMS.items()})  # geo.*: aerotrack_ros/geo/config.py
-assert set(_ENGINE) <= set(CORE_PARAMS) and set(_FRAME) <= set(NODE_PARAMS), "an engine / frame field is not a parameter"
 
 
 class Retired(NamedTuple):

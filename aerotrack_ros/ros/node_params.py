@@ -77,7 +77,7 @@ def descriptor(name: str, default: Any, retired: Mapping[str, Retired] = RETIRED
     d = ParameterDescriptor(description=f"{doc} [{note}]", dynamic_typing=not string_list)
     if string_list:
         d.type = Parameter.Type.STRING_ARRAY.value
-    if p is not None and (p.lo is not None or p.hi is not None) and not isinstance(default, bool):
+    if p is not None and p.lo is not None and p.hi is not None and not isinstance(default, bool):
         if isinstance(default, int):
             d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=0)]
         else:
