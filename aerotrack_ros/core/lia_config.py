@@ -5,12 +5,12 @@ Split from core/lia.py (the association itself); both names are re-exported ther
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from aerotrack_ros.core.boxes import Box
+from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import CropMask
 
 ASSOCIATORS = ("lia", "iou_first", "greedy_iou")  # lia.method: the paper's LIA or a baseline (core/baselines.py)
@@ -20,53 +20,27 @@ ASSOCIATORS = ("lia", "iou_first", "greedy_iou")  # lia.method: the paper's LIA 
 class LIAConfig:
     """``lia.*`` parameters; defaults are the values of the paper's tables (docs/paper_fidelity.md)."""
 
-    enabled: bool = True
-    tau_life: float = 0.10
-    gamma: float = 2.5
-    rho_min: float = 0.30
-    rho_max: float = 4.5
-    t_lost: int = 1
-    max_mask_area_ratio: float = 0.4
-    lost_decay: float = 0.03
-    active_bonus: float = 0.02
+    enabled: bool = spec(True)
+    tau_life: float = spec(0.10, lo=0.0, hi=1.0)
+    gamma: float = spec(2.5, lo=0.0, lo_open=True)
+    rho_min: float = spec(0.30, lo=0.0, lo_open=True)
+    rho_max: float = spec(4.5, lo=0.0, lo_open=True)
+    t_lost: int = spec(1, lo=0)
+    max_mask_area_ratio: float = spec(0.4, lo=0.0, hi=1.0, lo_open=True)
+    lost_decay: float = spec(0.03, lo=0.0)
+    active_bonus: float = spec(0.02, lo=0.0)
     # Beyond the paper (all off = the paper's exact LIA): see core/motion.py and docs/lia_study.md.
-    method: str = "lia"  # lia | iou_first (Grounded-SAM-2 continuous-id rule) | greedy_iou (ByteTrack-style)
-    camera_motion: bool = False  # warp the bank by the frame-to-frame camera motion before gating
-    motion_model: bool = False  # constant-velocity Kalman prediction of every track's reference box
-    motion_process_noise: float = 0.5  # px/frame² acceleration std of the Kalman filter
-    motion_measurement_noise: float = 2.0  # px std of an observed box centre
-    gate_growth: float = 0.5  # motion_model: lost tracks' centre gate × (1 + gate_growth · missed)
+    method: str = spec("lia", choices=ASSOCIATORS)  # lia | iou_first (Grounded-SAM-2 rule) | greedy_iou (ByteTrack)
+    camera_motion: bool = spec(False)  # warp the bank by the frame-to-frame camera motion before gating
+    motion_model: bool = spec(False)  # constant-velocity Kalman prediction of every track's reference box
+    motion_process_noise: float = spec(0.5, lo=0.0)  # px/frame² acceleration std of the Kalman filter
+    motion_measurement_noise: float = spec(2.0, lo=0.0, lo_open=True)  # px std of an observed box centre
+    gate_growth: float = spec(0.5, lo=0.0)  # motion_model: lost tracks' centre gate × (1 + gate_growth · missed)
 
     def __post_init__(self) -> None:
-        for name in ("enabled", "camera_motion", "motion_model"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"lia.{name} must be true or false, got {getattr(self, name)!r}")
-
-        def finite(name: str) -> float:
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"lia.{name} must be a finite number, got {v!r}")
-            return float(v)
-
-        if not 0.0 <= finite("tau_life") <= 1.0:
-            raise ValueError(f"lia.tau_life must be in [0, 1], got {self.tau_life!r}")
-        if finite("gamma") <= 0:
-            raise ValueError(f"lia.gamma must be > 0, got {self.gamma!r}")
-        if finite("rho_min") <= 0 or finite("rho_max") <= 0:
-            raise ValueError(f"lia.rho_min and lia.rho_max must be > 0, got {self.rho_min!r}, {self.rho_max!r}")
+        check_fields(self, "lia.")
         if self.rho_min > self.rho_max:
             raise ValueError(f"lia.rho_min ({self.rho_min}) must not exceed lia.rho_max ({self.rho_max})")
-        if isinstance(self.t_lost, bool) or not isinstance(self.t_lost, int) or self.t_lost < 0:
-            raise ValueError(f"lia.t_lost must be an integer >= 0, got {self.t_lost!r}")
-        if not 0.0 < finite("max_mask_area_ratio") <= 1.0:
-            raise ValueError(f"lia.max_mask_area_ratio must be in (0, 1], got {self.max_mask_area_ratio!r}")
-        if finite("lost_decay") < 0 or finite("active_bonus") < 0:
-            raise ValueError("lia.lost_decay and lia.active_bonus must be >= 0")
-        if self.method not in ASSOCIATORS:
-            raise ValueError(f"lia.method must be one of {', '.join(ASSOCIATORS)}, got {self.method!r}")
-        if finite("motion_process_noise") < 0 or finite("motion_measurement_noise") <= 0 or finite("gate_growth") < 0:
-            raise ValueError("lia.motion_process_noise and lia.gate_growth must be >= 0, "
-                             "lia.motion_measurement_noise > 0")
 
     @classmethod
     def code_defaults(cls, **overrides: object) -> LIAConfig:
