@@ -7,7 +7,8 @@ WGS84, pose interpolation, velocity), ``messages`` = ~/tracks/geo + ~/tracks/geo
 writes them (CDR bytes straight from the frame: ``geo_encode``), ``messages_rosbags`` = the same bytes the
 older way (message objects built and serialised by rosbags, GeoJSON text through ``json.dumps`` of a
 document); and, for scale in the same run, the frame's ~/instances message (CDR bytes, as the frame path writes it) that
-the frame path publishes anyway. Per frame, the median of the fastest of 3 passes counts (shared host).
+the frame path publishes anyway. Per frame, the median of the fastest of 3 passes counts (shared host); the
+timing loop is benchmarks/timing.py's (shared with bench_lia: the garbage collector off while timing).
 The geo core is a fixed number of small numpy operations, so its cost scales with the host's per-call
 overhead: the run also times one 10-element numpy add (``numpy_add10_us``, the faster of before and
 after the run) and reports the core's
@@ -28,12 +29,13 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+from timing import time_steps
 
 from aerotrack_ros import rle
 from aerotrack_ros.core.types import CropMask, FrameResult, Instance
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
-from aerotrack_ros.geo.stage import GeoStage
+from aerotrack_ros.geo.stage import GeoFrame, GeoStage
 from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr
 from aerotrack_ros.geo_frames import (
     GEO_TRACKS_TYPE,
@@ -81,32 +83,27 @@ def measure(n: int) -> dict[str, float]:
     encoded = [dict(zip([i.global_id for i in r.instances], rle.encode_many([i.mask for i in r.instances]),
                         strict=True)) for r in fr]
     best: dict[str, list[float]] = {}
+
+    def messages(item: tuple, g: GeoFrame) -> None:
+        geo_tracks_cdr(g)
+        geojson_cdr(geojson_text(g))
+
+    def instances_msg(item: tuple, g: GeoFrame) -> None:
+        f.instances_cdr(*item)
+
+    def via_rosbags(item: tuple, g: GeoFrame) -> None:
+        f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
+        f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_reference(g)), GEOJSON_TYPE)
+
     for _ in range(PASSES):
-        st = stage()
-        t_core, t_msg, t_inst, t_old = [], [], [], []
-        t_cpu = []
-        for r, enc in zip(fr, encoded, strict=True):
-            c0 = time.thread_time()
-            t0 = time.perf_counter()
-            g = st.compute(r, INFO)
-            t1 = time.perf_counter()
-            t_cpu.append(time.thread_time() - c0)
-            geo_tracks_cdr(g)
-            geojson_cdr(geojson_text(g))
-            t2 = time.perf_counter()
-            f.instances_cdr(r, enc)
-            t3 = time.perf_counter()
-            f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
-            f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_reference(g)), GEOJSON_TYPE)
-            t_old.append(time.perf_counter() - t3)
-            t_core.append(t1 - t0)
-            t_msg.append(t2 - t1)
-            t_inst.append(t3 - t2)
-            assert len(g.tracks) == n
-        for key, vals in (("core_ms", t_core), ("core_cpu_ms", t_cpu), ("messages_ms", t_msg),
-                          ("messages_rosbags_ms", t_old), ("instances_msg_ms", t_inst)):
-            med = 1e3 * float(np.median(vals))
-            best.setdefault(key, []).append(med)
+        compute = stage().compute
+        # per frame: the core, then the three ways of writing its messages (timing.time_steps, gc off)
+        geo, wall, cpu = time_steps(zip(fr, encoded, strict=True), lambda item, c=compute: c(item[0], INFO),
+                                    messages, instances_msg, via_rosbags)
+        assert all(len(g.tracks) == n for g in geo)
+        for key, vals in (("core_ms", wall[:, 0]), ("core_cpu_ms", cpu[:, 0]), ("messages_ms", wall[:, 1]),
+                          ("messages_rosbags_ms", wall[:, 3]), ("instances_msg_ms", wall[:, 2])):
+            best.setdefault(key, []).append(float(np.median(vals)))
     out = {k: round(min(v), 4) for k, v in best.items()}
     out["total_ms"] = round(out["core_ms"] + out["messages_ms"], 4)
     out["core_vs_instances_msg"] = round(out["core_ms"] / out["instances_msg_ms"], 3)

@@ -15,14 +15,13 @@ benchmarks/results/lia.{json,png}. Per frame, the fastest of 3 passes counts (sh
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import time_steps
 
 from aerotrack_ros.core.lia import LIA, LIAConfig
 
@@ -244,25 +243,25 @@ def stream(n: int, segments: int, seed: int) -> list[list[dict[int, Box | None]]
 
 
 def run(assoc: object, frames_by_segment: list, released: bool) -> tuple[list[list[dict]], np.ndarray]:
-    """Outputs and the wall time (ms) of every frame, segment end included in its segment's last frame.
-
-    The garbage collector is off while timing (as in ``timeit``): otherwise its passes over the
-    stream held in memory land on random frames of either implementation."""
-    outs, times = [], []
-    gc.collect()
-    gc.disable()
+    """Outputs and the wall time (ms) of every frame, segment end included in its segment's last frame
+    (timed by ``timing.time_steps``: the garbage collector off)."""
     fn = assoc.assign_frame if released else assoc.assign  # type: ignore[attr-defined]
-    for s, frames in enumerate(frames_by_segment):
-        seg_out = []
-        for f, boxes in enumerate(frames):
-            t0 = time.perf_counter()
-            seg_out.append(fn(s, boxes))
-            if f == len(frames) - 1:
-                assoc.end_segment(s)  # type: ignore[attr-defined]
-            times.append(1e3 * (time.perf_counter() - t0))
-        outs.append(seg_out)
-    gc.enable()
-    return outs, np.asarray(times)
+
+    def frame(item: tuple[int, dict, bool]) -> dict:
+        s, boxes, last = item
+        out = fn(s, boxes)
+        if last:
+            assoc.end_segment(s)  # type: ignore[attr-defined]
+        return out
+
+    items = [(s, boxes, f == len(frames) - 1) for s, frames in enumerate(frames_by_segment)
+             for f, boxes in enumerate(frames)]
+    flat, wall, _ = time_steps(items, frame)
+    outs, k = [], 0
+    for frames in frames_by_segment:
+        outs.append(flat[k:k + len(frames)])
+        k += len(frames)
+    return outs, wall[:, 0]
 
 
 def check_faithful() -> dict:

@@ -13,7 +13,7 @@ from aerotrack_ros.core.types import CropMask, FrameResult, Instance
 from aerotrack_ros.geo.camera import CameraModel
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.poses import PoseInputs, PoseUnavailable, SampleBuffer
-from aerotrack_ros.geo.projection import project_to_ground
+from aerotrack_ros.geo.projection import pixel_derivative, project_to_ground
 from aerotrack_ros.geo.rotations import R_BODY_OPTICAL, matrix_quat, quat_matrix, rpy_matrix, slerp
 from aerotrack_ros.geo.stage import GeoStage, contact_points
 from aerotrack_ros.geo.velocity import VelocityTracker
@@ -68,6 +68,26 @@ def test_distortion_round_trip_through_opencv():
     np.testing.assert_allclose(project_to_ground(c, px, r, 100.0).en[0], p[:2], atol=1e-6)
     fish = cam(d=[0.05, -0.01, 0.002, 0.0], model="equidistant")
     np.testing.assert_allclose(fish.normalised(fish.project(n)), n, atol=1e-7)
+
+
+@pytest.mark.parametrize(("d", "model", "skew"), [
+    ([-0.21, 0.047, 0.0012, -0.0008, 0.0], "plumb_bob", 0.0), ([-0.1, 0.01, 0.0, 0.0], "plumb_bob", 0.0),
+    ([0.1, -0.05, 0.001, 0.002, 0.01, 0.05, -0.01, 0.002], "rational_polynomial", 0.0), ([], "plumb_bob", 2.0),
+    ([0.05, -0.01, 0.002, 0.0], "equidistant", 0.0)])
+def test_pixel_derivative_is_the_undistortion_derivative(d, model, skew):
+    """The covariance's d(normalised)/d(pixel): the distortion model's analytic inverse derivative where it
+    has one, central differences of the undistortion otherwise (equidistant); both equal a fine central
+    difference of :meth:`CameraModel.normalised` (OpenCV's undistortion)."""
+    c = CameraModel.from_camera_info(SimpleNamespace(k=[F, skew, CX, 0, 480.0, CY, 0, 0, 1], d=d,
+                                                     distortion_model=model, width=640, height=512))
+    px = np.random.default_rng(3).uniform([0, 0], [640, 512], (50, 2))
+    h = 0.05
+    steps = c.normalised((px[None] + np.array([[h, 0], [-h, 0], [0, h], [0, -h]])[:, None]).reshape(-1, 2))
+    s4 = steps.reshape(4, -1, 2)
+    fine = np.stack([(s4[0] - s4[1]) / (2 * h), (s4[2] - s4[3]) / (2 * h)], axis=2)  # N x (x, y) x (u, v)
+    assert (c.pixel_derivative(c.normalised(px)) is None) == (model == "equidistant")
+    got = pixel_derivative(c, px, c.normalised(px))
+    np.testing.assert_allclose(got, fine, rtol=0, atol=1e-6 * np.abs(fine).max())
 
 
 def test_camera_info_checks_and_scaling():

@@ -63,6 +63,43 @@ class CameraModel:
                                           (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9))
         return out.reshape(-1, 2)
 
+    def pixel_derivative(self, normalised: np.ndarray) -> np.ndarray | None:
+        """N x 2 x 2: d(normalised x, y) / d(pixel u, v) at the undistorted ``normalised`` points — the inverse
+        of the distortion model's derivative there (OpenCV's model, CameraInfo's ``plumb_bob`` with 4 or 5
+        coefficients and ``rational_polynomial`` with 8, or no distortion); None for another model (the
+        caller then differentiates :meth:`normalised` numerically)."""
+        d = self.d
+        if self.model == "equidistant" or d.size not in (0, 4, 5, 8):
+            return None
+        k = self.k
+        fx, fy = k[0, 0], k[1, 1]
+        x, y = normalised[:, 0], normalised[:, 1]
+        n = len(x)
+        out = np.empty((n, 2, 2))
+        if self._pinhole:  # type: ignore[attr-defined]  # :meth:`normalised`'s linear map (its skew term)
+            out[:] = [[1 / fx, -k[0, 1] / (fy * fy)], [0.0, 1 / fy]]
+            return out
+        k1, k2, p1, p2, k3, k4, k5, k6 = (*d.tolist(), 0.0, 0.0, 0.0, 0.0)[:8]
+        r2 = x * x + y * y
+        num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dnum = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+        if d.size == 8:  # rational: c = num / den
+            den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+            c = num / den
+            dc2 = 2 * (dnum * den - num * (k4 + r2 * (2 * k5 + 3 * k6 * r2))) / (den * den)  # 2 dc / dr2
+        else:
+            c, dc2 = num, 2 * dnum
+        # d(distorted x, y) / d(x, y) = [[jxx, jxy], [jxy, jyy]]
+        jxx = c + dc2 * x * x + 2 * p1 * y + 6 * p2 * x
+        jyy = c + dc2 * y * y + 6 * p1 * y + 2 * p2 * x
+        jxy = dc2 * x * y + 2 * (p1 * x + p2 * y)
+        # pixels = (fx, fy) · distorted + centre (OpenCV's undistortion uses no skew): the inverse of
+        # diag(fx, fy) · [[jxx, jxy], [jxy, jyy]] in closed form
+        det = (fx * fy) * (jxx * jyy - jxy * jxy)
+        out[:, 0, 0], out[:, 1, 1] = fy * jyy / det, fx * jxx / det
+        out[:, 0, 1], out[:, 1, 0] = -fx * jxy / det, -fy * jxy / det
+        return out
+
     def project(self, normalised: np.ndarray) -> np.ndarray:
         """N x 2 normalised coordinates → distorted pixels (the inverse of :meth:`normalised`; tests, simulation)."""
         n = np.asarray(normalised, dtype=np.float64).reshape(-1, 1, 2)

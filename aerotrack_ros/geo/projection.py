@@ -7,8 +7,9 @@ horizon does not meet the ground usefully and is marked invalid (never guessed).
 For a ray d (ENU) the ground point is p = height · d_xy / (−d_z). Its first-order change for a change dd
 of the ray is dp = height · (dd_xy / (−d_z) + d_xy · dd_z / d_z²): with dd = a × d for a small rotation
 about axis a (attitude) and dd = R e_x, R e_y for a step of the normalised image coordinates (pixels,
-through the undistortion's own local derivative). The Jacobians are thus exact to first order and cost
-one undistortion call for all points.
+through the undistortion's local derivative: the inverse of the distortion model's derivative, or central
+differences for a model without one). The Jacobians are thus exact to first order and cost one
+undistortion call for all points; the covariance is J Jᵀ of one N x 2 x 6 Jacobian.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ from .camera import CameraModel
 
 MIN_DEPRESSION_DEG = 3.0
 _SIN_MIN = math.sin(math.radians(MIN_DEPRESSION_DEG))
-PIXEL_STEP = 0.5  # central-difference step of the undistortion's derivative, px
-# the point itself and its steps +u, −u, +v, −v
-_STEPS = np.array([[0.0, 0.0], [PIXEL_STEP, 0.0], [-PIXEL_STEP, 0.0], [0.0, PIXEL_STEP], [0.0, -PIXEL_STEP]])[:, None]
+PIXEL_STEP = 0.5  # central-difference step of the undistortion's derivative (models without one), px
+# a point's steps +u, −u, +v, −v
+_STEPS = np.array([[PIXEL_STEP, 0.0], [-PIXEL_STEP, 0.0], [0.0, PIXEL_STEP], [0.0, -PIXEL_STEP]])[:, None]
+_ATT_CONST = np.array([[0.0, -1.0], [1.0, 0.0]])  # the attitude Jacobian's constant part (see below)
 
 
 @dataclass
@@ -48,6 +50,17 @@ def _ground(rays: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray, np
     return rays[:, :2] * t[:, None], valid, t * norm, safe
 
 
+def pixel_derivative(camera: CameraModel, px: np.ndarray, norm: np.ndarray) -> np.ndarray:
+    """N x (x, y) x (u, v): d(normalised) / d(pixel) at ``px`` (whose undistortion is ``norm``): the camera
+    model's own derivative where it has one (plumb_bob, rational_polynomial, none), else central differences
+    of the undistortion (one more call, for all points and steps)."""
+    dn = camera.pixel_derivative(norm)
+    if dn is not None:
+        return dn
+    n4 = camera.normalised((px[None] + _STEPS).reshape(-1, 2)).reshape(4, len(px), 2)
+    return (n4[0::2] - n4[1::2]).transpose(1, 2, 0) / (2 * PIXEL_STEP)
+
+
 def rays_enu(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray) -> np.ndarray:
     """N x 3 ray directions in ENU of the pixels (undistorted through ``camera``)."""
     n = camera.normalised(pixels)
@@ -64,36 +77,25 @@ def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np
     if not height > 0:
         raise ValueError(f"height above ground must be > 0 m, got {height:.3f}")
     n = len(px)
-    if pixel_sigma > 0:  # one undistortion call: the points and central steps in u and in v
-        n5 = camera.normalised((px[None] + _STEPS).reshape(-1, 2)).reshape(5, n, 2)
-        norm = n5[0]
-        # d(x, y) / d(u, v) by central differences, as (x, y) x (u, v) x N
-        dn = ((n5[1::2] - n5[2::2]) / (2 * PIXEL_STEP)).transpose(2, 0, 1)
-    else:
-        norm = camera.normalised(px)
     r = r_enu_optical
+    # One Jacobian per point, N x (east, north) x 6 sources: pixel u, v | attitude about east, north, up |
+    # height, each column scaled by its standard error; the covariance is then J Jᵀ (one product).
+    jac = np.zeros((n, 2, 6))
+    norm = camera.normalised(px)
     rays = norm @ r[:, :2].T + r[:, 2]
     en, valid, rng, safe = _ground(rays, height)
-    # The covariance per component (east, north) x (east, north) x N, each source in closed form: a few
-    # operations on length-N rows instead of N small matrix products.
-    cov2 = np.zeros((2, 2, n))
-    q = rays[:, :2].T / safe  # (d_x, d_y) / (−d_z), 2 x N
+    q = rays[:, :2] / safe[:, None]  # (d_x, d_y) / (−d_z), N x 2
     if pixel_sigma > 0:  # dd = R e_x, R e_y per unit of normalised x, y (constant vectors)
-        j_norm = (height / safe) * (r[:2, :2, None] + q[:, None, :] * r[2, :2, None])  # (e, n) x (x, y) x N
-        j_pix = (j_norm[:, :, None, :] * dn[None]).sum(1)  # (e, n) x (u, v) x N
-        cov2 += pixel_sigma ** 2 * (j_pix[:, None] * j_pix[None]).sum(2)
+        dn = pixel_derivative(camera, px, norm) * pixel_sigma  # N x (x, y) x (u, v), times the pixel error
+        j_norm = (r[:2, :2] + q[:, :, None] * r[2, :2]) * (height / safe)[:, None, None]  # N x (e, n) x (x, y)
+        np.matmul(j_norm, dn, out=jac[:, :, :2])
     if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = h [[xy, −(1+x²), −y], [1+y², −xy, x]]
-        q2 = q * q
-        xy = q[0] * q[1]
-        s2 = (attitude_sigma_rad * height) ** 2
-        cov2[0, 0] += s2 * (xy * xy + (1 + q2[0]) ** 2 + q2[1])
-        cov2[1, 1] += s2 * ((1 + q2[1]) ** 2 + xy * xy + q2[0])
-        c_en = s2 * xy * (1 + q2[0] + q2[1])
-        cov2[0, 1] += c_en
-        cov2[1, 0] += c_en
+        s = attitude_sigma_rad * height
+        perp = q[:, ::-1] * (s, -s)  # s (y, −x)
+        jac[:, :, 2:4] = q[:, :, None] * perp[:, None, :] + _ATT_CONST * s
+        np.negative(perp, out=jac[:, :, 4])
     if height_sigma > 0:  # the ground point scales with the height
-        j_h = en.T * (height_sigma / height)
-        cov2 += j_h[:, None] * j_h[None]
-    cov = cov2.transpose(2, 0, 1)
+        np.multiply(en, height_sigma / height, out=jac[:, :, 5])
+    cov = jac @ jac.transpose(0, 2, 1)
     cov[~valid] = np.nan
     return GroundPoints(en, valid, cov, rng)

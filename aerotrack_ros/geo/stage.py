@@ -79,9 +79,9 @@ class GeoFrame:
 
 @lru_cache(maxsize=256)
 def _moment_grid(h: int, w: int) -> np.ndarray:
-    """(h·w) x 3: each pixel's column, row and 1 (a crop's first moments and area in one product)."""
+    """(h·w) x 3 float32: each pixel's column, row and 1 (a crop's first moments and area in one product)."""
     y, x = np.mgrid[0:h, 0:w]
-    grid = np.column_stack([x.ravel(), y.ravel(), np.ones(h * w)]).astype(np.float64)
+    grid = np.column_stack([x.ravel(), y.ravel(), np.ones(h * w)]).astype(np.float32)
     grid.flags.writeable = False
     return grid
 
@@ -100,13 +100,14 @@ def contact_points(instances: Sequence[object], contact: str = "centroid") -> tu
     masks = [all_masks[i] for i in idx] if len(idx) < len(all_masks) else all_masks
     crops = [m.crop for m in masks]
     shapes = [c.shape for c in crops]
-    small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
     out = np.empty((len(masks), 2))
-    if small:  # one batch of all small masks: (x, y, 1) moments in one product; zero padding adds nothing
-        if len(small) == len(crops) and shapes.count(shapes[0]) == len(shapes):
-            hm, wm = shapes[0]  # all one size: no padding
-            batch = np.concatenate(crops).reshape(len(crops), hm * wm)
-        else:
+    if shapes.count(shapes[0]) == len(shapes) and shapes[0][0] <= PAD_MAX and shapes[0][1] <= PAD_MAX:
+        small = range(len(masks))  # all small and of one size (no padding)
+        hm, wm = shapes[0]
+        batch = np.concatenate(crops).reshape(len(crops), hm * wm)
+    else:
+        small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
+        if small:
             hm = max(shapes[k][0] for k in small)
             wm = max(shapes[k][1] for k in small)
             padded = np.zeros((len(small), hm, wm), np.uint8)
@@ -114,8 +115,11 @@ def contact_points(instances: Sequence[object], contact: str = "centroid") -> tu
                 h, w = shapes[k]
                 padded[j, :h, :w] = crops[k]
             batch = padded.reshape(len(small), hm * wm)
-        mom = batch.astype(np.float64) @ _moment_grid(hm, wm)  # Σx, Σy, area: integers, exact in float64
-        xy0 = np.array([(masks[k].x0, masks[k].y0) for k in small], dtype=np.float64)
+    if small:  # one batch of all small masks: (x, y, 1) moments in one product; zero padding adds nothing
+        # Σx, Σy, area: integers below 2^24 (a 64 x 64 crop's Σx < 2^18), exact in float32 as in float64
+        mom = (batch.astype(np.float32) @ _moment_grid(hm, wm)).astype(np.float64)
+        sel = [masks[k] for k in small] if len(small) < len(masks) else masks
+        xy0 = np.array([[m.x0 for m in sel], [m.y0 for m in sel]], dtype=np.float64).T
         out[slice(None) if len(small) == len(masks) else small] = mom[:, :2] / mom[:, 2:] + xy0
     if len(small) < len(masks):
         for k in sorted(set(range(len(masks))) - set(small)):  # large masks one by one

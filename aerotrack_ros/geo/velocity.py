@@ -16,7 +16,7 @@ class VelocityTracker:
         self.window_s = float(window_s)
         self._rows: dict[int, int] = {}
         self._t = np.full((0, SLOTS), np.nan)  # per row and slot: t (s); NaN = unset
-        self._p = np.full((0, SLOTS, 2), np.nan)  # per row and slot: east, north
+        self._p = np.zeros((0, SLOTS, 2))  # per row and slot: east, north (finite: a weight 0 cancels it)
         self._last = np.zeros(0)  # per row: time of its last sample
         self._k = np.zeros(0, np.int64)  # per row: samples written
         self._free: list[int] = []
@@ -25,7 +25,7 @@ class VelocityTracker:
     def _grow(self, capacity: int) -> None:
         n0 = self._t.shape[0]
         self._t = np.concatenate([self._t, np.full((capacity - n0, SLOTS), np.nan)])
-        self._p = np.concatenate([self._p, np.full((capacity - n0, SLOTS, 2), np.nan)])
+        self._p = np.concatenate([self._p, np.zeros((capacity - n0, SLOTS, 2))])
         self._last = np.concatenate([self._last, np.zeros(capacity - n0)])
         self._k = np.concatenate([self._k, np.zeros(capacity - n0, np.int64)])
         self._free.extend(range(capacity - 1, n0 - 1, -1))
@@ -65,13 +65,15 @@ class VelocityTracker:
         self._last[rows] = t_s
         t = self._t[rows] - t_s  # N x S relative times (well conditioned)
         m = t >= -self.window_s  # NaN (unset) compares false; every sample is <= now
-        t0 = np.where(m, t, 0.0)
-        p = np.where(m[..., None], self._p[rows], 0.0)  # unset slots hold NaN: NaN * 0 would be NaN
-        n = m.sum(1)
-        st = t0.sum(1)
-        den = n * np.einsum("ij,ij->i", t0, t0) - st * st
-        valid = (n >= 2) & (-t0.min(1) >= MIN_SPAN_S) & (den > 1e-12)
-        num = n[:, None] * np.einsum("ijk,ij->ik", p, t0) - st[:, None] * p.sum(1)
-        vel = num / np.where(valid, den, 1.0)[:, None]
+        w = np.empty((len(rows), 2, SLOTS))  # per track the weights (1, t) of its samples in the window
+        w[:, 0] = m
+        w[:, 1] = np.where(m, t, 0.0)
+        # the normal equations in two products: [[n, Σt], [Σt, Σt²]] and [Σp, Σt·p] (outside samples weigh 0)
+        gram = w @ w.transpose(0, 2, 1)
+        mom = w @ self._p[rows]
+        n, st = gram[:, 0, 0], gram[:, 0, 1]
+        den = n * gram[:, 1, 1] - st * st
+        valid = (n >= 2) & (w[:, 1].min(1) <= -MIN_SPAN_S) & (den > 1e-12)
+        vel = (n[:, None] * mom[:, 1] - st[:, None] * mom[:, 0]) / np.where(valid, den, 1.0)[:, None]
         vel[~valid] = np.nan
         return vel, valid
