@@ -8,12 +8,12 @@ lower the back-ends' own thresholds (never the model output) until they produce 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-import tiny_models as tm
 from test_embedded_pair import make_clip
 
 from aerotrack_ros.bag import BagWriter, make_image_msg, make_string_msg
@@ -39,10 +39,10 @@ PAIRS = {
 MODEL_OF = {"grounding_dino": "gdino", "owlv2": "owl", "sam3": "sam3v", "sam2": "sam2", "sam3_video": "sam3v"}
 
 
-def build_models(root: Path) -> dict[str, Path]:
-    """The tiny checkpoints: one SAM3 video checkpoint serves the three SAM3 back-ends, like facebook/sam3."""
-    return {"gdino": tm.build_grounding_dino(root / "gdino"), "owl": tm.build_owlv2(root / "owl"),
-            "sam2": tm.build_sam2_video(root / "sam2"), "sam3v": tm.build_sam3_video(root / "sam3v")}
+def build_models(tiny_checkpoint: Callable[[str], Path]) -> dict[str, Path]:
+    """The tiny checkpoints (conftest's ``tiny_checkpoint``: built once per session): one SAM3 video
+    checkpoint serves the three SAM3 back-ends, like facebook/sam3."""
+    return {name: tiny_checkpoint(name) for name in ("gdino", "owl", "sam2", "sam3v")}
 
 
 def params_for(pair: str, models: dict[str, Path]) -> dict:

@@ -43,8 +43,8 @@ SEG_CONFIGS = {"sam2": Sam2SegmenterConfig, "sam3": Sam3TrackerSegmenterConfig, 
 
 
 @pytest.fixture(scope="module")
-def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    return build_models(tmp_path_factory.mktemp("tiny_backends"))
+def models(tiny_checkpoint) -> dict[str, Path]:
+    return build_models(tiny_checkpoint)
 
 
 @pytest.fixture(scope="module")

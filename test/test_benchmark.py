@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import cv2
@@ -151,13 +150,11 @@ def test_image_folder_needs_a_model_recognizer(tmp_path: Path, capsys: pytest.Ca
     assert len(err) == 1 and "image folder" in err[0] and "-p recognizer.backend:=" in err[0]
 
 
-def test_image_folder_with_a_model_recognizer(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_image_folder_with_a_model_recognizer(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                              tiny_checkpoint) -> None:
     pytest.importorskip("torch")
     pytest.importorskip("transformers")
-    sys.path.insert(0, str(Path(__file__).parent))
-    import tiny_models as tm
-
-    model = tm.build_owlv2(tmp_path / "owl")
+    model = tiny_checkpoint("owl")
     gt, imgs, _ = _image_dataset(tmp_path)
     out = tmp_path / "o"
     assert main([str(gt), "--frames", str(imgs), "--out", str(out), "--serial", "--no-progress",

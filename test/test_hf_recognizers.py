@@ -13,7 +13,6 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("transformers")
 
 sys.path.insert(0, str(Path(__file__).parent))
-import tiny_models as tm
 
 from aerotrack_ros.backends.hf_recognizers import (
     GroundingDinoConfig,
@@ -30,10 +29,8 @@ PHRASES = ["car", "Red  Truck"]  # odd spacing/case on purpose: labels must come
 
 
 @pytest.fixture(scope="module")
-def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("tiny")
-    return {"gdino": tm.build_grounding_dino(root / "gdino"), "owl": tm.build_owlv2(root / "owl"),
-            "sam3": tm.build_sam3(root / "sam3"), "sam2": tm.build_sam2_video(root / "sam2")}
+def models(tiny_checkpoint) -> dict[str, Path]:
+    return {name: tiny_checkpoint(name) for name in ("gdino", "owl", "sam3", "sam2")}
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,6 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("transformers")
 
 sys.path.insert(0, str(Path(__file__).parent))
-import tiny_models as tm
 
 from aerotrack_ros.backends.hf_sam2 import (
     Sam2Segmenter,
@@ -28,9 +27,8 @@ H, W = 96, 160
 
 
 @pytest.fixture(scope="module")
-def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("tiny_seg")
-    return {"sam2": tm.build_sam2_video(root / "sam2"), "sam3t": tm.build_sam3_tracker_video(root / "sam3t")}
+def models(tiny_checkpoint) -> dict[str, Path]:
+    return {name: tiny_checkpoint(name) for name in ("sam2", "sam3t")}
 
 
 def frames(n: int, seed: int = 0) -> list[np.ndarray]:

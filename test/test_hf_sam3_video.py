@@ -12,7 +12,6 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("transformers")
 
 sys.path.insert(0, str(Path(__file__).parent))
-import tiny_models as tm
 
 from aerotrack_ros.backends.hf_sam3_video import (
     Sam3VideoSegmenter,
@@ -28,8 +27,8 @@ PROMPTS = [Detection((10, 10, 50, 50), "car", 0.9), Detection((60, 20, 120, 80),
 
 
 @pytest.fixture(scope="module")
-def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tm.build_sam3_video(tmp_path_factory.mktemp("tiny_sam3v") / "sam3v")
+def model(tiny_checkpoint) -> Path:
+    return tiny_checkpoint("sam3v")
 
 
 def frames(n: int, seed: int = 0) -> list[np.ndarray]:
@@ -105,14 +104,14 @@ def test_native_sam3_one_session_text_only(model) -> None:
         Sam3VideoSegmenterConfig(reset_per_segment=False)
 
 
-def test_no_phrases_no_work_and_bad_inputs(model, tmp_path) -> None:
+def test_no_phrases_no_work_and_bad_inputs(model, tiny_checkpoint) -> None:
     seg = make(model)
     img = frames(1)[0]
     assert seg.start(img, []) == {} and seg.track(img) == {}
     with pytest.raises(ValueError, match="prompts\\[0\\].box"):
         seg.start(img, [Detection((50, 50, 40, 60), "car", 0.5)])
     with pytest.raises(ValueError, match="'sam2_video' checkpoint, expected 'sam3_video'"):
-        make(tm.build_sam2_video(tmp_path / "sam2"))
+        make(tiny_checkpoint("sam2"))
     for bad, word in [({"new_det_threshold": 1.5}, "new_det_threshold"), ({"max_objects": 0}, "max_objects"),
                       ({"detection_threshold": float("nan")}, "detection_threshold")]:
         with pytest.raises(ValueError, match=word):
