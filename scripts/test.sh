@@ -6,8 +6,8 @@ set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 bash scripts/setup.sh --models || { echo "[test] ERROR: setup failed" >&2; exit 1; }
-echo "[test] .venv/bin/python -m pytest -q -p no:cacheprovider test $*"
-.venv/bin/python -m pytest -q -p no:cacheprovider test "$@"
+echo "[test] .venv/bin/python -m pytest -q -p no:cacheprovider --durations=25 -rf test $*"
+.venv/bin/python -m pytest -q -p no:cacheprovider --durations=25 -rf test "$@"
 rc=$?
 if [[ $rc -eq 5 ]]; then
     echo "[test] ERROR: pytest collected no tests" >&2
