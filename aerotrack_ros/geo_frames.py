@@ -116,6 +116,7 @@ class GeoInputs:
             self.stage.count(f"unusable_{kind}")
             return False
         buf.add(*sample)
+        self.stage.count(f"received_{kind}")
         return True
 
 

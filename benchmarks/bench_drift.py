@@ -70,7 +70,7 @@ def _cover(m, union: np.ndarray) -> float:
 
 def drift_stats(rec: RecordingSegmenter, gt: GtVideo) -> dict:
     """Per-age sums (pooled by adding), keyframe IoUs and detach ages of one recorded run."""
-    from aerotrack_ros.sim.oracle import crop_iou
+    from aerotrack_ros.sim.oracle import crop_mask_iou
 
     c = {k: np.zeros(AGES) for k in COUNTS}
     key_iou: list[float] = []
@@ -107,7 +107,7 @@ def drift_stats(rec: RecordingSegmenter, gt: GtVideo) -> dict:
                             followed[lo] = False
                             detach.append(a)
                     continue
-                iou = crop_iou(m, g) if alive else 0.0
+                iou = crop_mask_iou(m, g) if alive else 0.0
                 c["n_vis"][a] += 1
                 c["iou_sum"][a] += iou
                 per_age.setdefault(a, []).append(iou)

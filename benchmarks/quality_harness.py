@@ -60,7 +60,7 @@ from aerotrack_ros.sim.oracle import (
     ScriptedSegmenter,
     SegmentRecord,
     box_centre,
-    crop_iou,
+    crop_mask_iou,
     load_gt,
     match_prompts,
     shifted,
@@ -212,14 +212,14 @@ def traces(rec: RecordingSegmenter, gt: GtVideo) -> tuple[list[PairTrace], dict[
             tr = PairTrace(seg.start, lo, tid, g0.area)
             m0 = seg.outputs.get(seg.start, {}).get(lo)
             if m0 is not None and m0.area:
-                inter = crop_iou(m0, g0) * (m0.area + g0.area) / (1 + crop_iou(m0, g0))
+                inter = crop_mask_iou(m0, g0) * (m0.area + g0.area) / (1 + crop_mask_iou(m0, g0))
                 tr.key_precision, tr.key_recall = inter / m0.area, inter / g0.area
             for f in frames:
                 g = gt.masks[f].get(tid)
                 m = seg.outputs[f].get(lo)
                 tr.gt_visible.append(g is not None)
                 tr.alive.append(m is not None and m.area > 0)
-                tr.iou.append(crop_iou(m, g) if (g is not None and m is not None) else float("nan"))
+                tr.iou.append(crop_mask_iou(m, g) if (g is not None and m is not None) else float("nan"))
             for a in range(1, len(tr.alive)):
                 if tr.alive[a - 1] and not tr.alive[a] and tr.gt_visible[a]:
                     ended = seg.ended.get(lo)

@@ -60,6 +60,11 @@ def test_node_publishes_geo_tracks_like_replay(tmp_path: Path) -> None:
         poses = [(t, d) for t, d in recorded if t in (FIX, IMU, INFO)]
         for t, d in poses:  # every pose first (as a live autopilot streams them ahead of the slower images)
             pubs[t].publish(d)
+        # ... and taken by the node before the first image: its executor takes one message per subscription
+        # per turn, so under load image 0 could otherwise be handled before fix 0 (geo.frames 29 of 30, seen)
+        n_fix, n_imu = sum(t == FIX for t, _ in poses), sum(t == IMU for t, _ in poses)
+        wait_until(lambda: diags and diag_values(diags[-1]).get("geo.received_fix") == str(n_fix)
+                   and diag_values(diags[-1]).get("geo.received_attitude") == str(n_imu), 60, "the poses")
         images = [d for t, d in recorded if t == "/camera/image_raw"]
         dets = [d for t, d in recorded if t == "/detections"]
         for k, (img, det) in enumerate(zip(images, dets, strict=True)):  # lock-step: detections, then the image

@@ -104,16 +104,16 @@ def test_decompression_bomb_and_stamp_jump_through_the_node(clip: tuple[list, li
         cam = Camera(client, clip, "/camera/image_raw/compressed", jpeg=True)
 
         def out(n: int) -> None:
-            wait_until(lambda: len(got) >= n, 30, f"{n} outputs")
+            wait_until(lambda: len(got) >= n, 60, f"{n} outputs")
 
         cam.send(0, 3, each=lambda i: out(i + 1))
-        wait_until(lambda: diags and diag_values(diags[-1]).get("frames_out") == "3", 20, "diagnostics")
+        wait_until(lambda: diags and diag_values(diags[-1]).get("frames_out") == "3", 60, "diagnostics")
         rss0 = float(diag_values(diags[-1])["rss_mb"])
         bomb = FACTORY.store.types["sensor_msgs/msg/CompressedImage"](
             header=FACTORY.header(STAMP0 + 10 * 33_333_333, "cam"), format="png",
             data=np.frombuffer(png_declaring(30000, 30000), np.uint8))
         cam.img_pub.publish(FACTORY.serialize(bomb, "sensor_msgs/msg/CompressedImage"))
-        wait_until(lambda: diags and diag_values(diags[-1]).get("skipped.too_large") == "1", 20, "the bomb counted")
+        wait_until(lambda: diags and diag_values(diags[-1]).get("skipped.too_large") == "1", 60, "the bomb counted")
         assert float(diag_values(diags[-1])["rss_mb"]) - rss0 < 200  # 30000x30000x3 would be 2.7 GB
 
         # the camera clock is reset: stamps jump back 1.07 s (> stamp_jump_s = 0.5): a new stream, it goes on
@@ -127,7 +127,7 @@ def test_decompression_bomb_and_stamp_jump_through_the_node(clip: tuple[list, li
         # a diagnostics message is a snapshot: one sent while a frame is in flight counts it in, not yet
         # out; the books balance once every output is out (7 images in: 6 out + the bomb skipped)
         wait_until(lambda: diags and diag_values(diags[-1]).get("stream_restarts") == "1"
-                   and diag_values(diags[-1]).get("frames_out") == "6", 20, "a new stream, every frame out")
+                   and diag_values(diags[-1]).get("frames_out") == "6", 60, "a new stream, every frame out")
         vals = diag_values(diags[-1])
         stop_ev.set()
         stop_ev.join()

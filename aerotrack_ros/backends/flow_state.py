@@ -9,6 +9,7 @@ import numpy as np
 
 from aerotrack_ros.backends.flow_kernels import ncc_template
 from aerotrack_ros.core.fields import check_fields, spec
+from aerotrack_ros.core.types import crop_iou
 
 _PRESETS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
@@ -174,15 +175,7 @@ def _tight(mask: np.ndarray, x0: int, y0: int) -> tuple[np.ndarray, int, int] | 
 
 
 def _mask_iou(a: _Object, b: _Object) -> float:
-    x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
-    x1 = min(a.x0 + a.mask.shape[1], b.x0 + b.mask.shape[1])
-    y1 = min(a.y0 + a.mask.shape[0], b.y0 + b.mask.shape[0])
-    if x1 <= x0 or y1 <= y0:
-        return 0.0
-    ia = a.mask[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
-    ib = b.mask[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]
-    inter = int(np.count_nonzero(ia & ib))
-    return inter / float(a.area + b.area - inter)
+    return crop_iou(a.mask, a.x0, a.y0, a.area, b.mask, b.x0, b.y0, b.area)
 
 
 def _with_pixels(tight: tuple[np.ndarray, int, int] | None) -> tuple | None:

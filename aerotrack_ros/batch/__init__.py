@@ -5,6 +5,6 @@ so the node and replay never need it.
 """
 
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, input_key
-from aerotrack_ros.batch.runner import BatchOptions, run_jobs
+from aerotrack_ros.batch.dispatch import BatchOptions, run_jobs
 
 __all__ = ["BatchOptions", "JobResult", "ReplayJob", "input_key", "run_jobs"]

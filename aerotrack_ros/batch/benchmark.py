@@ -39,7 +39,7 @@ from aerotrack_ros.batch.options import (
     prepare_out_folder,
     replay_args,
 )
-from aerotrack_ros.batch.runner import NOT_RUN, BatchError, run_jobs
+from aerotrack_ros.batch.dispatch import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.eval.dataset import Dataset, DatasetVideo, is_bag, load_dataset
 from aerotrack_ros.eval.frames_bag import images_to_bag
 from aerotrack_ros.eval.paper_tables import paper_row

@@ -29,7 +29,7 @@ from aerotrack_ros.batch.options import (
     prepare_out_folder,
     replay_args,
 )
-from aerotrack_ros.batch.runner import NOT_RUN, BatchError, run_jobs
+from aerotrack_ros.batch.dispatch import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.batch.task import EXIT_DISK_FULL
 from aerotrack_ros.eval.dataset import is_bag, load_dataset, subset
 from aerotrack_ros.eval.runs import RunOutput, evaluate_runs

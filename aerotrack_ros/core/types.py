@@ -11,7 +11,7 @@ from aerotrack_ros.core.boxes import Box, check_box
 from aerotrack_ros.core.errors import ImageTooLarge, InputError
 
 __all__ = ["LABEL_IMAGE_MAX_ID", "MAX_IMAGE_PIXELS", "Box", "CropMask", "Detection", "FrameResult", "Instance",
-           "TrackState", "TrackStatus", "as_crop_mask", "check_box", "check_image", "label_value"]
+           "TrackState", "TrackStatus", "as_crop_mask", "check_box", "check_image", "crop_iou", "label_value"]
 
 MAX_IMAGE_PIXELS = 4096 * 4096
 LABEL_IMAGE_MAX_ID = 65535  # mono16: ids wrap around to 1 after this (0 stays background)
@@ -112,6 +112,17 @@ class CropMask:
         if self.area:
             h, w = self.crop.shape
             target[self.y0 : self.y0 + h, self.x0 : self.x0 + w][self.crop] = value
+
+
+def crop_iou(a: np.ndarray, ax: int, ay: int, area_a: int, b: np.ndarray, bx: int, by: int, area_b: int) -> float:
+    """IoU of two tight bool crops of one image (``a`` at column ``ax``, row ``ay``, ``area_a`` pixels set);
+    0 when they do not overlap. Only the crops' common rectangle is read."""
+    x0, y0 = max(ax, bx), max(ay, by)
+    x1, y1 = min(ax + a.shape[1], bx + b.shape[1]), min(ay + a.shape[0], by + b.shape[0])
+    if x1 <= x0 or y1 <= y0:
+        return 0.0
+    inter = int(np.count_nonzero(a[y0 - ay:y1 - ay, x0 - ax:x1 - ax] & b[y0 - by:y1 - by, x0 - bx:x1 - bx]))
+    return inter / float(area_a + area_b - inter)
 
 
 def as_crop_mask(mask: object, image_size: tuple[int, int]) -> CropMask:

@@ -26,9 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from .. import rle
+from ..bag.names import stem_of_gt
 from ..core.boxes import box_iou_matrix
 from ..core.protocols import Segmenter
-from ..core.types import CropMask, Detection, as_crop_mask
+from ..core.types import CropMask, Detection, as_crop_mask, crop_iou
 
 log = logging.getLogger(__name__)
 MATCH_IOU = 0.5  # a prompt belongs to the GT object whose visible box it overlaps by at least this ...
@@ -80,21 +81,14 @@ def load_gt(path: str | Path) -> GtVideo:
                     masks[k][tid] = m
     except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
         raise ValueError(f"GT {path}: cannot read ({type(exc).__name__}: {exc})") from None
-    return GtVideo((h, w), masks, category, Path(path).name.removesuffix(".gt.json"))
+    return GtVideo((h, w), masks, category, stem_of_gt(path))
 
 
-def crop_iou(a: CropMask | None, b: CropMask | None) -> float:
+def crop_mask_iou(a: CropMask | None, b: CropMask | None) -> float:
     """IoU of two crop masks of the same image (0 when either is missing or empty)."""
     if a is None or b is None or not a.area or not b.area:
         return 0.0
-    x0, y0 = max(a.x0, b.x0), max(a.y0, b.y0)
-    x1 = min(a.x0 + a.crop.shape[1], b.x0 + b.crop.shape[1])
-    y1 = min(a.y0 + a.crop.shape[0], b.y0 + b.crop.shape[0])
-    inter = 0
-    if x1 > x0 and y1 > y0:
-        inter = int(np.count_nonzero(a.crop[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
-                                     & b.crop[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]))
-    return inter / float(a.area + b.area - inter)
+    return crop_iou(a.crop, a.x0, a.y0, a.area, b.crop, b.x0, b.y0, b.area)
 
 
 def shifted(m: CropMask, dx: float, dy: float) -> CropMask:
