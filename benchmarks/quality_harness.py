@@ -4,7 +4,7 @@ the real Segmenter, the ideal one, and mixes of both.
 ``measure(bag, gt)`` runs, on one bag with exact GT (``aerotrack-generate-bag``, bundled or UAVDT):
 
 - **ours**: the replay's pipeline (its default parameters, the query recorded in the bag, the inline
-  Recognizer runner) fed by the replay's bag loop (``aerotrack_ros.bag_input``: same topics, lookahead and
+  Recognizer calls) fed by the replay's bag loop (``aerotrack_ros.bag_input``: same topics, lookahead and
   query staging) with the configured Segmenter wrapped by a :class:`RecordingSegmenter`, so every
   prompt, mask and end reason is kept. The YouTube-VIS results are those ``aerotrack-replay`` writes.
 - **ideal**: the same Recognizer prompts and LIA with :class:`OracleSegmenter` (exact GT masks for
