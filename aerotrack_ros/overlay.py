@@ -82,7 +82,9 @@ and one numpy pass over every contour of the frame.
     owner = [live[j] for j in k.tolist()]
     for i, poly in zip(owner, _pixel_edge_polygons(chains, shift[k]), strict=True):
         if epsilon > 0 and len(poly) > 4:
-            poly = cv2.approxPolyDP(poly.reshape(-1, 1, 2), float(epsilon), True).reshape(-1, 2)
+            simple = cv2.approxPolyDP(poly.reshape(-1, 1, 2), float(epsilon), True).reshape(-1, 2)
+            if len(simple) >= 3:  # a sliver simplified to a line keeps its exact outline (an area, not a segment)
+                poly = simple
         out[i].append(poly.astype(np.float64))
     return out
 

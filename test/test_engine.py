@@ -236,7 +236,9 @@ def test_postprocess_order_filter_nms_max_budget() -> None:
     assert [d.score for d in kept] == [0.95, 0.70]
     kept, _ = postprocess(cands, RecognizerConfig(score_threshold=0.3, nms_iou=0.5, max_detections=10, budget=10), (H, W))
     assert kept[-1].box == (150.0, 110.0, 160.0, 120.0)
-    assert postprocess(cands, RecognizerConfig(budget=0))[0] == []
+    for name in ("budget", "max_detections"):  # 0 would be an empty result that looks like success: refused
+        with pytest.raises(ValueError, match=rf"{name} must be an integer in \[1,"):
+            RecognizerConfig(**{name: 0})
     # a score equal to the threshold is dropped: strictly above, as the released Grounding DINO / YOLO-World
     at = [Detection((0, 0, 10, 10), "car", 0.3), Detection((20, 0, 30, 10), "car", 0.30001)]
     assert [d.score for d in postprocess(at, RecognizerConfig(score_threshold=0.3), (H, W))[0]] == [0.30001]
@@ -270,8 +272,8 @@ def test_reconfigure_swaps_thresholds_and_refuses_structural_changes() -> None:
     # a 20x20 box on a 120x160 image is 2 % of it: a 1 % area cap makes it invalid from now on
     eng.reconfigure(lia_config=LIAConfig(max_mask_area_ratio=0.01))
     assert eng.push(frame(1)).instances == []
-    eng.reconfigure(lia_config=LIAConfig(), recognizer_config=RecognizerConfig(budget=0))
-    assert len(eng.push(frame(2)).instances) == 1  # the budget applies from the next keyframe
+    eng.reconfigure(lia_config=LIAConfig(), recognizer_config=RecognizerConfig(score_threshold=1.0))
+    assert len(eng.push(frame(2)).instances) == 1  # the threshold applies from the next keyframe
     eng.push(frame(3))
     eng.push(frame(4))
     assert len(eng.push(frame(5)).instances) == 1  # boundary: the empty new segment leaves the old one's output

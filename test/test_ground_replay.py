@@ -157,7 +157,7 @@ def outline_ious(insts: list, annotations: list, holes_filled: bool = False) -> 
         assert [t.text for t in am.texts] == [f"#{i.global_id} {i.label}" for i in im.instances]
         by_colour: dict[tuple, list] = {}
         for p in am.points:
-            assert p.type == 2 and p.timestamp == am.timestamp and len(p.points) >= 4  # LINE_LOOP
+            assert p.type == 2 and p.timestamp == am.timestamp and len(p.points) >= 3  # LINE_LOOP, an area
             c = p.outline_color
             by_colour.setdefault((c.r, c.g, c.b), []).append(np.array([(q.x, q.y) for q in p.points]))
         for inst in im.instances:

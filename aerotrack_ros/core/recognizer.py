@@ -30,8 +30,8 @@ class RecognizerConfig:
 
     score_threshold: float = spec(0.25, lo=0.0, hi=1.0)
     nms_iou: float = spec(0.25, lo=0.0, hi=1.0)
-    max_detections: int = spec(80, lo=0, hi=MAX_COUNT)
-    budget: int = spec(60, lo=0, hi=MAX_COUNT)
+    max_detections: int = spec(80, lo=1, hi=MAX_COUNT)
+    budget: int = spec(60, lo=1, hi=MAX_COUNT)
 
     def __post_init__(self) -> None:
         check_fields(self, "recognizer.")
