@@ -51,14 +51,15 @@ PY_INC="$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
 [[ -f "$PY_INC/Python.h" ]] || apt_install python3.11-dev
 [[ -f "$PY_INC/Python.h" ]] || die "Python.h missing in $PY_INC"
 
-# 3. Requirements + colcon; skipped when this exact set is already installed.
+# 3. Requirements + colcon; skipped when this exact set is already installed. --no-compile: Python writes
+# the bytecode on first import instead (a third of the install time).
 STAMP="$DIR/.ros-underlay.sha256"
 HASH="$( (cat "$REQUIREMENTS"; echo "$COLCON_PIN") | sha256sum | cut -d' ' -f1)"
 if [[ -f "$STAMP" && "$(cat "$STAMP")" == "$HASH" ]]; then
     log "requirements up to date"
 else
     log "pip install -r requirements.txt $COLCON_PIN"
-    "$PY" -m pip install --disable-pip-version-check -q -r "$REQUIREMENTS" "$COLCON_PIN" >"$DIR/pip.log" 2>&1 \
+    "$PY" -m pip install --disable-pip-version-check -q --no-compile -r "$REQUIREMENTS" "$COLCON_PIN" >"$DIR/pip.log" 2>&1 \
         || { grep -v "^WARNING: Location 'file:" "$DIR/pip.log" | tail -20 >&2; die "pip install failed (log: $DIR/pip.log)"; }
     echo "$HASH" >"$STAMP"
 fi

@@ -70,8 +70,9 @@ def test_corrupt_bag_fails_alone_and_resume_skips(tmp_path: Path, capsys: pytest
         assert json.loads((out / f"{name}.done").read_text())["exit_code"] == 0
     stamps = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
 
-    # same command again: the complete bags are skipped, the failed one is tried again (and fails again)
-    assert main([good[0], str(corrupt), good[1], *argv]) == 1
+    # same command again: the complete bags are skipped, the failed one is tried again (and fails again);
+    # serially this time (the executor is not part of a job's identity: Ray's outputs count as complete)
+    assert main([good[0], str(corrupt), good[1], *argv, "--serial"]) == 1
     assert "3 bags: 0 replayed, 2 complete from before (skipped), 1 failed" in capsys.readouterr().out
     for name in ("raw_short", "occlusion"):
         for suffix in (".mcap", ".json", ".done", ".log"):
@@ -91,7 +92,7 @@ def test_corrupt_bag_fails_alone_and_resume_skips(tmp_path: Path, capsys: pytest
     assert (out / "eval" / "table.md").read_text().startswith("| Model | person | car |")
 
     # a changed parameter is a different job: replayed again
-    assert main([good[0], *argv, "-p", "lia.enabled:=false"]) == 0
+    assert main([good[0], *argv, "--serial", "-p", "lia.enabled:=false"]) == 0
     assert "1 bags: 1 replayed" in capsys.readouterr().out
 
 
