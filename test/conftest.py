@@ -6,6 +6,33 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+import underlay_build
+
+UNDERLAY = pytest.StashKey[underlay_build.Build]()
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Start test_colcon's ROS underlay build (minutes, from nothing) in the background as soon as a selected
+    test needs it, so it overlaps the tests that run before test_colcon (test/underlay_build.py)."""
+    if any("underlay" in getattr(item, "fixturenames", ()) for item in items):
+        config.stash[UNDERLAY] = underlay_build.start()
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    build = config.stash.get(UNDERLAY, None)
+    if build is not None:
+        underlay_build.discard(build)
+
+
+@pytest.fixture(scope="session")
+def underlay(request: pytest.FixtureRequest) -> tuple[Path, float]:
+    """A pip-wheel ROS 2 Jazzy underlay made from nothing, once per test session (started in the background
+    at collection; built here when that did not happen, e.g. the fixture requested dynamically)."""
+    build = request.config.stash.get(UNDERLAY, None)
+    if build is None:
+        build = request.config.stash[UNDERLAY] = underlay_build.start()
+    path, secs, _ = underlay_build.wait(build)
+    return path, secs
 
 # test/tiny_models.py's builder and its arguments by checkpoint name (each seeded: the same checkpoint
 # whoever builds it). The SAM3 video checkpoint at 112 px input (a multiple of 28, as the builder needs)

@@ -77,7 +77,7 @@ def test_bad_messages_are_counted_not_fatal():
     assert not inputs.add("fix", F.serialize(fix(1, status=-1), "sensor_msgs/msg/NavSatFix"), "sensor_msgs/msg/NavSatFix")
     assert inputs.add("fix", F.serialize(fix(2), "sensor_msgs/msg/NavSatFix"), "sensor_msgs/msg/NavSatFix")
     assert len(st.inputs.fix) == 1
-    assert st.values() == {"geo.bad_fix": 1, "geo.unusable_fix": 1}
+    assert st.values() == {"geo.bad_fix": 1, "geo.unusable_fix": 1, "geo.received_fix": 1}
 
 
 def test_messages_carry_the_geo_frame():
