@@ -30,6 +30,7 @@ from pathlib import Path
 
 from aerotrack_ros.backends.presets import CATEGORY_PRESETS
 from aerotrack_ros.bag.names import gt_beside
+from aerotrack_ros.batch.dispatch import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, completed, input_key
 from aerotrack_ros.batch.options import (
     add_run_arguments,
@@ -39,7 +40,6 @@ from aerotrack_ros.batch.options import (
     prepare_out_folder,
     replay_args,
 )
-from aerotrack_ros.batch.dispatch import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.eval.dataset import Dataset, DatasetVideo, is_bag, load_dataset
 from aerotrack_ros.eval.frames_bag import images_to_bag
 from aerotrack_ros.eval.paper_tables import paper_row

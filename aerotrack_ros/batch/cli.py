@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from aerotrack_ros.bag.names import bag_stem, gt_beside
+from aerotrack_ros.batch.dispatch import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.batch.jobs import JobResult, ReplayJob, input_key
 from aerotrack_ros.batch.options import (
     add_run_arguments,
@@ -29,7 +30,6 @@ from aerotrack_ros.batch.options import (
     prepare_out_folder,
     replay_args,
 )
-from aerotrack_ros.batch.dispatch import NOT_RUN, BatchError, run_jobs
 from aerotrack_ros.batch.task import EXIT_DISK_FULL
 from aerotrack_ros.eval.dataset import is_bag, load_dataset, subset
 from aerotrack_ros.eval.runs import RunOutput, evaluate_runs

@@ -6,8 +6,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from aerotrack_ros.batch.jobs import file_digest
 from aerotrack_ros.batch.dispatch import BatchOptions
+from aerotrack_ros.batch.jobs import file_digest
 from aerotrack_ros.outputs import OutputError, check_outputs, describe
 from aerotrack_ros.params import Settings, load_params_file, parse_overrides, resolve
 
