@@ -309,7 +309,7 @@ def test_colcon_node_play_record(workspace: Workspace, tmp_path: Path) -> None:
     rec_out = tmp_path / "rec.mcap"
     t0 = time.monotonic()
     node = w.spawn(f"'{w.scripts}/aerotrack-node' --ros-args -p query:=car -p image_qos.reliability:=reliable "
-                   "-p image_qos.depth:=50 -p queue_size:=50 -p recognizer.wait_s:=5.0", tmp_path / "node.log", **dom)
+                   "-p image_qos.depth:=200 -p queue_size:=200 -p recognizer.wait_s:=5.0", tmp_path / "node.log", **dom)
     # --reliable: exact counts need it; the recorder's automatic choice can see the topic before its
     # publisher's QoS and pick best_effort
     rec = w.spawn(f"'{w.scripts}/aerotrack-record' -o '{rec_out}' --reliable /aerotrack/instances",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 import subprocess
 import sys
 import threading
@@ -15,6 +14,7 @@ import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_domains import random_domain
 
 from aerotrack_ros.bag import make_compressed_msg, make_detections_msg, make_image_msg
 from aerotrack_ros.core.types import Detection
@@ -27,12 +27,9 @@ FACTORY = MessageFactory()
 
 
 def domain_env() -> tuple[int, dict[str, str]]:
-    """A random ROS_DOMAIN_ID so parallel test runs do not hear each other.
-
-    1-101 only: on Linux, ids above 101 map DDS ports into the ephemeral range (ROS 2 docs), where
-    discovery can silently fail.
-    """
-    domain = random.randint(1, 101)
+    """A random ROS_DOMAIN_ID so parallel test runs (and pytest-xdist workers) do not hear each other
+    (test/ros_domains.py: 1-101 only, one block per worker)."""
+    domain = random_domain()
     return domain, {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
 
 

@@ -49,7 +49,7 @@ def test_node_play_record_equal_replay(tmp_path: Path) -> None:
     bag = write_bag(tmp_path / "in.mcap")
     params = ["query:=car", "keyframe_interval:=10"]
     domain, env = domain_env()
-    node = spawn(NODE, node_args(*params, "image_qos.reliability:=reliable", "image_qos.depth:=50",
+    node = spawn(NODE, node_args(*params, "image_qos.reliability:=reliable", "image_qos.depth:=200", "queue_size:=200",
                                  "recognizer.wait_s:=5.0", "diagnostics_period:=0.5"), env, tmp_path / "node.log")
     rec = spawn("aerotrack_ros.ros.record", ["-o", str(tmp_path / "rec.mcap"), "/aerotrack/instances",
                                              "/diagnostics"], env, tmp_path / "rec.log")
@@ -107,7 +107,7 @@ def test_query_topic_service_bad_inputs(tmp_path: Path, clip: tuple[list, list])
     frames, truth = clip
     domain, env = domain_env()
     node = spawn(NODE, node_args("query:=car", "keyframe_interval:=5", "image_qos.reliability:=reliable",
-                                 "image_qos.depth:=50", "recognizer.wait_s:=2.0", "max_image_pixels:=100000",
+                                 "image_qos.depth:=200", "queue_size:=200", "recognizer.wait_s:=2.0", "max_image_pixels:=100000",
                                  "diagnostics_period:=0.3"),
                  env, tmp_path / "node.log")
     client = Client(domain)

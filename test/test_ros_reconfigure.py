@@ -69,7 +69,7 @@ class Ros2Cli:
 def running(tmp_path: Path) -> Any:
     domain, env = domain_env()
     node = spawn(NODE, node_args("query:=car", "keyframe_interval:=5", "recognizer.wait_s:=0.0",
-                                 "image_qos.reliability:=reliable", "image_qos.depth:=50",
+                                 "image_qos.reliability:=reliable", "image_qos.depth:=200", "queue_size:=200",
                                  "qos_overrides./aerotrack/tracks.publisher.reliability:=best_effort"), env, tmp_path / "node.log")
     client = Client(domain)
     try:

@@ -237,7 +237,7 @@ def test_play_clock_drives_the_node_time(tmp_path: Path) -> None:
     domain, env = domain_env()
     node = spawn("aerotrack_ros.ros.node", ["--ros-args", "-p", "use_sim_time:=true", "-p", "query:=car",
                                             "-p", "keyframe_interval:=10", "-p", "image_qos.reliability:=reliable",
-                                            "-p", "image_qos.depth:=50", "-p", "diagnostics_period:=0.2"],
+                                            "-p", "image_qos.depth:=200", "-p", "queue_size:=200", "-p", "diagnostics_period:=0.2"],
                  env, tmp_path / "node.log")
     client = Client(domain)
     try:

@@ -80,7 +80,7 @@ def test_node_receives_detection2darray_from_play(tmp_path: Path) -> None:
         assert r.list_topics()["/detections"] == VISION
     params = ["query:=car", "keyframe_interval:=10"]
     domain, env = domain_env()
-    node = spawn(NODE, node_args(*params, "image_qos.reliability:=reliable", "image_qos.depth:=50",
+    node = spawn(NODE, node_args(*params, "image_qos.reliability:=reliable", "image_qos.depth:=200", "queue_size:=200",
                                  "recognizer.wait_s:=5.0", "diagnostics_period:=0.5"), env, tmp_path / "node.log")
     client = Client(domain)
     try:
