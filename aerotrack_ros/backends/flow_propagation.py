@@ -110,12 +110,13 @@ class Propagation:
         tol = np.array([objs[i].tol for i in idx]) * np.where(locked[idx], COLOR_LOCKED, 1.0)
         over = drift > tol  # a confident match vouches for the object (color_locked)
         live: list[_Object] = []
+        over_l, drift_l, tol_l, locked_l = over.tolist(), drift.tolist(), tol.tolist(), locked.tolist()  # float64: exact
         for k, (i, m, x0, y0, area, ys, xs) in enumerate(moved):
             o = objs[i]
-            o.strikes = o.strikes + 1 if over[k] else 0
-            drifted = drift[k] > COLOR_HARD * tol[k] or o.strikes >= cfg.color_strikes
+            o.strikes = o.strikes + 1 if over_l[k] else 0
+            drifted = drift_l[k] > COLOR_HARD * tol_l[k] or o.strikes >= cfg.color_strikes
             if o.hidden:  # back where the colour under the coasting mask is the object's again
-                o.hidden = 0 if drift[k] <= o.tol and locked[i] else o.hidden + 1
+                o.hidden = 0 if drift_l[k] <= o.tol and locked_l[i] else o.hidden + 1
                 self.counts["reappeared"] += int(not o.hidden)
                 o.strikes = 0 if not o.hidden else o.strikes
                 drifted = o.hidden > cfg.hide_frames
@@ -123,7 +124,7 @@ class Propagation:
                 o.hidden, drifted = 1, False
                 self.counts["hidden"] += 1
             if drifted:
-                log.debug("local id %d colour drift %.1f > %.1f: ends", o.local_id, drift[k], tol[k])
+                log.debug("local id %d colour drift %.1f > %.1f: ends", o.local_id, drift_l[k], tol_l[k])
                 self.counts["ended_hidden"] += int(o.hidden > 0)
                 continue
             o.mask, o.x0, o.y0, o.area, o.ys, o.xs = m, x0, y0, area, ys, xs
@@ -216,21 +217,24 @@ class Propagation:
         if not sel.size:
             return d, locked
         ncc = [objs[i].ncc for i in sel]
-        res = masked_ncc_maps(
-            [gray[sy0[i]:sy0[i] + size[i, 0] + 2 * r, sx0[i]:sx0[i] + size[i, 1] + 2 * r] for i in sel],
-            [(c[0], objs[i].weights) for c, i in zip(ncc, sel, strict=True)],  # type: ignore[index]
+        sel_l, x0s, y0s, hs, ws = sel.tolist(), sx0.tolist(), sy0.tolist(), size[:, 0].tolist(), size[:, 1].tolist()
+        res = masked_ncc_maps(  # python ints: no numpy scalar arithmetic per object
+            [gray[y0s[i]:y0s[i] + hs[i] + 2 * r, x0s[i]:x0s[i] + ws[i] + 2 * r] for i in sel_l],
+            [(c[0], objs[i].weights) for c, i in zip(ncc, sel_l, strict=True)],  # type: ignore[index]
             np.array([c[1] for c in ncc]), np.array([c[2] for c in ncc]), 2 * r + 1)  # type: ignore[index]
         prior = self._prior(r) if MATCH_PRIOR > 0 else None  # far from the prediction: needs a clearly better match
         ix, iy, peak, sub = subpixel_peaks(res, prior)
         ok = (peak >= MATCH_MIN) & (ix > 0) & (ix < 2 * r) & (iy > 0) & (iy < 2 * r)
         a = TEMPLATE_RATE
-        for k in np.flatnonzero(ok):  # follow slow appearance change (turning, shading) of a confident match
-            i = sel[k]
-            o = objs[i]
-            if a > 0 and peak[k] >= TEMPLATE_MIN and o.area >= TEMPLATE_MIN_AREA:
-                y, x = sy0[i] + iy[k], sx0[i] + ix[k]
-                now = gray[y:y + size[i, 0], x:x + size[i, 1]].astype(np.float32)
-                o.set_patch(cv2.addWeighted(o.patch, 1.0 - a, now, a, 0.0))
+        if a > 0:  # follow slow appearance change (turning, shading) of a confident match
+            ix_l, iy_l = ix.tolist(), iy.tolist()
+            for k in np.flatnonzero(ok & (peak >= TEMPLATE_MIN)).tolist():  # compared in float32, as before
+                i = sel_l[k]
+                o = objs[i]
+                if o.area >= TEMPLATE_MIN_AREA:
+                    y, x = y0s[i] + iy_l[k], x0s[i] + ix_l[k]
+                    now = gray[y:y + hs[i], x:x + ws[i]].astype(np.float32)
+                    o.set_patch(cv2.addWeighted(o.patch, 1.0 - a, now, a, 0.0))
         if log.isEnabledFor(logging.DEBUG):
             for k in np.flatnonzero(~ok):
                 log.debug("local id %d: weak or border match %.2f, using flow", objs[sel[k]].local_id, peak[k])
