@@ -20,10 +20,14 @@ benchmarks/results/geo.{json,png}.
 
 from __future__ import annotations
 
+import argparse
+import importlib
 import json
 import math
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -67,22 +71,65 @@ def frames(n: int, rng: np.random.Generator) -> list[FrameResult]:
     return out
 
 
-def stage() -> GeoStage:
-    s = GeoStage(GeoConfig(fix_topic="f", attitude_topic="a", mount_rpy_deg=(0.0, 60.0, 0.0), ground_altitude=400.0))
+def stage(mod: SimpleNamespace | None = None) -> GeoStage:
+    """The benchmark's stream state: this tree's GeoStage, or ``mod``'s (an earlier revision, ``--ab``)."""
+    cfg_t, stage_t, rot = ((mod.config.GeoConfig, mod.stage.GeoStage, mod.rotations) if mod is not None else
+                           (GeoConfig, GeoStage, SimpleNamespace(matrix_quat=matrix_quat, rpy_matrix=rpy_matrix)))
+    s = stage_t(cfg_t(fix_topic="f", attitude_topic="a", mount_rpy_deg=(0.0, 60.0, 0.0), ground_altitude=400.0))
     for k in range(-5, FRAMES + 5):
         t = k * 33_333_333 + 16_000_000
         s.inputs.fix.add(t, [47.0 + k * 1e-6, 8.0, 500.0, math.nan, math.nan, math.nan])
-        s.inputs.attitude.add(t, matrix_quat(rpy_matrix(0.0, 0.0, 0.3 + 1e-3 * k)))
+        s.inputs.attitude.add(t, rot.matrix_quat(rot.rpy_matrix(0.0, 0.0, 0.3 + 1e-3 * k)))
     return s
 
 
-def measure(n: int) -> dict[str, float]:
+def load_revision(rev: str) -> SimpleNamespace:
+    """The geo code of git revision ``rev`` (aerotrack_ros/geo/, geo_encode.py, geo_frames.py), imported under
+    other names next to this tree's, to time both in one process (``--ab REV``)."""
+    repo = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True, text=True).stdout
+
+    root = Path(tempfile.mkdtemp(prefix="bench_geo_ab_"))
+    (root / "_ab_geo").mkdir()
+    for path in git("ls-tree", "--name-only", rev, "aerotrack_ros/geo/").split():
+        (root / "_ab_geo" / Path(path).name).write_text(git("show", f"{rev}:{path}"))
+    for name in ("geo_encode", "geo_frames"):
+        text = git("show", f"{rev}:aerotrack_ros/{name}.py")
+        text = text.replace("aerotrack_ros.geo.", "_ab_geo.").replace("aerotrack_ros.geo_encode", "_ab_geo_encode")
+        (root / f"_ab_{name}.py").write_text(text)
+    sys.path.insert(0, str(root))
+    mods = {m: importlib.import_module(f"_ab_geo.{m}") for m in ("config", "stage", "rotations")}
+    return SimpleNamespace(rev=git("rev-parse", "--short", rev).strip(), encode=importlib.import_module("_ab_geo_encode"),
+                           frames=importlib.import_module("_ab_geo_frames"), **mods)
+
+
+def compare(new: list[GeoFrame], old: list[object], prev: SimpleNamespace) -> dict[str, float]:
+    """How far this tree's geo frames are from ``prev``'s on the same input (largest differences), and whether
+    ``prev``'s encoders write the same bytes / text for this tree's frames."""
+    diff = {"lat_deg": 0.0, "lon_deg": 0.0, "alt_m": 0.0, "covariance_rel": 0.0, "velocity_mps": 0.0}
+    same_msgs = True
+    for g, o in zip(new, old, strict=True):
+        assert g.ids == o.ids and g.labels == o.labels and (g.velocity_valid == o.velocity_valid).all()
+        for key, a, b in (("lat_deg", g.lat, o.lat), ("lon_deg", g.lon, o.lon), ("alt_m", g.alt, o.alt)):
+            diff[key] = max(diff[key], float(np.abs(a - b).max(initial=0.0)))
+        rel = np.abs(g.covariance - o.covariance) / np.abs(o.covariance).max(axis=(1, 2), keepdims=True)
+        diff["covariance_rel"] = max(diff["covariance_rel"], float(rel.max(initial=0.0)))
+        ok = g.velocity_valid
+        diff["velocity_mps"] = max(diff["velocity_mps"], float(np.abs(g.velocity[ok] - o.velocity[ok]).max(initial=0.0)))
+        same_msgs &= prev.encode.geo_tracks_cdr(g) == geo_tracks_cdr(g) and prev.frames.geojson_text(g) == geojson_text(g)
+    return {**{k: float(f"{v:.3g}") for k, v in diff.items()}, "same_message_bytes_as_previous_encoders": same_msgs}
+
+
+def measure(n: int, prev: SimpleNamespace | None = None) -> dict[str, float]:
     rng = np.random.default_rng(n)
     fr = frames(n, rng)
     f = MessageFactory()
     encoded = [dict(zip([i.global_id for i in r.instances], rle.encode_many([i.mask for i in r.instances]),
                         strict=True)) for r in fr]
     best: dict[str, list[float]] = {}
+    prev_out: list[object] = []
 
     def messages(item: tuple, g: GeoFrame) -> None:
         geo_tracks_cdr(g)
@@ -95,19 +142,41 @@ def measure(n: int) -> dict[str, float]:
         f.serialize(geo_tracks_msg(f, g), GEO_TRACKS_TYPE)
         f.serialize(f.store.types[GEOJSON_TYPE](geojson=geojson_reference(g)), GEOJSON_TYPE)
 
+    steps = [messages, instances_msg, via_rosbags]
+    keys = [("core_ms", 0), ("messages_ms", 1), ("instances_msg_ms", 2), ("messages_rosbags_ms", 3)]
+    if prev is not None:  # the earlier revision's core and messages, alternating with ours frame by frame
+        def prev_core(item: tuple, g: GeoFrame) -> None:
+            prev_out.append(prev_compute(item[0], INFO))
+
+        def prev_messages(item: tuple, g: GeoFrame) -> None:
+            o = prev_out[-1]
+            prev.encode.geo_tracks_cdr(o)
+            prev.encode.geojson_cdr(prev.frames.geojson_text(o))
+
+        steps += [prev_core, prev_messages]
+        keys += [("previous_core_ms", 4), ("previous_messages_ms", 5)]
     for _ in range(PASSES):
         compute = stage().compute
-        # per frame: the core, then the three ways of writing its messages (timing.time_steps, gc off)
-        geo, wall, cpu = time_steps(zip(fr, encoded, strict=True), lambda item, c=compute: c(item[0], INFO),
-                                    messages, instances_msg, via_rosbags)
+        prev_compute = stage(prev).compute if prev is not None else None
+        prev_out.clear()
+        # per frame: the core, then the ways of writing its messages (timing.time_steps, gc off)
+        geo, wall, cpu = time_steps(zip(fr, encoded, strict=True), lambda item, c=compute: c(item[0], INFO), *steps)
         assert all(len(g.tracks) == n for g in geo)
-        for key, vals in (("core_ms", wall[:, 0]), ("core_cpu_ms", cpu[:, 0]), ("messages_ms", wall[:, 1]),
-                          ("messages_rosbags_ms", wall[:, 3]), ("instances_msg_ms", wall[:, 2])):
-            best.setdefault(key, []).append(float(np.median(vals)))
+        best.setdefault("core_cpu_ms", []).append(float(np.median(cpu[:, 0])))
+        for key, col in keys:
+            best.setdefault(key, []).append(float(np.median(wall[:, col])))
     out = {k: round(min(v), 4) for k, v in best.items()}
     out["total_ms"] = round(out["core_ms"] + out["messages_ms"], 4)
     out["core_vs_instances_msg"] = round(out["core_ms"] / out["instances_msg_ms"], 3)
     out["messages_speedup_vs_rosbags"] = round(out["messages_rosbags_ms"] / out["messages_ms"], 2)
+    if prev is not None:
+        out["previous_total_ms"] = round(out["previous_core_ms"] + out["previous_messages_ms"], 4)
+        # per pass the ratio of the medians (both timed in the same frames), then the median over the passes
+        for name, a, b in (("core", "previous_core_ms", "core_ms"), ("messages", "previous_messages_ms", "messages_ms")):
+            out[f"{name}_speedup_vs_previous"] = round(float(np.median(np.divide(best[a], best[b]))), 2)
+        tot = np.add(best["previous_core_ms"], best["previous_messages_ms"]) / np.add(best["core_ms"], best["messages_ms"])
+        out["total_speedup_vs_previous"] = round(float(np.median(tot)), 2)
+        out["vs_previous"] = compare(geo, prev_out, prev)
     return out
 
 
@@ -123,17 +192,28 @@ def numpy_op_us() -> float:
     return round(best, 3)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--ab", metavar="REV", help="also time git revision REV's geo code, alternating frame by frame")
+    ap.add_argument("--counts", default=",".join(map(str, COUNTS)), help="tracks per frame (comma separated; 60 needed)")
+    args = ap.parse_args(argv)
+    prev = load_revision(args.ab) if args.ab else None
+    counts = [int(v) for v in args.counts.split(",")]
     op0 = numpy_op_us()
     load0 = os.getloadavg()[0]
-    rows = {n: measure(n) for n in COUNTS}
+    rows = {n: measure(n, prev) for n in counts}
     op = min(op0, numpy_op_us())  # before and after the run: the faster (the host's own speed, less its load)
     for r in rows.values():
         r["core_in_numpy_ops"] = round(1e3 * r["core_ms"] / op)
+        r["total_in_numpy_ops"] = round(1e3 * r["total_ms"] / op)
     doc = {"frames": FRAMES, "passes": PASSES, "budget_ms_at_60": BUDGET_MS, "per_tracks": rows,
-           "at_60": rows[60], "core_within_budget_at_60": rows[60]["core_ms"] <= BUDGET_MS,
-           "load_average_1min": round(os.getloadavg()[0], 2), "load_average_1min_start": round(load0, 2), "cpus": os.cpu_count(), "numpy_add10_us": op}
+           "at_60": rows[60], "total_within_budget_at_60": rows[60]["total_ms"] <= BUDGET_MS,
+           "previous_revision": prev.rev if prev is not None else None,
+           "load_average_1min": round(os.getloadavg()[0], 2), "load_average_1min_start": round(load0, 2),
+           "cpus": os.cpu_count(), "numpy_add10_us": op}
     print(json.dumps(doc, indent=2))
+    if tuple(counts) != COUNTS:
+        return 0  # a partial run: printed only (the results files keep the full one)
     res = Path(__file__).resolve().parent / "results"
     res.mkdir(exist_ok=True)
     (res / "geo.json").write_text(json.dumps(doc, indent=2) + "\n")
@@ -144,10 +224,14 @@ def main() -> int:
 
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     x = list(rows)
-    for key, label in (("core_ms", "geo core (GeoStage.compute)"), ("messages_ms", "geo messages (geo + geojson, CDR)"),
-                       ("messages_rosbags_ms", "the same via rosbags + json.dumps"),
-                       ("instances_msg_ms", "~/instances message (for scale)")):
-        ax.plot(x, [rows[n][key] for n in x], marker="o", label=label)
+    curves = [("total_ms", "geo total (core + messages)", "-"), ("core_ms", "geo core (GeoStage.compute)", "-"),
+              ("messages_ms", "geo messages (geo + geojson, CDR)", "-"),
+              ("messages_rosbags_ms", "the messages via rosbags + json.dumps", ":"),
+              ("instances_msg_ms", "~/instances message (for scale)", ":")]
+    if prev is not None:
+        curves.append(("previous_total_ms", f"geo total, previous code ({prev.rev})", "--"))
+    for key, label, ls in curves:
+        ax.plot(x, [rows[n][key] for n in x], marker="o", ls=ls, label=label)
     ax.axhline(BUDGET_MS, color="red", ls="--", lw=1, label="0.5 ms budget")
     ax.set_xlabel("tracks per frame")
     ax.set_ylabel("ms per frame (median)")

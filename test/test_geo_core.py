@@ -100,16 +100,21 @@ def test_camera_info_checks_and_scaling():
     np.testing.assert_allclose(half.k, [[250, 0, 160], [0, 250, 128], [0, 0, 1]])
 
 
-def test_local_frame_enu_is_pymap3d_bit_for_bit():
+def test_local_frame_forward_map_is_pymap3d():
+    """The Newton step's forward map (geodetic → ENU, batched) and to_enu against pymap3d.geodetic2enu: equal
+    within 1e-8 m (pymap3d subtracts ECEF coordinates of ~6e6 m: ~1e-9 m of rounding; the frame does not)."""
     rng = np.random.default_rng(4)
-    for lat0, lon0, alt0 in ((47.3769, 8.5417, 408.0), (-33.9, 151.2, -20.0), (78.2, -15.6, 1200.0)):
+    for lat0, lon0, alt0 in ((47.3769, 8.5417, 408.0), (-33.9, 151.2, -20.0), (78.2, -15.6, 1200.0),
+                             (0.001, 179.999, 0.0)):
         f = LocalFrame(lat0, lon0, alt0)
         lat, lon = lat0 + rng.normal(0, 0.02, 50), lon0 + rng.normal(0, 0.02, 50)
         alt = alt0 + rng.normal(0, 50, 50)
-        ref = pymap3d.geodetic2enu(lat, lon, alt, lat0, lon0, alt0)
-        assert all(np.array_equal(a, b) for a, b in zip(f._enu(lat, lon, alt), ref, strict=True))
-        one = pymap3d.geodetic2enu(float(lat[0]), float(lon[0]), float(alt[0]), lat0, lon0, alt0)
-        assert f.to_enu(float(lat[0]), float(lon[0]), float(alt[0])) == tuple(float(v) for v in one)
+        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, lat0, lon0, alt0)
+        en, up = f._forward(np.array([lat, lon]), alt)
+        np.testing.assert_allclose(en, [e, n], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(up, u, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(f.to_enu(float(lat[0]), float(lon[0]), float(alt[0])), (e[0], n[0], u[0]),
+                                   rtol=0, atol=1e-8)
 
 
 def test_local_frame_matches_pymap3d():
@@ -178,12 +183,12 @@ def test_velocity_least_squares():
     v = VelocityTracker(window_s=1.0)
     for k in range(40):
         t = k / 30
-        vel, ok = v.update(t, [7, 9], np.array([[10 * t, 3.0], [0.0, -2 * t + 5]]))
+        vel, ok = v.update(t, [7, 9], np.array([[10 * t, 3.0], [0.0, -2 * t + 5]]).T)
     np.testing.assert_allclose(vel, [[10, 0], [0, -2]], atol=1e-9)
     assert ok.all()
-    vel, ok = v.update(40 / 30, [11], np.array([[0.0, 0.0]]))  # a new track: no velocity yet
+    vel, ok = v.update(40 / 30, [11], np.array([[0.0], [0.0]]))  # a new track: no velocity yet
     assert not ok[0] and np.isnan(vel[0]).all()
-    vel, ok = v.update(10.0, [7], np.array([[0.0, 0.0]]))  # seen again after the window: history dropped
+    vel, ok = v.update(10.0, [7], np.array([[0.0], [0.0]]))  # seen again after the window: history dropped
     assert not ok[0]
 
 
@@ -191,7 +196,7 @@ def test_velocity_within_the_first_ring_of_samples():
     """A young track (fewer samples than the ring holds: unset slots) gets a finite velocity once valid."""
     v = VelocityTracker(window_s=1.0)
     for k in range(12):
-        vel, ok = v.update(k / 30, [3], np.array([[4.0 * k / 30, 1.0]]))
+        vel, ok = v.update(k / 30, [3], np.array([[4.0 * k / 30], [1.0]]))
     assert ok[0]
     np.testing.assert_allclose(vel, [[4.0, 0.0]], atol=1e-9)
 

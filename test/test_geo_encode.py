@@ -60,3 +60,22 @@ def test_geojson_falls_back_to_json_for_a_non_finite_number():
     g.covariance = g.covariance.copy()
     g.covariance[1, 0, 0] = math.inf
     assert geojson_fast(g) is None and geojson_text(g) == geojson_reference(g) and "Infinity" in geojson_text(g)
+
+
+def test_geo_tracks_bytes_for_every_label_length_and_alignment():
+    """The encoder's three layouts: every label of one length (the first row's padding differs from the
+    others' or not), and mixed lengths (rows cut from a common slot) — against rosbags for 0..12-byte labels."""
+    st = GeoStage(GeoConfig(fix_topic="f", attitude_topic="a", mount_rpy_deg=(0.0, 70.0, 0.0), ground_altitude=400.0))
+    st.inputs.fix.add(0, [47.0, 8.0, 500.0, math.nan, math.nan, math.nan])
+    st.inputs.attitude.add(0, matrix_quat(rpy_matrix(0.0, 0.0, 0.3)))
+    rng = np.random.default_rng(1)
+    label_sets = [["x" * n] * k for n in range(13) for k in (1, 2, 3)] + [["car", "truck", "a", "cars"], ["é" * 3, "b"]]
+    for frame_id in ("c", "cam", "camera"):  # the header's length moves nothing after the 8-aligned doubles
+        for labels in label_sets:
+            insts = []
+            for j, label in enumerate(labels):
+                m = CropMask.from_crop(np.ones((4, 6), bool), 100 + 40 * j, 200, (512, 640))
+                insts.append(Instance(j + 1, j, label, float(rng.random()), m, m.box))
+            g = st.compute(FrameResult(0, 0, frame_id, (512, 640), True, 0, insts), INFO)
+            assert geo_tracks_cdr(g) == F.serialize(geo_tracks_msg(F, g), GEO_TRACKS_TYPE), labels
+            assert geojson_fast(g) == geojson_reference(g)

@@ -55,7 +55,7 @@ class CameraModel:
         if self._pinhole:  # type: ignore[attr-defined]
             k = self.k
             out = (pts - self._centre) / self._focal  # type: ignore[attr-defined]
-            out[..., 0] -= k[0, 1] / k[1, 1] * out[..., 1]  # skew
+            out[..., 0] -= k[0, 1] / k[0, 0] * out[..., 1]  # skew: x = (u − cx − s y) / fx
         elif self.model == "equidistant":
             out = cv2.fisheye.undistortPoints(pts, self.k, self.d)
         else:
@@ -63,41 +63,80 @@ class CameraModel:
                                           (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9))
         return out.reshape(-1, 2)
 
-    def pixel_derivative(self, normalised: np.ndarray) -> np.ndarray | None:
-        """N x 2 x 2: d(normalised x, y) / d(pixel u, v) at the undistorted ``normalised`` points — the inverse
-        of the distortion model's derivative there (OpenCV's model, CameraInfo's ``plumb_bob`` with 4 or 5
-        coefficients and ``rational_polynomial`` with 8, or no distortion); None for another model (the
-        caller then differentiates :meth:`normalised` numerically)."""
+    def pixel_derivative(self, normalised: np.ndarray, scale: float = 1.0) -> np.ndarray | None:
+        """N x 2 x 2: d(normalised x, y) / d(pixel u, v) at the undistorted ``normalised`` points, times
+        ``scale`` — the inverse of the distortion model's derivative there (OpenCV's model, CameraInfo's
+        ``plumb_bob`` with 4 or 5 coefficients and ``rational_polynomial`` with 8, or no distortion); None for
+        another model (the caller then differentiates :meth:`normalised` numerically)."""
+        xy = np.ascontiguousarray(np.asarray(normalised, dtype=np.float64).reshape(-1, 2).T)
+        rows = self.pixel_derivative_rows(xy[0], xy[1], scale)
+        return None if rows is None else rows.transpose(2, 0, 1)
+
+    def pixel_derivative_rows(self, x: np.ndarray, y: np.ndarray, scale: float = 1.0) -> np.ndarray | None:
+        """:meth:`pixel_derivative` as 2 x 2 x N (row per entry: contiguous, the cheap layout for numpy on a
+        frame's few points) from the points' x and y rows."""
         d = self.d
         if self.model == "equidistant" or d.size not in (0, 4, 5, 8):
             return None
         k = self.k
         fx, fy = k[0, 0], k[1, 1]
-        x, y = normalised[:, 0], normalised[:, 1]
         n = len(x)
-        out = np.empty((n, 2, 2))
+        out = np.empty((2, 2, n))
         if self._pinhole:  # type: ignore[attr-defined]  # :meth:`normalised`'s linear map (its skew term)
-            out[:] = [[1 / fx, -k[0, 1] / (fy * fy)], [0.0, 1 / fy]]
+            out[0, 0], out[0, 1], out[1, 0], out[1, 1] = scale / fx, -k[0, 1] / (fx * fy) * scale, 0.0, scale / fy
             return out
         k1, k2, p1, p2, k3, k4, k5, k6 = (*d.tolist(), 0.0, 0.0, 0.0, 0.0)[:8]
-        r2 = x * x + y * y
-        num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        dnum = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+        xx, yy, xy = x * x, y * y, x * y
+        r2 = xx + yy
+        num = r2 * k3  # the radial factor c (Horner) and 2 dc / dr²
+        num += k2
+        num *= r2
+        num += k1
+        num *= r2
+        num += 1.0
+        dnum = r2 * (6 * k3)
+        dnum += 4 * k2
+        dnum *= r2
+        dnum += 2 * k1
         if d.size == 8:  # rational: c = num / den
-            den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+            den = r2 * k6
+            den += k5
+            den *= r2
+            den += k4
+            den *= r2
+            den += 1.0
+            dden = r2 * (6 * k6)
+            dden += 4 * k5
+            dden *= r2
+            dden += 2 * k4
             c = num / den
-            dc2 = 2 * (dnum * den - num * (k4 + r2 * (2 * k5 + 3 * k6 * r2))) / (den * den)  # 2 dc / dr2
+            dc2 = dnum * den
+            dc2 -= num * dden
+            dc2 /= den * den
         else:
-            c, dc2 = num, 2 * dnum
-        # d(distorted x, y) / d(x, y) = [[jxx, jxy], [jxy, jyy]]
-        jxx = c + dc2 * x * x + 2 * p1 * y + 6 * p2 * x
-        jyy = c + dc2 * y * y + 6 * p1 * y + 2 * p2 * x
-        jxy = dc2 * x * y + 2 * (p1 * x + p2 * y)
-        # pixels = (fx, fy) · distorted + centre (OpenCV's undistortion uses no skew): the inverse of
-        # diag(fx, fy) · [[jxx, jxy], [jxy, jyy]] in closed form
-        det = (fx * fy) * (jxx * jyy - jxy * jxy)
-        out[:, 0, 0], out[:, 1, 1] = fy * jyy / det, fx * jxx / det
-        out[:, 0, 1], out[:, 1, 0] = -fx * jxy / det, -fy * jxy / det
+            c, dc2 = num, dnum
+        # d(distorted x, y) / d(x, y) = [[jxx, jxy], [jxy, jyy]], written straight into the inverse's places:
+        # pixels = (fx, fy) · distorted + centre (OpenCV's undistortion uses no skew), so the inverse of
+        # diag(fx, fy) · [[jxx, jxy], [jxy, jyy]] is [[jyy / fx, −jxy / fy], [−jxy / fx, jxx / fy]] / det
+        jyy, jxx, jxy = out[0, 0], out[1, 1], out[0, 1]
+        np.multiply(dc2, yy, out=jyy)
+        jyy += c
+        np.multiply(dc2, xx, out=jxx)
+        jxx += c
+        np.multiply(dc2, xy, out=jxy)
+        if p1 or p2:  # tangential terms: jxx += 2 p1 y + 6 p2 x, jyy += 6 p1 y + 2 p2 x, jxy += 2 p1 x + 2 p2 y
+            jxx += (2 * p1) * y + (6 * p2) * x
+            jyy += (6 * p1) * y + (2 * p2) * x
+            jxy += (2 * p1) * x + (2 * p2) * y
+        det = jxx * jyy
+        det -= jxy * jxy
+        w = scale / det
+        jxy *= -w
+        out[1, 0] = jxy
+        jyy *= w
+        jxx *= w
+        out[:, 0] *= 1 / fx  # d / du
+        out[:, 1] *= 1 / fy  # d / dv
         return out
 
     def project(self, normalised: np.ndarray) -> np.ndarray:

@@ -40,31 +40,74 @@ class GroundPoints:
     range_m: np.ndarray
 
 
-def _ground(rays: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(ground points N x 2, valid, range, −d_z guarded) of N x 3 ENU rays from (0, 0, height)."""
-    norm = np.sqrt(np.einsum("ij,ij->i", rays, rays))
-    down = -rays[:, 2]
-    valid = down > _SIN_MIN * norm
-    safe = np.where(valid, down, 1.0)
-    t = np.where(valid, height / safe, np.nan)
-    return rays[:, :2] * t[:, None], valid, t * norm, safe
+def pixel_derivative(camera: CameraModel, px: np.ndarray, norm: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """N x (x, y) x (u, v): d(normalised) / d(pixel) at ``px`` (whose undistortion is ``norm``), times
+    ``scale`` (:func:`pixel_derivative_rows`)."""
+    xy = np.ascontiguousarray(norm.T)
+    return pixel_derivative_rows(camera, np.asarray(px, dtype=np.float64), xy, scale).transpose(2, 0, 1)
 
 
-def pixel_derivative(camera: CameraModel, px: np.ndarray, norm: np.ndarray) -> np.ndarray:
-    """N x (x, y) x (u, v): d(normalised) / d(pixel) at ``px`` (whose undistortion is ``norm``): the camera
-    model's own derivative where it has one (plumb_bob, rational_polynomial, none), else central differences
-    of the undistortion (one more call, for all points and steps)."""
-    dn = camera.pixel_derivative(norm)
+def pixel_derivative_rows(camera: CameraModel, px: np.ndarray, xy: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """(x, y) x (u, v) x N: the camera model's own derivative where it has one (plumb_bob,
+    rational_polynomial, none), else central differences of the undistortion (one more call, for all points
+    and steps); ``xy``: the undistorted points as rows x, y."""
+    dn = camera.pixel_derivative_rows(xy[0], xy[1], scale)
     if dn is not None:
         return dn
     n4 = camera.normalised((px[None] + _STEPS).reshape(-1, 2)).reshape(4, len(px), 2)
-    return (n4[0::2] - n4[1::2]).transpose(1, 2, 0) / (2 * PIXEL_STEP)
+    return (n4[0::2] - n4[1::2]).transpose(2, 0, 1) * (scale / (2 * PIXEL_STEP))
 
 
 def rays_enu(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray) -> np.ndarray:
     """N x 3 ray directions in ENU of the pixels (undistorted through ``camera``)."""
     n = camera.normalised(pixels)
     return n @ r_enu_optical[:, :2].T + r_enu_optical[:, 2]
+
+
+def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: float, pixel_sigma: float,
+                  attitude_sigma_rad: float, height_sigma: float, cov_out: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`project_to_ground`'s work for the geo stage: (east/north as 2 x N rows, valid, range); the
+    east/north covariance written into ``cov_out`` (N x 2 x 2, may be a view, e.g. the upper-left block of
+    N x 3 x 3). Rows of N values throughout (contiguous: numpy's cheap case for a frame's few points)."""
+    n = len(px)
+    xy = np.ascontiguousarray(camera.normalised(px).T)
+    d = r[:, :2] @ xy  # the rays (ENU x, y, z) as rows
+    d += r[:, 2:]
+    norm = np.sqrt(np.einsum("ij,ij->j", d, d))
+    down = -d[2]
+    valid = down > _SIN_MIN * norm
+    all_valid = bool(valid.all())
+    if not all_valid:
+        down = np.where(valid, down, 1.0)
+    t = height / down
+    if not all_valid:
+        t[~valid] = np.nan
+    en = d[:2] * t
+    rng = t * norm
+    if not all_valid:
+        t[~valid] = height
+    q = d[:2] / down  # (d_x, d_y) / (−d_z)
+    # One Jacobian per point, (east, north) x 6 sources x N: pixel u, v | attitude about east, north, up |
+    # height, each column scaled by its standard error; the covariance is then J Jᵀ.
+    jac = np.zeros((2, 6, n))
+    if pixel_sigma > 0:  # d ground / d normalised = t (R₂ + q r₂ᵀ) (R₂ = r[:2, :2], r₂ = r[2, :2]), times dn
+        dn = pixel_derivative_rows(camera, px, xy, pixel_sigma).reshape(2, 2 * n)  # (x, y) x ((u, v) x N)
+        r2dn = (r[2, :2] @ dn).reshape(2, n)  # r₂ᵀ dn
+        np.add((r[:2, :2] @ dn).reshape(2, 2, n), q[:, None] * r2dn, out=jac[:, :2])
+        jac[:, :2] *= t
+    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = h [[xy, −(1+x²), −y], [1+y², −xy, x]]
+        perp = q[::-1] * (attitude_sigma_rad * height)  # s (y, x)
+        perp[1] *= -1.0  # s (y, −x)
+        np.add(q[:, None] * perp, _ATT_CONST[:, :, None] * (attitude_sigma_rad * height), out=jac[:, 2:4])
+        np.negative(perp, out=jac[:, 4])
+    if height_sigma > 0:  # the ground point scales with the height
+        np.multiply(en, height_sigma / height, out=jac[:, 5])
+    # J Jᵀ per point: the products of the two rows' entries summed over the sources
+    cov_out[...] = (jac[:, None] * jac[None]).sum(2).transpose(2, 0, 1)
+    if not all_valid:  # some rays miss the ground
+        cov_out[~valid] = np.nan
+    return en, valid, rng
 
 
 def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray, height: float,
@@ -76,26 +119,7 @@ def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np
     px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
     if not height > 0:
         raise ValueError(f"height above ground must be > 0 m, got {height:.3f}")
-    n = len(px)
-    r = r_enu_optical
-    # One Jacobian per point, N x (east, north) x 6 sources: pixel u, v | attitude about east, north, up |
-    # height, each column scaled by its standard error; the covariance is then J Jᵀ (one product).
-    jac = np.zeros((n, 2, 6))
-    norm = camera.normalised(px)
-    rays = norm @ r[:, :2].T + r[:, 2]
-    en, valid, rng, safe = _ground(rays, height)
-    q = rays[:, :2] / safe[:, None]  # (d_x, d_y) / (−d_z), N x 2
-    if pixel_sigma > 0:  # dd = R e_x, R e_y per unit of normalised x, y (constant vectors)
-        dn = pixel_derivative(camera, px, norm) * pixel_sigma  # N x (x, y) x (u, v), times the pixel error
-        j_norm = (r[:2, :2] + q[:, :, None] * r[2, :2]) * (height / safe)[:, None, None]  # N x (e, n) x (x, y)
-        np.matmul(j_norm, dn, out=jac[:, :, :2])
-    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = h [[xy, −(1+x²), −y], [1+y², −xy, x]]
-        s = attitude_sigma_rad * height
-        perp = q[:, ::-1] * (s, -s)  # s (y, −x)
-        jac[:, :, 2:4] = q[:, :, None] * perp[:, None, :] + _ATT_CONST * s
-        np.negative(perp, out=jac[:, :, 4])
-    if height_sigma > 0:  # the ground point scales with the height
-        np.multiply(en, height_sigma / height, out=jac[:, :, 5])
-    cov = jac @ jac.transpose(0, 2, 1)
-    cov[~valid] = np.nan
-    return GroundPoints(en, valid, cov, rng)
+    cov = np.empty((len(px), 2, 2))
+    en, valid, rng = ground_points(camera, px, r_enu_optical, height, pixel_sigma, attitude_sigma_rad,
+                                   height_sigma, cov)
+    return GroundPoints(en.T, valid, cov, rng)

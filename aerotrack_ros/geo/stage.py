@@ -21,7 +21,7 @@ import numpy as np
 from .camera import CameraModel
 from .config import GeoConfig
 from .poses import GeoPose, PoseInputs, PoseUnavailable
-from .projection import project_to_ground
+from .projection import ground_points
 from .rotations import R_BODY_OPTICAL
 from .velocity import VelocityTracker
 from .wgs84 import LocalFrame
@@ -86,46 +86,52 @@ def _moment_grid(h: int, w: int) -> np.ndarray:
     return grid
 
 
-def contact_points(instances: Sequence[object], contact: str = "centroid") -> tuple[list[int], np.ndarray]:
-    """(indices of the instances with a mask, N x 2 contact pixels): the mask centroid (the small masks in
-    one padded batch, larger ones by OpenCV's moments), or the box's bottom-centre; pixel centres at integer
-    coordinates, as OpenCV and CameraInfo's K."""
-    all_masks = [inst.mask for inst in instances]  # type: ignore[attr-defined]
-    idx = [i for i, m in enumerate(all_masks) if m.area]
+def centroids(masks: Sequence[object]) -> tuple[list[int], np.ndarray]:
+    """(indices of the masks that have pixels, N x 2 mask centroids): the small masks in one padded batch,
+    larger ones by OpenCV's moments; pixel centres at integer coordinates, as OpenCV and CameraInfo's K."""
+    crops, x0, y0, area = zip(*[(m.crop, m.x0, m.y0, m.area) for m in masks]) if masks else ((),) * 4  # type: ignore[attr-defined]
+    if all(area):
+        idx = list(range(len(masks)))
+    else:
+        idx = [i for i, a in enumerate(area) if a]
+        crops, x0, y0 = (tuple(v[i] for i in idx) for v in (crops, x0, y0))
     if not idx:
         return idx, np.zeros((0, 2))
-    if contact == "bottom_centre":
-        b = np.array([instances[i].box for i in idx], dtype=np.float64)  # type: ignore[attr-defined]
-        return idx, np.column_stack([(b[:, 0] + b[:, 2] - 1) / 2, b[:, 3] - 0.5])
-    masks = [all_masks[i] for i in idx] if len(idx) < len(all_masks) else all_masks
-    crops = [m.crop for m in masks]
+    xy0 = np.array(x0 + y0, dtype=np.float64).reshape(2, -1).T
     shapes = [c.shape for c in crops]
-    out = np.empty((len(masks), 2))
-    if shapes.count(shapes[0]) == len(shapes) and shapes[0][0] <= PAD_MAX and shapes[0][1] <= PAD_MAX:
-        small = range(len(masks))  # all small and of one size (no padding)
-        hm, wm = shapes[0]
-        batch = np.concatenate(crops).reshape(len(crops), hm * wm)
-    else:
-        small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
-        if small:
-            hm = max(shapes[k][0] for k in small)
-            wm = max(shapes[k][1] for k in small)
-            padded = np.zeros((len(small), hm, wm), np.uint8)
-            for j, k in enumerate(small):
-                h, w = shapes[k]
-                padded[j, :h, :w] = crops[k]
-            batch = padded.reshape(len(small), hm * wm)
-    if small:  # one batch of all small masks: (x, y, 1) moments in one product; zero padding adds nothing
-        # Σx, Σy, area: integers below 2^24 (a 64 x 64 crop's Σx < 2^18), exact in float32 as in float64
-        mom = (batch.astype(np.float32) @ _moment_grid(hm, wm)).astype(np.float64)
-        sel = [masks[k] for k in small] if len(small) < len(masks) else masks
-        xy0 = np.array([[m.x0 for m in sel], [m.y0 for m in sel]], dtype=np.float64).T
-        out[slice(None) if len(small) == len(masks) else small] = mom[:, :2] / mom[:, 2:] + xy0
-    if len(small) < len(masks):
-        for k in sorted(set(range(len(masks))) - set(small)):  # large masks one by one
-            m = cv2.moments(crops[k].view(np.uint8), binaryImage=True)
-            out[k] = (masks[k].x0 + m["m10"] / m["m00"], masks[k].y0 + m["m01"] / m["m00"])
-    return idx, out
+    shape = shapes[0]
+    if shape[0] <= PAD_MAX and shape[1] <= PAD_MAX and shapes.count(shape) == len(shapes):
+        # all small and of one size (the usual case): (x, y, 1) moments in one product; Σx, Σy, area are
+        # integers below 2^24 (a 64 x 64 crop's Σx < 2^18), exact in float32 as in float64
+        mom = np.concatenate(crops).reshape(len(crops), shape[0] * shape[1]) @ _moment_grid(*shape)
+        return idx, np.divide(mom[:, :2], mom[:, 2:], dtype=np.float64) + xy0
+    out = np.empty((len(crops), 2))
+    small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
+    if small:  # one padded batch of all small masks: zero padding adds nothing
+        hm = max(shapes[k][0] for k in small)
+        wm = max(shapes[k][1] for k in small)
+        padded = np.zeros((len(small), hm, wm), np.uint8)
+        for j, k in enumerate(small):
+            h, w = shapes[k]
+            padded[j, :h, :w] = crops[k]
+        mom = padded.reshape(len(small), hm * wm).astype(np.float32) @ _moment_grid(hm, wm)
+        out[small] = np.divide(mom[:, :2], mom[:, 2:], dtype=np.float64)
+    for k in sorted(set(range(len(crops))) - set(small)):  # large masks one by one
+        m = cv2.moments(crops[k].view(np.uint8), binaryImage=True)
+        out[k] = (m["m10"] / m["m00"], m["m01"] / m["m00"])
+    return idx, out + xy0
+
+
+def contact_points(instances: Sequence[object], contact: str = "centroid") -> tuple[list[int], np.ndarray]:
+    """(indices of the instances with a mask, N x 2 contact pixels): the mask centroid (:func:`centroids`),
+    or the box's bottom-centre; pixel centres at integer coordinates, as OpenCV and CameraInfo's K."""
+    if contact != "bottom_centre":
+        return centroids([inst.mask for inst in instances])  # type: ignore[attr-defined]
+    idx = [i for i, inst in enumerate(instances) if inst.mask.area]  # type: ignore[attr-defined]
+    if not idx:
+        return idx, np.zeros((0, 2))
+    b = np.array([instances[i].box for i in idx], dtype=np.float64)  # type: ignore[attr-defined]
+    return idx, np.column_stack([(b[:, 0] + b[:, 2] - 1) / 2, b[:, 3] - 0.5])
 
 
 class GeoStage:
@@ -180,27 +186,31 @@ class GeoStage:
         ground = LocalFrame(pose.lat, pose.lon, pose.ground_alt)
         if self._ref is None:
             self._ref = ground
-        gp = project_to_ground(cam, px, pose.r_enu_camera @ R_BODY_OPTICAL, pose.height, cfg.pixel_sigma_px,
-                               math.radians(cfg.attitude_sigma_deg), cfg.height_sigma_m)
-        ok: np.ndarray | slice = np.flatnonzero(gp.valid)
-        n_ok = len(ok)
-        if n_ok < len(idx):
-            self.count("tracks_above_horizon", len(idx) - n_ok)
+        n_px = len(px)
+        cov = np.zeros((n_px, 3, 3))  # east/north block from the projection, the height's variance below
+        en, valid, rng = ground_points(cam, px, pose.r_enu_camera @ R_BODY_OPTICAL, pose.height,
+                                       cfg.pixel_sigma_px, math.radians(cfg.attitude_sigma_deg),
+                                       cfg.height_sigma_m, cov[:, :2, :2])
+        if pose.fix_cov is not None:
+            cov[:, :2, :2] += pose.fix_cov
+        cov[:, 2, 2] = cfg.height_sigma_m ** 2
+        n_ok = int(np.count_nonzero(valid))
+        if n_ok < n_px:
+            ok = np.flatnonzero(valid)
+            self.count("tracks_above_horizon", n_px - n_ok)
             chosen = [insts[idx[j]] for j in ok]
-        else:  # all of them (the usual case): views, no copies
-            ok = slice(None)
-            chosen = insts if len(idx) == len(insts) else [insts[i] for i in idx]
-        en = gp.en[ok]
-        lat, lon, alt = ground.to_geodetic(en[:, 0], en[:, 1])
+            en, cov, px, rng = en[:, ok], cov[ok], px[ok], rng[ok]
+        else:  # all of them (the usual case): no copies
+            chosen = insts if n_px == len(insts) else [insts[i] for i in idx]
+        lat, lon, alt = ground.to_geodetic(en)
         de, dn, _ = self._ref.to_enu(pose.lat, pose.lon, pose.ground_alt)
         ids = [int(i.global_id) for i in chosen]
-        vel, vel_ok = self.velocity.update(r.stamp / 1e9, ids, en + (de, dn))  # type: ignore[attr-defined]
-        cov = np.zeros((n_ok, 3, 3))
-        cov[:, :2, :2] = gp.cov[ok] + (pose.fix_cov if pose.fix_cov is not None else 0.0)
-        cov[:, 2, 2] = cfg.height_sigma_m ** 2
+        en[0] += de  # the stream's fixed frame (in place: after the WGS84 conversion)
+        en[1] += dn
+        vel, vel_ok = self.velocity.update(r.stamp / 1e9, ids, en)  # type: ignore[attr-defined]
         out = GeoFrame(r.stamp, r.frame_id, r.frame_index, pose, ids,  # type: ignore[attr-defined]
                        [str(i.label) for i in chosen], [float(i.score) for i in chosen], lat, lon, alt, cov, vel,
-                       vel_ok, px[ok], gp.range_m[ok])
+                       vel_ok, px, rng)
         with self._lock:
             self.counts["frames"] += 1
             self.counts["tracks"] += n_ok

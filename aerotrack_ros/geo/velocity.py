@@ -7,73 +7,110 @@ import numpy as np
 
 SLOTS = 32  # samples kept per track (those within the window count; 1 s at 30 fps)
 MIN_SPAN_S = 0.2  # a velocity needs samples spanning at least this long
+# the time of an unset slot: outside every window, and finite (its weight 0 times it is 0, not NaN)
+UNSET = -1e300
 
 
 class VelocityTracker:
-    """``update(t, ids, positions)`` → (N x 2 velocities m/s east/north, N bool valid)."""
+    """``update(t, ids, positions)`` (positions 2 x N: rows east, north) → (N x 2 velocities m/s east/north,
+    N bool valid).
+
+    A track's history is dropped when it comes back after more than ``window_s`` (or from another time);
+    rows of tracks gone that long are reused when the buffer is full (before it grows)."""
 
     def __init__(self, window_s: float = 1.0, capacity: int = 256) -> None:
         self.window_s = float(window_s)
         self._rows: dict[int, int] = {}
-        self._t = np.full((0, SLOTS), np.nan)  # per row and slot: t (s); NaN = unset
-        self._p = np.zeros((0, SLOTS, 2))  # per row and slot: east, north (finite: a weight 0 cancels it)
+        # per channel (t in s, east, north in m), row and slot; positions finite (a weight 0 cancels them)
+        self._ring = np.zeros((3, 0, SLOTS))
         self._last = np.zeros(0)  # per row: time of its last sample
         self._k = np.zeros(0, np.int64)  # per row: samples written
         self._free: list[int] = []
+        self._ids: list[int] = []  # the last update's ids and their rows (the next frame's are mostly the same)
+        self._ids_rows = np.zeros(0, np.int64)
+        self._ids_t = 0.0
         self._grow(capacity)
 
     def _grow(self, capacity: int) -> None:
-        n0 = self._t.shape[0]
-        self._t = np.concatenate([self._t, np.full((capacity - n0, SLOTS), np.nan)])
-        self._p = np.concatenate([self._p, np.zeros((capacity - n0, SLOTS, 2))])
+        n0 = self._ring.shape[1]
+        more = np.zeros((3, capacity - n0, SLOTS))
+        more[0] = UNSET
+        self._ring = np.concatenate([self._ring, more], axis=1)
         self._last = np.concatenate([self._last, np.zeros(capacity - n0)])
         self._k = np.concatenate([self._k, np.zeros(capacity - n0, np.int64)])
         self._free.extend(range(capacity - 1, n0 - 1, -1))
 
     def reset(self) -> None:
         self._rows.clear()
-        self._free = list(range(self._t.shape[0] - 1, -1, -1))
+        self._free = list(range(self._ring.shape[1] - 1, -1, -1))
+        self._ids = []
 
-    def _expire(self, t_s: float) -> None:
-        rows = np.fromiter(self._rows.values(), np.int64, len(self._rows))
-        old = np.flatnonzero(np.abs(t_s - self._last[rows]) > self.window_s)
-        if old.size:
-            gids = list(self._rows)
-            for j in old.tolist():
-                self._free.append(self._rows.pop(gids[j]))
+    def _expire(self, t_s: float, keep: set[int]) -> None:
+        """Free the rows of tracks not seen within the window (``keep``: ids being looked up now)."""
+        gone = [g for g, r in self._rows.items() if abs(t_s - self._last[r]) > self.window_s and g not in keep]
+        for g in gone:
+            self._free.append(self._rows.pop(g))
 
-    def _row(self, gid: int) -> int:
+    def _row(self, gid: int, t_s: float, keep: set[int]) -> int:
         if not self._free:
-            self._grow(2 * self._t.shape[0])
+            self._expire(t_s, keep)
+            if not self._free:
+                self._grow(2 * self._ring.shape[1])
         r = self._free.pop()
         self._rows[gid] = r
-        self._t[r] = np.nan
+        self._ring[0, r] = UNSET
         self._k[r] = 0
+        self._last[r] = t_s
         return r
 
+    def _rows_of(self, t_s: float, ids: list[int]) -> np.ndarray:
+        """The rows of ``ids``, their histories dropped where a track comes back after the window."""
+        if ids == self._ids:  # the last update's tracks, all last seen then
+            rows = self._ids_rows
+            if abs(t_s - self._ids_t) > self.window_s:
+                self._drop(rows)
+        else:
+            get, keep = self._rows.get, set(ids)
+            rows = np.array([r if (r := get(g)) is not None else self._row(g, t_s, keep) for g in ids], np.int64)
+            stale = np.abs(t_s - self._last[rows]) > self.window_s  # (or from another time)
+            if stale.any():
+                self._drop(rows[stale])
+            self._ids, self._ids_rows = list(ids), rows
+        self._ids_t = t_s
+        return rows
+
+    def _drop(self, rows: np.ndarray) -> None:
+        self._ring[0, rows] = UNSET
+        self._k[rows] = 0
+
     def update(self, t_s: float, ids: list[int], positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self._rows:
-            self._expire(t_s)  # tracks not seen within the window (or from another time) start afresh
         if not ids:
             return np.zeros((0, 2)), np.zeros(0, bool)
-        get = self._rows.get
-        rows = np.array([r if (r := get(g)) is not None else self._row(g) for g in ids])
+        rows = self._rows_of(t_s, ids)
+        ring = self._ring
         slot = self._k[rows] % SLOTS
-        self._t[rows, slot] = t_s
-        self._p[rows, slot] = positions
+        ring[0, rows, slot] = t_s
+        ring[1:, rows, slot] = positions
         self._k[rows] += 1
         self._last[rows] = t_s
-        t = self._t[rows] - t_s  # N x S relative times (well conditioned)
-        m = t >= -self.window_s  # NaN (unset) compares false; every sample is <= now
-        w = np.empty((len(rows), 2, SLOTS))  # per track the weights (1, t) of its samples in the window
-        w[:, 0] = m
-        w[:, 1] = np.where(m, t, 0.0)
-        # the normal equations in two products: [[n, Σt], [Σt, Σt²]] and [Σp, Σt·p] (outside samples weigh 0)
-        gram = w @ w.transpose(0, 2, 1)
-        mom = w @ self._p[rows]
-        n, st = gram[:, 0, 0], gram[:, 0, 1]
-        den = n * gram[:, 1, 1] - st * st
-        valid = (n >= 2) & (w[:, 1].min(1) <= -MIN_SPAN_S) & (den > 1e-12)
-        vel = (n[:, None] * mom[:, 1] - st[:, None] * mom[:, 0]) / np.where(valid, den, 1.0)[:, None]
-        vel[~valid] = np.nan
-        return vel, valid
+        # per track and slot: in the window (1 / 0), t (relative: well conditioned) in the window else 0,
+        # east, north, and 1 / 0 for "in the window and MIN_SPAN_S or more before now"
+        z = np.empty((5, len(rows), SLOTS))
+        np.take(ring, rows, axis=1, out=z[1:4])
+        t = z[1]
+        t -= t_s
+        np.greater_equal(t, -self.window_s, out=z[0])  # unset slots lie outside; every sample is <= now
+        t *= z[0]
+        np.less_equal(t, -MIN_SPAN_S, out=z[4])
+        # the normal equations' sums in one product: per track [1, t] x [1, t, east, north, old], written
+        # as (1 or t) x (that) x track so that each sum lies contiguous
+        s = np.empty((2, 5, len(rows)))
+        np.matmul(z[:2].transpose(1, 0, 2), z.transpose(1, 2, 0), out=s.transpose(2, 0, 1))
+        n, st = s[0, 0], s[0, 1]
+        den = n * s[1, 1] - st * st
+        # valid: an in-window sample 0.2 s or more before this one (then n >= 2 and den >= 0.04 s²)
+        valid = s[0, 4] > 0
+        vel = n * s[1, 2:4]
+        vel -= st * s[0, 2:4]
+        vel /= np.where(valid, den, np.nan)
+        return vel.T, valid

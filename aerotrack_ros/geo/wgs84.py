@@ -1,18 +1,21 @@
-"""Local ENU ↔ WGS84 geodetic with pymap3d.
+"""Local ENU ↔ WGS84 geodetic (pymap3d's WGS84 ellipsoid and formulas; tested against pymap3d).
 
 pymap3d's ``enu2geodetic`` costs ~0.13 ms per call even for one point (its ``ecef2geodetic`` iterates),
-its ``geodetic2enu`` ~0.04 ms for a whole array. :class:`LocalFrame` therefore inverts the cheap
-direction: a first guess from the local derivatives at (or near) the origin, then one Newton step through
-``geodetic2enu`` for all of a frame's points at once — equal to ``enu2geodetic`` within 1 mm up to
-2 km from the origin (test_geo_core), at a third of its cost. Per frame, ``geodetic2enu`` runs as
-pymap3d's own formulas with the origin's ECEF position and trigonometry computed once per frame
-(:meth:`LocalFrame._enu`: equal to pymap3d's result bit for bit, tested), which halves its cost again.
+so :class:`LocalFrame` inverts the cheap direction: a first guess from the local derivatives at (or near)
+the origin (pymap3d's ``geodetic2enu`` of two neighbours), then one Newton step through the forward map
+geodetic → ECEF → ENU for all of a frame's points at once — equal to ``enu2geodetic`` within 1 mm up to
+2 km from the origin (test_geo_core). The forward map is pymap3d's ``geodetic2ecef`` and ``uvw2enu``
+written relative to the origin: east = ρ sin Δλ, and the origin's ECEF position subtracted in the
+meridian plane (ρ cos Δλ − ρ₀, z − z₀), with ρ = (N + h) cos φ — the same quantities without the
+cancellation of two ECEF coordinates of ~6·10⁶ m (pymap3d's ``geodetic2enu``: ~1e-9 m of rounding; this
+form: ~1e-14 m), stacked so that a frame's points take a few numpy calls (the per-frame cost mattered:
+issue 24's 0.5 ms budget for 60 tracks).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 import pymap3d
@@ -28,13 +31,13 @@ _A, _B = WGS84.semimajor_axis, WGS84.semiminor_axis
 _A2, _BA2 = _A**2, (_B / _A) ** 2
 
 
-def _ecef(lat: np.ndarray | float, lon: np.ndarray | float, alt: np.ndarray | float) -> tuple:
-    """pymap3d.geodetic2ecef (WGS84, degrees), its formulas and numpy functions in its order: equal bit for
-    bit (test_geo_core), without its per-call set-up."""
-    la, lo = np.radians(lat), np.radians(lon)
-    cl, sl = np.cos(la), np.sin(la)
-    n = _A2 / np.hypot(_A * cl, _B * sl)
-    return (n + alt) * cl * np.cos(lo), (n + alt) * cl * np.sin(lo), (n * _BA2 + alt) * sl
+def _meridian(lat: float, alt: float) -> tuple[float, float, float, float]:
+    """(sin φ, cos φ, ρ = (N + h) cos φ, z) of a geodetic latitude (degrees) and height: the point's
+    distance from the polar axis and its ECEF z (pymap3d.geodetic2ecef's formulas, in floats)."""
+    phi = math.radians(lat)
+    s, c = math.sin(phi), math.cos(phi)
+    n = _A2 / math.hypot(_A * c, _B * s)
+    return s, c, (n + alt) * c, (n * _BA2 + alt) * s
 
 
 @dataclass(frozen=True)
@@ -45,8 +48,12 @@ class LocalFrame:
     lon: float
     alt: float
     _inv: np.ndarray = field(init=False, repr=False, compare=False)
+    _c: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        s, c, rho, z = _meridian(self.lat, self.alt)
+        # the forward map's constants: the origin's ρ, z, λ (rad), sin φ, cos φ, and (t, Δz) → (north, up)
+        object.__setattr__(self, "_c", (rho, z, math.radians(self.lon), s, c, np.array([[-s, c], [c, s]])))
         cached = _JACOBIAN[0]
         if cached is not None and abs(cached[0] - self.lat) < _REUSE_DEG and abs(cached[1] - self.lon) < _REUSE_DEG \
                 and abs(cached[2] - self.alt) < _REUSE_M:
@@ -56,48 +63,68 @@ class LocalFrame:
                                        np.array([self.lon, self.lon + _STEP_DEG]),
                                        np.array([self.alt, self.alt]), self.lat, self.lon, self.alt, WGS84)
         jac = np.array([[e[0], e[1]], [n[0], n[1]]]) / _STEP_DEG  # d(E, N) / d(lat, lon)
-        object.__setattr__(self, "_inv", np.linalg.inv(jac))
-        _JACOBIAN[0] = (self.lat, self.lon, self.alt, self._inv)
+        inv = np.linalg.inv(jac)  # d(lat, lon) / d(E, N)
+        object.__setattr__(self, "_inv", inv)
+        _JACOBIAN[0] = (self.lat, self.lon, self.alt, inv)
 
-    @cached_property
-    def _inv_f(self) -> list[list[float]]:
-        return self._inv.tolist()  # plain floats: the same products, no numpy scalar per use
+    def _forward(self, ll: np.ndarray, alt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """2 x N (lat, lon) degrees and N heights → (2 x N east/north, N up) in this frame."""
+        rho0, z0, lon0, _, _, rot = self._c
+        ang = np.radians(ll)
+        ang[1] -= lon0
+        sn, cs = np.sin(ang), np.cos(ang)  # rows φ, Δλ
+        n = np.hypot(_A * cs[0], _B * sn[0])
+        np.divide(_A2, n, out=n)
+        rho = n + alt
+        rho *= cs[0]
+        east = rho * sn[1]  # ρ sin Δλ
+        tz = np.empty((2, len(alt)))  # t = ρ cos Δλ − ρ₀, Δz (in the meridian plane)
+        np.multiply(rho, cs[1], out=tz[0])
+        tz[0] -= rho0
+        n *= _BA2
+        n += alt
+        np.multiply(n, sn[0], out=tz[1])
+        tz[1] -= z0
+        nu = rot @ tz  # north = −sin φ₀ t + cos φ₀ Δz, up = cos φ₀ t + sin φ₀ Δz
+        out = np.empty((2, len(alt)))
+        out[0] = east
+        out[1] = nu[0]
+        return out, nu[1]
 
-    @cached_property
-    def _origin(self) -> tuple:
-        """The origin in ECEF and the sines / cosines of its latitude and longitude (pymap3d.uvw2enu's)."""
-        la, lo = np.radians(self.lat), np.radians(self.lon)
-        return (*_ecef(self.lat, self.lon, self.alt), np.cos(la), np.sin(la), np.cos(lo), np.sin(lo))
-
-    def _enu(self, lat: np.ndarray | float, lon: np.ndarray | float, alt: np.ndarray | float) -> tuple:
-        """pymap3d.geodetic2enu into this frame, bit for bit (its formulas), the origin's part computed once."""
-        x0, y0, z0, cla, sla, clo, slo = self._origin
-        x, y, z = _ecef(lat, lon, alt)
-        u, v, w = x - x0, y - y0, z - z0
-        t = clo * u + slo * v
-        return -slo * u + clo * v, -sla * t + cla * w, cla * t + sla * w
-
-    def to_geodetic(self, east: np.ndarray, north: np.ndarray, up: np.ndarray | float = 0.0
+    def to_geodetic(self, east: np.ndarray, north: np.ndarray | None = None, up: float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """ENU metres → (lat, lon, alt) arrays."""
-        e = np.atleast_1d(np.asarray(east, dtype=np.float64))
-        n = np.atleast_1d(np.asarray(north, dtype=np.float64))
-        if e.size == 0:
-            return e.copy(), e.copy(), e.copy()
-        # a scalar height stays a scalar (the same values as broadcasting it, one array fewer)
-        u = float(up) if isinstance(up, (int, float)) else np.broadcast_to(np.asarray(up, dtype=np.float64), e.shape)
-        (i00, i01), (i10, i11) = self._inv_f
-        lat = self.lat + i00 * e + i01 * n
-        lon = self.lon + i10 * e + i11 * n
-        alt = self.alt + u + (e * e + n * n) / (2 * _EARTH_R)  # the tangent plane rises over the ellipsoid
-        e2, n2, u2 = self._enu(lat, lon, alt)
-        de, dn = e - e2, n - n2
-        return lat + i00 * de + i01 * dn, lon + i10 * de + i11 * dn, alt + (u - u2)
+        """ENU metres → (lat, lon, alt) arrays: ``east`` and ``north`` arrays, or ``east`` alone as 2 x N rows
+        east, north; ``up`` one height for all (the ground plane: 0)."""
+        if north is None:
+            en = np.asarray(east, dtype=np.float64).reshape(2, -1)
+        else:
+            en = np.array((np.atleast_1d(np.asarray(east, dtype=np.float64)),
+                           np.atleast_1d(np.asarray(north, dtype=np.float64))))
+        if en.shape[1] == 0:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        u = float(up)
+        inv = self._inv
+        ll = inv @ en
+        ll[0] += self.lat
+        ll[1] += self.lon
+        alt = np.einsum("ij,ij->j", en, en)
+        alt /= 2 * _EARTH_R  # the tangent plane rises over the ellipsoid
+        alt += self.alt + u
+        en2, u2 = self._forward(ll, alt)
+        np.subtract(en, en2, out=en2)
+        ll += inv @ en2  # one Newton step
+        if u:
+            alt += u
+        alt -= u2
+        return ll[0], ll[1], alt
 
     def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
-        """One geodetic point → ENU metres in this frame (exact)."""
-        e, n, u = self._enu(lat, lon, alt)
-        return float(e), float(n), float(u)
+        """One geodetic point → ENU metres in this frame (floats; pymap3d's geodetic2enu within 1e-8 m)."""
+        rho0, z0, lon0, s0, c0, _ = self._c
+        _, _, rho, z = _meridian(lat, alt)
+        dl = math.radians(lon) - lon0
+        t, dz = rho * math.cos(dl) - rho0, z - z0
+        return rho * math.sin(dl), -s0 * t + c0 * dz, c0 * t + s0 * dz
 
 
 def distance_m(lat1: np.ndarray, lon1: np.ndarray, lat2: np.ndarray, lon2: np.ndarray) -> np.ndarray:
