@@ -10,6 +10,22 @@ import numpy as np
 MODELS = ("plumb_bob", "rational_polynomial", "equidistant", "")
 
 
+def _poly(r2: np.ndarray, *coeffs: float) -> np.ndarray:
+    """coeffs[0] + coeffs[1] r2 + coeffs[2] r2² + … by Horner, its vanishing top coefficients skipped."""
+    c = list(coeffs)
+    while len(c) > 1 and c[-1] == 0.0:
+        c.pop()
+    if len(c) == 1:
+        return np.full(r2.shape, c[0])
+    out = r2 * c[-1]
+    for a in reversed(c[1:-1]):
+        out += a
+        out *= r2
+    if c[0]:
+        out += c[0]
+    return out
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """Intrinsics ``k`` (3x3), distortion ``d`` of ``model`` (CameraInfo's names), for ``size`` = (H, W)."""
@@ -88,27 +104,9 @@ class CameraModel:
         k1, k2, p1, p2, k3, k4, k5, k6 = (*d.tolist(), 0.0, 0.0, 0.0, 0.0)[:8]
         xx, yy, xy = x * x, y * y, x * y
         r2 = xx + yy
-        num = r2 * k3  # the radial factor c (Horner) and 2 dc / dr²
-        num += k2
-        num *= r2
-        num += k1
-        num *= r2
-        num += 1.0
-        dnum = r2 * (6 * k3)
-        dnum += 4 * k2
-        dnum *= r2
-        dnum += 2 * k1
+        num, dnum = _poly(r2, 1.0, k1, k2, k3), _poly(r2, 2 * k1, 4 * k2, 6 * k3)  # c and 2 dc / dr²
         if d.size == 8:  # rational: c = num / den
-            den = r2 * k6
-            den += k5
-            den *= r2
-            den += k4
-            den *= r2
-            den += 1.0
-            dden = r2 * (6 * k6)
-            dden += 4 * k5
-            dden *= r2
-            dden += 2 * k4
+            den, dden = _poly(r2, 1.0, k4, k5, k6), _poly(r2, 2 * k4, 4 * k5, 6 * k6)
             c = num / den
             dc2 = dnum * den
             dc2 -= num * dden

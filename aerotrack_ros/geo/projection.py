@@ -26,7 +26,6 @@ _SIN_MIN = math.sin(math.radians(MIN_DEPRESSION_DEG))
 PIXEL_STEP = 0.5  # central-difference step of the undistortion's derivative (models without one), px
 # a point's steps +u, −u, +v, −v
 _STEPS = np.array([[PIXEL_STEP, 0.0], [-PIXEL_STEP, 0.0], [0.0, PIXEL_STEP], [0.0, -PIXEL_STEP]])[:, None]
-_ATT_CONST = np.array([[0.0, -1.0], [1.0, 0.0]])  # the attitude Jacobian's constant part (see below)
 
 
 @dataclass
@@ -96,11 +95,18 @@ def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: fl
         r2dn = (r[2, :2] @ dn).reshape(2, n)  # r₂ᵀ dn
         np.add((r[:2, :2] @ dn).reshape(2, 2, n), q[:, None] * r2dn, out=jac[:, :2])
         jac[:, :2] *= t
-    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = h [[xy, −(1+x²), −y], [1+y², −xy, x]]
-        perp = q[::-1] * (attitude_sigma_rad * height)  # s (y, x)
-        perp[1] *= -1.0  # s (y, −x)
-        np.add(q[:, None] * perp, _ATT_CONST[:, :, None] * (attitude_sigma_rad * height), out=jac[:, 2:4])
-        np.negative(perp, out=jac[:, 4])
+    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = s [[xy, −(1+x²), −y], [1+y², −xy, x]]
+        s = attitude_sigma_rad * height
+        sq = q * s
+        np.multiply(sq[0], q[1], out=jac[0, 2])
+        np.negative(jac[0, 2], out=jac[1, 3])
+        np.multiply(sq[0], q[0], out=jac[0, 3])
+        jac[0, 3] += s
+        np.negative(jac[0, 3], out=jac[0, 3])
+        np.multiply(sq[1], q[1], out=jac[1, 2])
+        jac[1, 2] += s
+        np.negative(sq[1], out=jac[0, 4])
+        jac[1, 4] = sq[0]
     if height_sigma > 0:  # the ground point scales with the height
         np.multiply(en, height_sigma / height, out=jac[:, 5])
     # J Jᵀ per point: the products of the two rows' entries summed over the sources
