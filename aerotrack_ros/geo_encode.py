@@ -177,18 +177,18 @@ def geojson_fast(g: GeoFrame) -> str | None:
     sigma = np.sqrt(np.maximum(0.0, (cov[:, 0, 0] + cov[:, 1, 1]) / 2)).round(2)
     speed = np.hypot(g.velocity[:, 0], g.velocity[:, 1]).round(2)
     ok = g.velocity_valid
-    lonlat = np.column_stack((g.lon, g.lat)).round(8)
+    lonlat = np.array((g.lon, g.lat)).round(8)  # rows lon, lat
     if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed[ok].sum())) and math.isfinite(sum(g.scores))):
         return None  # a sum overflowing to inf also lands here: the reference, the same text
     if not n:
         return '{"type":"FeatureCollection","features":[]}'
-    coords = list(map(float.__repr__, lonlat.ravel().tolist()))
+    r = float.__repr__
     props, colours = _track_texts(g)
     # per feature: its start, lon, ",", lat, properties to sigma_m, sigma, colour, speed (or ""); the next
     # feature's start closes it
     parts = ["}}," + _FEATURE] * (8 * n)
     parts[0] = '{"type":"FeatureCollection","features":[' + _FEATURE
-    parts[1::8], parts[2::8], parts[3::8] = coords[0::2], [","] * n, coords[1::2]
+    parts[1::8], parts[2::8], parts[3::8] = map(r, lonlat[0].tolist()), [","] * n, map(r, lonlat[1].tolist())
     parts[4::8] = props
     parts[5::8] = _numbers(sigma.tolist(), _SIGMA)
     parts[6::8] = colours

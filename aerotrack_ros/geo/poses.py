@@ -31,31 +31,31 @@ class PoseUnavailable(Exception):
         self.input = input_name
 
 
-def _lerp(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
-    return a + (b - a) * t
+def _lerp(a: tuple[float, ...], b: tuple[float, ...], t: float) -> tuple[float, ...]:
+    return tuple(x + (y - x) * t for x, y in zip(a, b, strict=True))  # a few floats: plain Python is cheaper
 
 
-def _slerp(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
-    return slerp(a, b, t)
+def _slerp(a: tuple[float, ...], b: tuple[float, ...], t: float) -> tuple[float, ...]:
+    return tuple(slerp(a, b, t).tolist())
 
 
 class SampleBuffer:
-    """Samples (stamp ns, value vector) of one input, kept sorted by stamp (thread-safe)."""
+    """Samples (stamp ns, value vector: a tuple of floats) of one input, kept sorted by stamp (thread-safe)."""
 
-    def __init__(self, name: str, interpolate: Callable[[np.ndarray, np.ndarray, float], np.ndarray] = _lerp,
+    def __init__(self, name: str, interpolate: Callable[[tuple, tuple, float], tuple] = _lerp,
                  max_samples: int = MAX_SAMPLES) -> None:
         self.name = name
         self.interpolate = interpolate
         self.max_samples = max_samples
         self._t: list[int] = []
-        self._v: list[np.ndarray] = []
+        self._v: list[tuple[float, ...]] = []
         self._lock = threading.Lock()
 
     def __len__(self) -> int:
         return len(self._t)
 
     def add(self, stamp_ns: int, value: np.ndarray) -> None:
-        v = np.asarray(value, dtype=np.float64)
+        v = tuple(np.asarray(value, dtype=np.float64).ravel().tolist())
         with self._lock:
             if not self._t or stamp_ns > self._t[-1]:
                 self._t.append(stamp_ns)
@@ -76,7 +76,7 @@ class SampleBuffer:
             self._t.clear()
             self._v.clear()
 
-    def at(self, stamp_ns: int, tolerance_ns: int) -> np.ndarray:
+    def at(self, stamp_ns: int, tolerance_ns: int) -> tuple[float, ...]:
         """The value at ``stamp_ns`` (module rule); :class:`PoseUnavailable` when there is none."""
         with self._lock:
             if not self._t:
@@ -151,5 +151,6 @@ class PoseInputs:
         if not (math.isfinite(height) and height > 0):
             raise PoseUnavailable("bad_height", "fix" if not self.use_range else "range",
                                   f"height above ground {height:.2f} m is not > 0")
-        cov = None if not np.isfinite(fix[3:6]).all() else np.array([[fix[3], fix[4]], [fix[4], fix[5]]])
-        return GeoPose(float(fix[0]), float(fix[1]), float(fix[2]), r, height, ground, cov)
+        fin = math.isfinite
+        cov = np.array([[fix[3], fix[4]], [fix[4], fix[5]]]) if fin(fix[3]) and fin(fix[4]) and fin(fix[5]) else None
+        return GeoPose(fix[0], fix[1], fix[2], r, height, ground, cov)

@@ -65,15 +65,16 @@ def rays_enu(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray)
 
 def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: float, pixel_sigma: float,
                   attitude_sigma_rad: float, height_sigma: float, cov_out: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`project_to_ground`'s work for the geo stage: (east/north as 2 x N rows, valid, range); the
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """:func:`project_to_ground`'s work for the geo stage: (east/north as 2 x N rows, valid, range, whether
+    all are valid); the
     east/north covariance written into ``cov_out`` (N x 2 x 2, may be a view, e.g. the upper-left block of
     N x 3 x 3). Rows of N values throughout (contiguous: numpy's cheap case for a frame's few points)."""
     n = len(px)
     xy = np.ascontiguousarray(camera.normalised(px).T)
     d = r[:, :2] @ xy  # the rays (ENU x, y, z) as rows
     d += r[:, 2:]
-    norm = np.sqrt(np.einsum("ij,ij->j", d, d))
+    norm = np.hypot(np.hypot(d[0], d[1]), d[2])
     down = -d[2]
     valid = down > _SIN_MIN * norm
     all_valid = bool(valid.all())
@@ -113,7 +114,7 @@ def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: fl
     cov_out[...] = (jac[:, None] * jac[None]).sum(2).transpose(2, 0, 1)
     if not all_valid:  # some rays miss the ground
         cov_out[~valid] = np.nan
-    return en, valid, rng
+    return en, valid, rng, all_valid
 
 
 def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray, height: float,
@@ -126,6 +127,6 @@ def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np
     if not height > 0:
         raise ValueError(f"height above ground must be > 0 m, got {height:.3f}")
     cov = np.empty((len(px), 2, 2))
-    en, valid, rng = ground_points(camera, px, r_enu_optical, height, pixel_sigma, attitude_sigma_rad,
-                                   height_sigma, cov)
+    en, valid, rng, _ = ground_points(camera, px, r_enu_optical, height, pixel_sigma, attitude_sigma_rad,
+                                      height_sigma, cov)
     return GroundPoints(en.T, valid, cov, rng)

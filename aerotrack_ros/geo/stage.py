@@ -188,13 +188,13 @@ class GeoStage:
             self._ref = ground
         n_px = len(px)
         cov = np.zeros((n_px, 3, 3))  # east/north block from the projection, the height's variance below
-        en, valid, rng = ground_points(cam, px, pose.r_enu_camera @ R_BODY_OPTICAL, pose.height,
-                                       cfg.pixel_sigma_px, math.radians(cfg.attitude_sigma_deg),
-                                       cfg.height_sigma_m, cov[:, :2, :2])
+        en, valid, rng, all_valid = ground_points(cam, px, pose.r_enu_camera @ R_BODY_OPTICAL, pose.height,
+                                                  cfg.pixel_sigma_px, math.radians(cfg.attitude_sigma_deg),
+                                                  cfg.height_sigma_m, cov[:, :2, :2])
         if pose.fix_cov is not None:
             cov[:, :2, :2] += pose.fix_cov
         cov[:, 2, 2] = cfg.height_sigma_m ** 2
-        n_ok = int(np.count_nonzero(valid))
+        n_ok = n_px if all_valid else int(np.count_nonzero(valid))
         if n_ok < n_px:
             ok = np.flatnonzero(valid)
             self.count("tracks_above_horizon", n_px - n_ok)

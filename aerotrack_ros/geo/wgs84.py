@@ -107,7 +107,8 @@ class LocalFrame:
         ll = inv @ en
         ll[0] += self.lat
         ll[1] += self.lon
-        alt = np.einsum("ij,ij->j", en, en)
+        alt = en[0] * en[0]
+        alt += en[1] * en[1]
         alt /= 2 * _EARTH_R  # the tangent plane rises over the ellipsoid
         alt += self.alt + u
         en2, u2 = self._forward(ll, alt)
