@@ -8,22 +8,9 @@ import cv2
 import numpy as np
 
 MODELS = ("plumb_bob", "rational_polynomial", "equidistant", "")
-
-
-def _poly(r2: np.ndarray, *coeffs: float) -> np.ndarray:
-    """coeffs[0] + coeffs[1] r2 + coeffs[2] r2² + … by Horner, its vanishing top coefficients skipped."""
-    c = list(coeffs)
-    while len(c) > 1 and c[-1] == 0.0:
-        c.pop()
-    if len(c) == 1:
-        return np.full(r2.shape, c[0])
-    out = r2 * c[-1]
-    for a in reversed(c[1:-1]):
-        out += a
-        out *= r2
-    if c[0]:
-        out += c[0]
-    return out
+_SQUARES_A, _SQUARES_B = [0, 1, 0], [0, 1, 1]  # rows x, y → x², y², x y
+_POWERS = np.arange(4.0)[:, None]  # r² to the powers 0..3 (rows)
+_INVERSE = [1, 2, 2, 0]  # rows jxx, jyy, jxy → jyy, jxy, jxy, jxx: the 2 x 2 inverse's entries before their signs
 
 
 @dataclass(frozen=True)
@@ -40,6 +27,18 @@ class CameraModel:
         object.__setattr__(self, "_pinhole", self.model != "equidistant" and (self.d.size == 0 or not self.d.any()))
         object.__setattr__(self, "_centre", np.array([k[0, 2], k[1, 2]]))
         object.__setattr__(self, "_focal", np.array([k[0, 0], k[1, 1]]))
+        # pixel_derivative's constants: rows c, 2 dc/dr² (rational: num, 2 dnum/dr², den, 2 dden/dr²) over
+        # the powers of r²; the tangential terms' rows (jxx += 2 p1 y + 6 p2 x, jyy += 6 p1 y + 2 p2 x,
+        # jxy += 2 p1 x + 2 p2 y) over x, y; the inverse's signs and focal lengths
+        k1, k2, p1, p2, k3, k4, k5, k6 = (*(self.d.tolist() if self.d.size in (4, 5, 8) else []), *[0.0] * 8)[:8]
+        radial = [[1.0, k1, k2, k3], [2 * k1, 4 * k2, 6 * k3, 0.0]]
+        if self.d.size == 8:
+            radial += [[1.0, k4, k5, k6], [2 * k4, 4 * k5, 6 * k6, 0.0]]
+        object.__setattr__(self, "_radial", np.array(radial))
+        tangential = np.array([[6 * p2, 2 * p1], [2 * p2, 6 * p1], [2 * p1, 2 * p2]]) if p1 or p2 else None
+        object.__setattr__(self, "_tangential", tangential)
+        fx, fy = k[0, 0], k[1, 1]
+        object.__setattr__(self, "_inverse_scale", np.array([[1 / fx], [-1 / fy], [-1 / fx], [1 / fy]]))
 
     @classmethod
     def from_camera_info(cls, msg: object, image_size: tuple[int, int] | None = None) -> CameraModel:
@@ -84,58 +83,45 @@ class CameraModel:
         ``scale`` — the inverse of the distortion model's derivative there (OpenCV's model, CameraInfo's
         ``plumb_bob`` with 4 or 5 coefficients and ``rational_polynomial`` with 8, or no distortion); None for
         another model (the caller then differentiates :meth:`normalised` numerically)."""
-        xy = np.ascontiguousarray(np.asarray(normalised, dtype=np.float64).reshape(-1, 2).T)
-        rows = self.pixel_derivative_rows(xy[0], xy[1], scale)
+        rows = self.pixel_derivative_rows(np.asarray(normalised, dtype=np.float64).reshape(-1, 2).T, scale)
         return None if rows is None else rows.transpose(2, 0, 1)
 
-    def pixel_derivative_rows(self, x: np.ndarray, y: np.ndarray, scale: float = 1.0) -> np.ndarray | None:
-        """:meth:`pixel_derivative` as 2 x 2 x N (row per entry: contiguous, the cheap layout for numpy on a
-        frame's few points) from the points' x and y rows."""
+    def pixel_derivative_rows(self, xy: np.ndarray, scale: float = 1.0) -> np.ndarray | None:
+        """:meth:`pixel_derivative` as 2 x 2 x N (a row per entry: the cheap layout for numpy on a frame's
+        few points) of the points as rows x, y (2 x N)."""
         d = self.d
         if self.model == "equidistant" or d.size not in (0, 4, 5, 8):
             return None
         k = self.k
         fx, fy = k[0, 0], k[1, 1]
-        n = len(x)
-        out = np.empty((2, 2, n))
+        n = xy.shape[1]
         if self._pinhole:  # type: ignore[attr-defined]  # :meth:`normalised`'s linear map (its skew term)
+            out = np.empty((2, 2, n))
             out[0, 0], out[0, 1], out[1, 0], out[1, 1] = scale / fx, -k[0, 1] / (fx * fy) * scale, 0.0, scale / fy
             return out
-        k1, k2, p1, p2, k3, k4, k5, k6 = (*d.tolist(), 0.0, 0.0, 0.0, 0.0)[:8]
-        xx, yy, xy = x * x, y * y, x * y
-        r2 = xx + yy
-        num, dnum = _poly(r2, 1.0, k1, k2, k3), _poly(r2, 2 * k1, 4 * k2, 6 * k3)  # c and 2 dc / dr²
+        sq = xy[_SQUARES_A] * xy[_SQUARES_B]  # x², y², x y
+        r2 = sq[0] + sq[1]
+        # the radial factor c and 2 dc / dr² (rational: their numerators and denominators) from the powers of r²
+        poly = self._radial @ (r2 ** _POWERS)  # type: ignore[attr-defined]
         if d.size == 8:  # rational: c = num / den
-            den, dden = _poly(r2, 1.0, k4, k5, k6), _poly(r2, 2 * k4, 4 * k5, 6 * k6)
+            num, dnum, den, dden = poly
             c = num / den
             dc2 = dnum * den
             dc2 -= num * dden
             dc2 /= den * den
         else:
-            c, dc2 = num, dnum
-        # d(distorted x, y) / d(x, y) = [[jxx, jxy], [jxy, jyy]], written straight into the inverse's places:
-        # pixels = (fx, fy) · distorted + centre (OpenCV's undistortion uses no skew), so the inverse of
+            c, dc2 = poly
+        # d(distorted x, y) / d(x, y) = [[jxx, jxy], [jxy, jyy]]: rows jxx, jyy, jxy
+        jac = sq * dc2
+        jac[:2] += c
+        if self._tangential is not None:  # type: ignore[attr-defined]
+            jac += self._tangential @ xy  # type: ignore[attr-defined]
+        # pixels = (fx, fy) · distorted + centre (OpenCV's undistortion uses no skew): the inverse of
         # diag(fx, fy) · [[jxx, jxy], [jxy, jyy]] is [[jyy / fx, −jxy / fy], [−jxy / fx, jxx / fy]] / det
-        jyy, jxx, jxy = out[0, 0], out[1, 1], out[0, 1]
-        np.multiply(dc2, yy, out=jyy)
-        jyy += c
-        np.multiply(dc2, xx, out=jxx)
-        jxx += c
-        np.multiply(dc2, xy, out=jxy)
-        if p1 or p2:  # tangential terms: jxx += 2 p1 y + 6 p2 x, jyy += 6 p1 y + 2 p2 x, jxy += 2 p1 x + 2 p2 y
-            jxx += (2 * p1) * y + (6 * p2) * x
-            jyy += (6 * p1) * y + (2 * p2) * x
-            jxy += (2 * p1) * x + (2 * p2) * y
-        det = jxx * jyy
-        det -= jxy * jxy
-        w = scale / det
-        jxy *= -w
-        out[1, 0] = jxy
-        jyy *= w
-        jxx *= w
-        out[:, 0] *= 1 / fx  # d / du
-        out[:, 1] *= 1 / fy  # d / dv
-        return out
+        det = jac[0] * jac[1]
+        det -= jac[2] * jac[2]
+        out = jac[_INVERSE] * (self._inverse_scale * (scale / det))  # type: ignore[attr-defined]
+        return out.reshape(2, 2, n)
 
     def project(self, normalised: np.ndarray) -> np.ndarray:
         """N x 2 normalised coordinates → distorted pixels (the inverse of :meth:`normalised`; tests, simulation)."""

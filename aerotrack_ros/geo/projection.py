@@ -50,7 +50,7 @@ def pixel_derivative_rows(camera: CameraModel, px: np.ndarray, xy: np.ndarray, s
     """(x, y) x (u, v) x N: the camera model's own derivative where it has one (plumb_bob,
     rational_polynomial, none), else central differences of the undistortion (one more call, for all points
     and steps); ``xy``: the undistorted points as rows x, y."""
-    dn = camera.pixel_derivative_rows(xy[0], xy[1], scale)
+    dn = camera.pixel_derivative_rows(xy, scale)
     if dn is not None:
         return dn
     n4 = camera.normalised((px[None] + _STEPS).reshape(-1, 2)).reshape(4, len(px), 2)
