@@ -1,4 +1,5 @@
-"""Cost of the geo-referenced track outputs per frame against the number of tracks (issue 24: <= 0.5 ms at 60).
+"""Cost of the geo-referenced track outputs per frame against the number of tracks (issue 24: core + both
+messages <= 0.5 ms at 60).
 
 A frame of a 640x512 stream holds ``n`` car-sized masks (22 x 10 px); the stage has a fix and an attitude
 sample every 33 ms (interpolated), an oblique camera (30° off nadir) at 100 m. Measured per frame:
@@ -14,8 +15,13 @@ overhead: the run also times one 10-element numpy add (``numpy_add10_us``, the f
 after the run) and reports the core's
 cost in those units (``core_in_numpy_ops``), comparable across hosts.
 
-Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_geo.py   → prints JSON, writes
-benchmarks/results/geo.{json,png}.
+``--ab REV`` also times git revision REV's geo code (imported under other module names) on the same frames,
+alternating with this tree's frame by frame: ``previous_*_ms``, ``*_speedup_vs_previous`` (per pass the ratio
+of the medians, the median over the passes) and ``vs_previous`` (the largest differences of the outputs, and
+whether REV's encoders write the same bytes for this tree's frames).
+
+Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_geo.py [--ab REV]  → prints JSON, writes
+benchmarks/results/geo.{json,png} (``--counts`` other than the default: printed only).
 """
 
 from __future__ import annotations
