@@ -19,9 +19,10 @@ from functools import lru_cache
 import numpy as np
 
 from aerotrack_ros.geo.stage import GeoFrame
-from aerotrack_ros.msg_encode import Cdr
+from aerotrack_ros.msg_encode import CDR_LE, Cdr
 from aerotrack_ros.overlay import id_colour
 
+_U32 = struct.Struct("<I")
 _HEAD = struct.Struct("<5d")  # camera_latitude, camera_longitude, camera_altitude, height_above_ground, ground_altitude
 CACHE_MAX = 8192  # entries per text cache (cleared when full: a long stream's many tracks / values)
 
@@ -178,7 +179,7 @@ def geojson_fast(g: GeoFrame) -> str | None:
     speed = np.hypot(g.velocity[:, 0], g.velocity[:, 1]).round(2)
     ok = g.velocity_valid
     lonlat = np.array((g.lon, g.lat)).round(8)  # rows lon, lat
-    if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed[ok].sum())) and math.isfinite(sum(g.scores))):
+    if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed.sum(where=ok))) and math.isfinite(sum(g.scores))):
         return None  # a sum overflowing to inf also lands here: the reference, the same text
     if not n:
         return '{"type":"FeatureCollection","features":[]}'
@@ -204,7 +205,7 @@ def geojson_fast(g: GeoFrame) -> str | None:
 
 
 def geojson_cdr(text: str) -> bytes:
-    """foxglove_msgs/GeoJSON (one string field) holding ``text``."""
-    c = Cdr()
-    c.string(text)
-    return c.bytes()
+    """foxglove_msgs/GeoJSON (one string field) holding ``text``: the encapsulation header, the length (with
+    the NUL), the UTF-8 bytes, the NUL — one copy of the text's bytes."""
+    b = text.encode()
+    return b"".join((CDR_LE, _U32.pack(len(b) + 1), b, b"\x00"))

@@ -52,8 +52,9 @@ class LocalFrame:
 
     def __post_init__(self) -> None:
         s, c, rho, z = _meridian(self.lat, self.alt)
-        # the forward map's constants: the origin's ρ, z, λ (rad), sin φ, cos φ, and (t, Δz) → (north, up)
-        object.__setattr__(self, "_c", (rho, z, math.radians(self.lon), s, c, np.array([[-s, c], [c, s]])))
+        # the forward map's constants: the origin's ρ, z, λ (rad), sin φ, cos φ, and (east, t, Δz) → ENU
+        rot = np.array([[1.0, 0.0, 0.0], [0.0, -s, c], [0.0, c, s]])
+        object.__setattr__(self, "_c", (rho, z, math.radians(self.lon), s, c, rot))
         cached = _JACOBIAN[0]
         if cached is not None and abs(cached[0] - self.lat) < _REUSE_DEG and abs(cached[1] - self.lon) < _REUSE_DEG \
                 and abs(cached[2] - self.alt) < _REUSE_M:
@@ -77,19 +78,16 @@ class LocalFrame:
         np.divide(_A2, n, out=n)
         rho = n + alt
         rho *= cs[0]
-        east = rho * sn[1]  # ρ sin Δλ
-        tz = np.empty((2, len(alt)))  # t = ρ cos Δλ − ρ₀, Δz (in the meridian plane)
-        np.multiply(rho, cs[1], out=tz[0])
-        tz[0] -= rho0
+        g = np.empty((3, len(alt)))  # ρ sin Δλ (east), t = ρ cos Δλ − ρ₀, Δz (in the meridian plane)
+        np.multiply(rho, sn[1], out=g[0])
+        np.multiply(rho, cs[1], out=g[1])
+        g[1] -= rho0
         n *= _BA2
         n += alt
-        np.multiply(n, sn[0], out=tz[1])
-        tz[1] -= z0
-        nu = rot @ tz  # north = −sin φ₀ t + cos φ₀ Δz, up = cos φ₀ t + sin φ₀ Δz
-        out = np.empty((2, len(alt)))
-        out[0] = east
-        out[1] = nu[0]
-        return out, nu[1]
+        np.multiply(n, sn[0], out=g[2])
+        g[2] -= z0
+        enu = rot @ g  # north = −sin φ₀ t + cos φ₀ Δz, up = cos φ₀ t + sin φ₀ Δz
+        return enu[:2], enu[2]
 
     def to_geodetic(self, east: np.ndarray, north: np.ndarray | None = None, up: float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
