@@ -95,7 +95,11 @@ def load_revision(rev: str) -> SimpleNamespace:
     repo = Path(__file__).resolve().parents[1]
 
     def git(*args: str) -> str:
-        return subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True, text=True).stdout
+        run = subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, check=False)
+        if run.returncode:
+            last = (run.stderr.strip().splitlines() or ["?"])[-1]
+            raise SystemExit(f"bench_geo: --ab {rev}: git {args[0]} failed: {last}")
+        return run.stdout
 
     root = Path(tempfile.mkdtemp(prefix="bench_geo_ab_"))
     (root / "_ab_geo").mkdir()
