@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from types import SimpleNamespace
 
 import numpy as np
@@ -115,6 +117,17 @@ def test_local_frame_forward_map_is_pymap3d():
         np.testing.assert_allclose(up, u, rtol=0, atol=1e-8)
         np.testing.assert_allclose(f.to_enu(float(lat[0]), float(lon[0]), float(alt[0])), (e[0], n[0], u[0]),
                                    rtol=0, atol=1e-8)
+
+
+def test_wgs84_axes_are_pymap3d_and_replay_starts_without_it():
+    from aerotrack_ros.geo import wgs84
+
+    ell = pymap3d.Ellipsoid.from_name("wgs84")
+    assert (wgs84._A, wgs84._B) == (ell.semimajor_axis, ell.semiminor_axis)
+    # pymap3d (~0.2 s of imports) loads only when a geo frame is made: not for a replay without geo inputs
+    code = "import sys, aerotrack_ros.cli.replay, aerotrack_ros.ros.node; print('pymap3d' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert out.stdout.strip() == "False", out.stdout + out.stderr
 
 
 def test_local_frame_matches_pymap3d():

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
 
 import numpy as np
-import pymap3d
 
 _STEP_DEG = 1e-4
 # The last origin's derivatives are reused within ~100 m / 100 m of altitude (they change by < 2e-5
@@ -26,8 +27,9 @@ _STEP_DEG = 1e-4
 _REUSE_DEG, _REUSE_M = 1e-3, 100.0
 _JACOBIAN: list[tuple[float, float, float, np.ndarray] | None] = [None]
 _EARTH_R = 6_371_000.0
-WGS84 = pymap3d.Ellipsoid.from_name("wgs84")  # built once (pymap3d builds it per call otherwise)
-_A, _B = WGS84.semimajor_axis, WGS84.semiminor_axis
+# pymap3d's WGS84 semi-axes (test_geo_core checks them against pymap3d.Ellipsoid.from_name("wgs84")); pymap3d
+# itself is imported only where it is called: it costs ~0.2 s at start-up, and most runs have no geo input
+_A, _B = 6378137.0, 6356752.31424518
 _A2, _BA2 = _A**2, (_B / _A) ** 2
 
 
@@ -60,9 +62,11 @@ class LocalFrame:
                 and abs(cached[2] - self.alt) < _REUSE_M:
             object.__setattr__(self, "_inv", cached[3])  # a neighbour's: the Newton step absorbs the difference
             return
+        import pymap3d
+
         e, n, _ = pymap3d.geodetic2enu(np.array([self.lat + _STEP_DEG, self.lat]),
                                        np.array([self.lon, self.lon + _STEP_DEG]),
-                                       np.array([self.alt, self.alt]), self.lat, self.lon, self.alt, WGS84)
+                                       np.array([self.alt, self.alt]), self.lat, self.lon, self.alt, _wgs84())
         jac = np.array([[e[0], e[1]], [n[0], n[1]]]) / _STEP_DEG  # d(E, N) / d(lat, lon)
         inv = np.linalg.inv(jac)  # d(lat, lon) / d(E, N)
         object.__setattr__(self, "_inv", inv)
@@ -126,9 +130,19 @@ class LocalFrame:
         return rho * math.sin(dl), -s0 * t + c0 * dz, c0 * t + s0 * dz
 
 
+@lru_cache(maxsize=1)
+def _wgs84() -> Any:
+    """pymap3d's WGS84 ellipsoid, built once (pymap3d builds it per call otherwise)."""
+    import pymap3d
+
+    return pymap3d.Ellipsoid.from_name("wgs84")
+
+
 def distance_m(lat1: np.ndarray, lon1: np.ndarray, lat2: np.ndarray, lon2: np.ndarray) -> np.ndarray:
     """Horizontal distance between geodetic points (local ENU of the first, pymap3d), metres."""
     lat1, lon1 = np.atleast_1d(np.asarray(lat1, float)), np.atleast_1d(np.asarray(lon1, float))
     lat2, lon2 = np.atleast_1d(np.asarray(lat2, float)), np.atleast_1d(np.asarray(lon2, float))
+    import pymap3d
+
     e, n, _ = pymap3d.geodetic2enu(lat2, lon2, np.zeros_like(lat2), lat1, lon1, np.zeros_like(lat1))
     return np.hypot(e, n)
