@@ -16,6 +16,8 @@ recorded (quality_harness.run_ours); per segment age (frames since the keyframe)
   while its object is hidden, or IoU < 0.1 with it while it is visible), as a histogram;
 - HOTA of ours and of the ideal segmenter (GT masks, same prompts, same LIA) on the whole clip.
 
+A variant's ``kf.<fix>:=false`` switches a keyframe fix of ``flow_keyframe.FIXES`` off (bench_keyframe.py).
+
 Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_drift.py [--data UAVDT_GT_DIR] [--frames 125]
      [--variant NAME=P:=V,P:=V ...] [--sets mech,bags,uavdt] [--cost] [--out benchmarks/results/drift]
 → prints a summary, writes OUT.json and OUT.png (IoU vs segment age per mechanism, first and last variant).
@@ -36,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_keyframe import split_variant
 from quality_harness import metrics_of, run_ours, run_scripted
 from scenes import DEFAULT_DATA, ROOT, mech_bag, uavdt_bag
 
@@ -174,6 +177,10 @@ def one_scene(job: tuple) -> dict:
         bag = Path(source)
         gt_path = gt_beside(bag)
     gt = load_gt(gt_path)
+    from aerotrack_ros.backends import flow_keyframe
+
+    params, fixes = split_variant(params)  # kf.<fix>:=false: a keyframe fix off (flow_keyframe.FIXES)
+    flow_keyframe.FIXES.update(flow_keyframe.FIX_DEFAULTS | fixes)
     ours_run = run_ours(bag, parse_overrides(params))
     rec, ours_json = ours_run.rec, ours_run.results
     stats = drift_stats(rec, gt)
@@ -205,10 +212,14 @@ def cost(variants: list[tuple[str, list[str]]], frames: int) -> dict:
                 dets[stamp] = d
             elif "image" in m.topic and len(images) < frames:
                 images.append((m.msg.header.stamp.sec * 10**9 + m.msg.header.stamp.nanosec, image_to_rgb(m.msg)))
-        segs = []
+        from aerotrack_ros.backends import flow_keyframe
+
+        segs, fixes = [], []
         for _, params in pair:
-            s = resolve(parse_overrides(params))
+            rest, fx = split_variant(params)
+            s = resolve(parse_overrides(rest))
             segs.append(make_backend("segmenter", s.segmenter_backend, s.segmenter_params))
+            fixes.append(flow_keyframe.FIX_DEFAULTS | fx)
         ms = np.zeros((len(images), 2))
         for k, (stamp, img) in enumerate(images):
             prompts = None
@@ -216,6 +227,7 @@ def cost(variants: list[tuple[str, list[str]]], frames: int) -> dict:
                 prompts, _ = postprocess(dets.get(stamp, []), RecognizerConfig(), img.shape[:2])
             order = (0, 1) if k % 2 == 0 else (1, 0)  # alternate who goes first (caches)
             for j in order:
+                flow_keyframe.FIXES.update(fixes[j])
                 t0 = time.perf_counter()
                 segs[j].start(img, prompts) if prompts is not None else segs[j].track(img)
                 ms[k, j] = 1e3 * (time.perf_counter() - t0)
@@ -282,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     for v in args.variant or ["defaults="]:
         name, _, ps = v.partition("=")
         params = [p for p in ps.split(",") if p.strip()]
-        parse_overrides(params)  # a bad -p fails here
+        parse_overrides(split_variant(params)[0])  # a bad -p fails here
         variants.append((name, params))
     sets = {x for x in args.sets.split(",") if x}  # '' with --cost: the timing only
     args.workdir.mkdir(parents=True, exist_ok=True)

@@ -14,8 +14,8 @@ mask, precision (share of the mask on the object) and recall, and filed under on
 - ``clean``: none of these.
 
 Scenes: the mechanism presets, the bundled bags and UAVDT renders (scenes.py, cached as bench_drift).
-Variants are ``NAME=P:=V,...`` as in bench_drift; a parameter ``kf.<fix>:=false`` switches one of the
-keyframe fixes of ``flow_keyframe.FIXES`` off (benchmark-only switch, no node parameter).
+Variants are ``NAME=P:=V,...`` as in bench_drift; a parameter ``kf.<fix>:=true|false`` switches one of
+the keyframe fixes of ``flow_keyframe.FIXES`` on or off (benchmark-only switch, no node parameter).
 Each keyframe's ``start`` is timed for every variant on the same frame, alternating who goes first.
 
 Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_keyframe.py [--variant NAME=...] [--sets mech,bags,uavdt]
@@ -120,7 +120,7 @@ def one_scene(job: tuple) -> dict:
     gt = load_gt(gt_path)
     areas = [{t: m.area for t, m in fr.items()} for fr in gt.masks]
     segs = [make_segmenter(ps) for _, ps in variants]
-    defaults = {k: v for k, v in segs[0][2].FIXES.items()}
+    defaults = dict(segs[0][2].FIX_DEFAULTS)
     rows: dict[str, list] = {v: [] for v, _ in variants}
     ms = np.zeros(len(variants))
     dets: dict[int, list] = {}

@@ -28,16 +28,8 @@ log = logging.getLogger("aerotrack_ros.backends.flow_segmenter")  # one logger: 
 
 # Keyframe fixes, all on; benchmarks/bench_keyframe.py and bench_drift.py switch one off (``kf.<name>:=false``)
 # to A/B it in one run. Not a node parameter: the fixes are the segmenter's behaviour.
-FIXES: dict[str, bool] = {"occluder": True, "occ_major": True, "occ_guard": False, "margin": True, "chamfer": True,
-                          "occ_contrast": True}
-BAND_GAP = 2  # occluder band: from this many px outside the box ...
-BAND_MIN = 3  # ... this wide (at least; 20 % of the box's short side)
-BAND_SHARE = 0.03  # a colour bin holding this share of the band is the band's
-OCC_CROSS = 0.25  # an occluder's region holds at least this share of the band
-OCC_MAJOR = 0.5  # ... and only where it makes up at least this share of the colour mask
-OCC_CONTRAST = 40.0  # ... and whose mean colour is this far (RGB L2) from the rest of the band
-OCC_KEEP = 0.25  # occluder removal that would keep less than this share of the colour mask is not applied
-CHAMFER = 0.2  # box-shaped fallback mask: corners cut by this fraction of the short side (vehicle from above)
+FIXES: dict[str, bool] = {"margin": True}
+FIX_DEFAULTS = dict(FIXES)
 MARGIN_PX = 1  # GrabCut may extend the mask this far past the box (detector boxes cut objects by ~1 px)
 
 
@@ -83,31 +75,22 @@ class KeyframeMasks:
         roi = image[ry0:ry1, rx0:rx1]
         inbox = np.zeros(roi.shape[:2], bool)
         inbox[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = True
-        mask = occ = None
+        mask = None
         if cfg.mask_method != "box" and min(bw, bh) >= cfg.tiny_px and (~inbox).any():
             try:
-                if cfg.mask_method == "grabcut":
-                    mask = self._grabcut(roi, inbox)
-                elif FIXES["occluder"]:  # the colour mask less an occluder crossing the box edge
-                    raw, occ = _drop_occluder(roi, inbox, self._color_model(roi, inbox, raw=True),
-                                              (bx0 - rx0, by0 - ry0, bw, bh))
-                    mask = _largest_filled(raw) & inbox
-                else:
-                    mask = self._color_model(roi, inbox)
+                mask = (self._grabcut(roi, inbox) if cfg.mask_method == "grabcut"
+                        else self._color_model(roi, inbox))
             except cv2.error as exc:  # degenerate ROI for GrabCut: use the fallback
                 log.debug("local id %d: %s failed (%s), using ellipse", local_id, cfg.mask_method, exc)
             if mask is not None and np.count_nonzero(mask) < MIN_FILL * bw * bh:
                 mask = None
-        if mask is None:  # the box itself, or its inscribed ellipse (less an occluder found in it)
+        if mask is None:  # the box itself, or its inscribed ellipse
             mask = np.zeros(roi.shape[:2], bool)
             mask[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = (
-                np.ones((bh, bw), bool) if cfg.mask_method == "box"
-                else _chamfered(bh, bw) if FIXES["chamfer"] else _ellipse(bh, bw))
-            if occ is not None and np.count_nonzero(mask & ~occ) >= 16:
-                mask &= ~occ
+                np.ones((bh, bw), bool) if cfg.mask_method == "box" else _ellipse(bh, bw))
         base = mask  # the colour model's mask: the drift tolerance comes from it, refined or not
         if cfg.refine == "grabcut" and cfg.mask_method == "color" and min(bw, bh) >= cfg.tiny_px:
-            refined = self._refine(roi, inbox, mask, (bx0 - rx0, by0 - ry0, bw, bh), occ)
+            refined = self._refine(roi, inbox, mask, (bx0 - rx0, by0 - ry0, bw, bh))
             if refined is not None and np.count_nonzero(refined) >= MIN_FILL * bw * bh:
                 mask = refined
         tight = _tight(mask, rx0, ry0)
@@ -143,21 +126,23 @@ class KeyframeMasks:
         ring = cv2.dilate(inner.astype(np.uint8), np.ones((3, 3), np.uint8))  # flat blob: its outline
         return patch, ring.astype(np.float32)
 
-    def _color_model(self, roi: np.ndarray, inbox: np.ndarray, raw: bool = False) -> np.ndarray:
-        """Foreground = colours ``color_ratio`` times more frequent inside the box than in the ring (8³ bins);
-        ``raw``: every such pixel, else its largest region, filled."""
+    def _color_model(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
+        """Foreground = colours ``color_ratio`` times more frequent inside the box than in the ring (8³ bins)."""
         q = (roi >> 5).astype(np.int32)
         idx = (q[..., 0] << 6) | (q[..., 1] << 3) | q[..., 2]
         h_in = np.bincount(idx[inbox], minlength=512) / max(1, np.count_nonzero(inbox))
         h_out = np.bincount(idx[~inbox], minlength=512) / max(1, np.count_nonzero(~inbox))
         fg = (h_in[idx] > self.config.color_ratio * h_out[idx]) & inbox
         fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-        return fg.astype(bool) & inbox if raw else _largest_filled(fg.astype(bool)) & inbox
+        return _largest_filled(fg.astype(bool)) & inbox
 
     def _refine(self, roi: np.ndarray, inbox: np.ndarray, fg: np.ndarray,
-                box: tuple[int, int, int, int], occ: np.ndarray | None = None) -> np.ndarray | None:
+                box: tuple[int, int, int, int]) -> np.ndarray | None:
         """GrabCut seeded by the colour mask ``fg``: its 3 x 3 erosion is sure object, the mask probable
-        object, the rest of the box probable background, the ring background (None: GrabCut failed).
+        object, the rest of the box and ``MARGIN_PX`` around it probable background, the ring background
+        (None: GrabCut failed). The margin: a detector's box edge is off by ~1 px (the bundled bags' emulated
+        detector: 1 px std per edge), so a box-clipped mask loses the object's edge rows; letting GrabCut
+        take them back raised the keyframe IoU on every set (benchmarks/results/keyframe_margin.json).
 
         The colour model takes in the cast shadow and the background in the box corners of turned
         vehicles (masks too large rather than too small); GrabCut's colour mixtures plus its edge term
@@ -172,13 +157,12 @@ class KeyframeMasks:
         sub_in, sub_fg = inbox[sl], fg[sl]
         gc = np.full(sub_in.shape, cv2.GC_BGD, np.uint8)
         allowed = inbox
-        if FIXES["margin"]:  # the detector's box may cut the object: GrabCut decides a few px past it
-            allowed = _grown(inbox, x, y, bw, bh, MARGIN_PX)
+        if FIXES["margin"]:  # the detector's box may cut the object: GrabCut decides a pixel past it
+            allowed = np.zeros_like(inbox)
+            allowed[max(0, y - MARGIN_PX):y + bh + MARGIN_PX, max(0, x - MARGIN_PX):x + bw + MARGIN_PX] = True
         gc[allowed[sl]] = cv2.GC_PR_BGD
         gc[sub_fg] = cv2.GC_PR_FGD
         gc[cv2.erode(sub_fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)] = cv2.GC_FGD
-        if occ is not None:  # the occluder's pixels: background, whatever the colour model said
-            gc[occ[sl]] = cv2.GC_BGD
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
         try:
             _seed_grabcut()
@@ -189,8 +173,7 @@ class KeyframeMasks:
             return None
         out = np.zeros(inbox.shape, bool)
         out[sl] = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
-        out = _largest_filled(out) & allowed
-        return out & ~occ if occ is not None else out
+        return _largest_filled(out) & allowed
 
     def _grabcut(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
         ys, xs = np.nonzero(inbox)
@@ -202,63 +185,3 @@ class KeyframeMasks:
                     cv2.GC_INIT_WITH_RECT)
         fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
         return _largest_filled(fg) & inbox
-
-
-def _grown(inbox: np.ndarray, x: int, y: int, bw: int, bh: int, px: int) -> np.ndarray:
-    out = np.zeros_like(inbox)
-    out[max(0, y - px):y + bh + px, max(0, x - px):x + bw + px] = True
-    return out
-
-
-def _drop_occluder(roi: np.ndarray, inbox: np.ndarray, fg: np.ndarray,
-                   box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray | None]:
-    """Remove from the colour mask ``fg`` an occluder that crosses the box edge (tree canopy, overpass).
-
-    The detector's box is the object's visible extent, so the object stays inside it; something that
-    also lies in a band a few px outside the box, in the same colours and connected to the box edge
-    through them, is in front of or beside the object, not the object. The colour model keeps such a
-    canopy when it fills much of the box (its colours are then more frequent inside than in the ring).
-    Returns (the mask without it, its pixels) or (``fg``, None) when nothing crosses (or, with the
-    guard, too little of the mask would be left)."""
-    x, y, bw, bh = box
-    width = max(BAND_MIN, int(0.2 * min(bw, bh)))
-    around = _grown(inbox, x, y, bw, bh, BAND_GAP + width) & ~inbox
-    band = around & ~_grown(inbox, x, y, bw, bh, BAND_GAP)
-    n_band = int(np.count_nonzero(band))
-    if n_band < 8 or not fg.any():
-        return fg, None
-    q = (roi >> 5).astype(np.int32)
-    idx = (q[..., 0] << 6) | (q[..., 1] << 3) | q[..., 2]
-    # the mask's colours that the band holds too (the road's are not the mask's: they do not connect)
-    theirs = (np.bincount(idx[band], minlength=512) >= max(2.0, BAND_SHARE * n_band)) & (
-        np.bincount(idx[fg], minlength=512) > 0)
-    cand = (fg | around) & theirs[idx]
-    _, lab = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
-    # an occluder is large where it crosses: it holds a good share of the whole band (a cast shadow or a
-    # neighbour's edge in the object's own dark shades holds a thin strip of it)
-    per = np.bincount(lab[band & cand], minlength=int(lab.max()) + 1)
-    per[0] = 0
-    crossing = np.nonzero(per >= OCC_CROSS * n_band)[0]
-    occ = np.isin(lab, crossing) & fg
-    if not occ.any():
-        return fg, None
-    if FIXES["occ_major"] and np.count_nonzero(occ) < OCC_MAJOR * np.count_nonzero(fg):
-        return fg, None  # the colour mask is mostly the object: GrabCut trims the rest
-    rest = band & ~cand  # the band's other pixels: the road around the box
-    if FIXES["occ_contrast"] and rest.any() and float(
-            np.linalg.norm(roi[occ].mean(axis=0) - roi[rest].mean(axis=0))) < OCC_CONTRAST:
-        return fg, None  # road-like colours crossing the box: a low-contrast object, not an occluder
-    kept = fg & ~occ
-    if FIXES["occ_guard"] and np.count_nonzero(kept) < OCC_KEEP * np.count_nonzero(fg):
-        return fg, None
-    return kept, occ
-
-
-def _chamfered(h: int, w: int) -> np.ndarray:
-    """The box with its corners cut at 45° by ``CHAMFER`` of its short side: a vehicle seen from above
-    fills ~0.9 of its box, which the inscribed ellipse (π/4) cannot reach."""
-    k = int(round(CHAMFER * min(h, w)))
-    if k < 1:
-        return np.ones((h, w), bool)
-    yy, xx = np.mgrid[0:h, 0:w]
-    return np.minimum(yy, h - 1 - yy) + np.minimum(xx, w - 1 - xx) >= k - 1
