@@ -16,7 +16,7 @@ recorded (quality_harness.run_ours); per segment age (frames since the keyframe)
   while its object is hidden, or IoU < 0.1 with it while it is visible), as a histogram;
 - HOTA of ours and of the ideal segmenter (GT masks, same prompts, same LIA) on the whole clip.
 
-A variant's ``kf.<fix>:=false`` switches a keyframe fix of ``flow_keyframe.FIXES`` off (bench_keyframe.py).
+A variant's ``kf.<fix>:=true|false`` switches a keyframe candidate of ``flow_keyframe.FIXES`` (bench_keyframe.py).
 
 Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_drift.py [--data UAVDT_GT_DIR] [--frames 125]
      [--variant NAME=P:=V,P:=V ...] [--sets mech,bags,uavdt] [--cost] [--out benchmarks/results/drift]
@@ -179,7 +179,7 @@ def one_scene(job: tuple) -> dict:
     gt = load_gt(gt_path)
     from aerotrack_ros.backends import flow_keyframe
 
-    params, fixes = split_variant(params)  # kf.<fix>:=false: a keyframe fix off (flow_keyframe.FIXES)
+    params, fixes = split_variant(params)  # kf.<fix>:=true|false: a keyframe candidate (flow_keyframe.FIXES)
     flow_keyframe.FIXES.update(flow_keyframe.FIX_DEFAULTS | fixes)
     ours_run = run_ours(bag, parse_overrides(params))
     rec, ours_json = ours_run.rec, ours_run.results

@@ -15,7 +15,7 @@ mask, precision (share of the mask on the object) and recall, and filed under on
 
 Scenes: the mechanism presets, the bundled bags and UAVDT renders (scenes.py, cached as bench_drift).
 Variants are ``NAME=P:=V,...`` as in bench_drift; a parameter ``kf.<fix>:=true|false`` switches one of
-the keyframe fixes of ``flow_keyframe.FIXES`` on or off (benchmark-only switch, no node parameter).
+the keyframe candidates of ``flow_keyframe.FIXES`` on or off (benchmark-only switch, no node parameter).
 Each keyframe's ``start`` is timed for every variant on the same frame, alternating who goes first.
 
 Run: PYTHONPATH=. .venv/bin/python benchmarks/bench_keyframe.py [--variant NAME=...] [--sets mech,bags,uavdt]

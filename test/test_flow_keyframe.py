@@ -1,6 +1,8 @@
 """Keyframe masks of the flow segmenter (flow_keyframe.py): the box → mask path.
 
-- a detector box that cuts the object by a pixel: GrabCut takes the cut edge back (``MARGIN_PX``), never more;
+- the margin candidate (``flow_keyframe.FIXES["margin"]``, off by default: docs/quality.md): with it, a
+  detector box that cuts the object by a pixel gets the cut edge back, never more; without it the mask is
+  clipped to the box;
 - through the user's commands: aerotrack-generate-bag renders objects under trees (mech_occluders),
   aerotrack-replay publishes masks; the share of each keyframe mask's pixels on its object (exact GT):
   high for objects in the open; for objects partly under a canopy a guard at today's level plus a strict

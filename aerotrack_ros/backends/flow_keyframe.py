@@ -26,9 +26,10 @@ from aerotrack_ros.backends.flow_state import (
 
 log = logging.getLogger("aerotrack_ros.backends.flow_segmenter")  # one logger: the end reasons are read from it
 
-# Keyframe fixes, all on; benchmarks/bench_keyframe.py and bench_drift.py switch one off (``kf.<name>:=false``)
-# to A/B it in one run. Not a node parameter: the fixes are the segmenter's behaviour.
-FIXES: dict[str, bool] = {"margin": True}
+# Keyframe-mask candidates for A/B runs (benchmarks/bench_keyframe.py, bench_drift.py: ``kf.<name>:=true``);
+# not node parameters. ``margin`` is off: it raised the keyframe IoU on every set but lowered the UAVDT
+# renders' HOTA ratio (0.722 -> 0.720, results/drift_keyframe.json), so it failed the all-sets rule.
+FIXES: dict[str, bool] = {"margin": False}
 FIX_DEFAULTS = dict(FIXES)
 MARGIN_PX = 1  # GrabCut may extend the mask this far past the box (detector boxes cut objects by ~1 px)
 
@@ -139,10 +140,11 @@ class KeyframeMasks:
     def _refine(self, roi: np.ndarray, inbox: np.ndarray, fg: np.ndarray,
                 box: tuple[int, int, int, int]) -> np.ndarray | None:
         """GrabCut seeded by the colour mask ``fg``: its 3 x 3 erosion is sure object, the mask probable
-        object, the rest of the box and ``MARGIN_PX`` around it probable background, the ring background
-        (None: GrabCut failed). The margin: a detector's box edge is off by ~1 px (the bundled bags' emulated
-        detector: 1 px std per edge), so a box-clipped mask loses the object's edge rows; letting GrabCut
-        take them back raised the keyframe IoU on every set (benchmarks/results/keyframe_margin.json).
+        object, the rest of the box (with ``FIXES["margin"]``: and ``MARGIN_PX`` around it) probable
+        background, the ring background (None: GrabCut failed). The margin: a detector's box edge is off
+        by ~1 px (the bundled bags' emulated detector: 1 px std per edge), so a box-clipped mask loses
+        the object's edge rows; letting GrabCut take them back raises the keyframe IoU on every set
+        (results/keyframe_margin.json) but not the HOTA on the UAVDT renders (drift_keyframe.json): off.
 
         The colour model takes in the cast shadow and the background in the box corners of turned
         vehicles (masks too large rather than too small); GrabCut's colour mixtures plus its edge term
