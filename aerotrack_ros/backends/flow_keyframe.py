@@ -29,7 +29,7 @@ log = logging.getLogger("aerotrack_ros.backends.flow_segmenter")  # one logger: 
 # Keyframe-mask candidates for A/B runs (benchmarks/bench_keyframe.py, bench_drift.py: ``kf.<name>:=true``);
 # not node parameters. ``margin`` is off: it raised the keyframe IoU on every set but lowered the UAVDT
 # renders' HOTA ratio (0.722 -> 0.720, results/drift_keyframe.json), so it failed the all-sets rule.
-FIXES: dict[str, bool] = {"margin": False, "occluder": False}
+FIXES: dict[str, bool] = {"margin": False}
 FIX_DEFAULTS = dict(FIXES)
 MARGIN_PX = 1  # GrabCut may extend the mask this far past the box (detector boxes cut objects by ~1 px)
 
@@ -76,17 +76,11 @@ class KeyframeMasks:
         roi = image[ry0:ry1, rx0:rx1]
         inbox = np.zeros(roi.shape[:2], bool)
         inbox[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = True
-        mask = occ = None
+        mask = None
         if cfg.mask_method != "box" and min(bw, bh) >= cfg.tiny_px and (~inbox).any():
             try:
-                if cfg.mask_method == "grabcut":
-                    mask = self._grabcut(roi, inbox)
-                elif FIXES["occluder"] and min(bw, bh) >= OCC_MIN_PX:
-                    raw, occ = _drop_occluder(roi, inbox, self._color_model(roi, inbox, raw=True),
-                                              (bx0 - rx0, by0 - ry0, bw, bh))
-                    mask = _largest_filled(raw) & inbox
-                else:
-                    mask = self._color_model(roi, inbox)
+                mask = (self._grabcut(roi, inbox) if cfg.mask_method == "grabcut"
+                        else self._color_model(roi, inbox))
             except cv2.error as exc:  # degenerate ROI for GrabCut: use the fallback
                 log.debug("local id %d: %s failed (%s), using ellipse", local_id, cfg.mask_method, exc)
             if mask is not None and np.count_nonzero(mask) < MIN_FILL * bw * bh:
@@ -95,11 +89,9 @@ class KeyframeMasks:
             mask = np.zeros(roi.shape[:2], bool)
             mask[by0 - ry0:by1 - ry0, bx0 - rx0:bx1 - rx0] = (
                 np.ones((bh, bw), bool) if cfg.mask_method == "box" else _ellipse(bh, bw))
-            if occ is not None and np.count_nonzero(mask & ~occ) >= 16:
-                mask &= ~occ
         base = mask  # the colour model's mask: the drift tolerance comes from it, refined or not
         if cfg.refine == "grabcut" and cfg.mask_method == "color" and min(bw, bh) >= cfg.tiny_px:
-            refined = self._refine(roi, inbox, mask, (bx0 - rx0, by0 - ry0, bw, bh), occ)
+            refined = self._refine(roi, inbox, mask, (bx0 - rx0, by0 - ry0, bw, bh))
             if refined is not None and np.count_nonzero(refined) >= MIN_FILL * bw * bh:
                 mask = refined
         tight = _tight(mask, rx0, ry0)
@@ -135,7 +127,7 @@ class KeyframeMasks:
         ring = cv2.dilate(inner.astype(np.uint8), np.ones((3, 3), np.uint8))  # flat blob: its outline
         return patch, ring.astype(np.float32)
 
-    def _color_model(self, roi: np.ndarray, inbox: np.ndarray, raw: bool = False) -> np.ndarray:
+    def _color_model(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
         """Foreground = colours ``color_ratio`` times more frequent inside the box than in the ring (8³ bins)."""
         q = (roi >> 5).astype(np.int32)
         idx = (q[..., 0] << 6) | (q[..., 1] << 3) | q[..., 2]
@@ -143,10 +135,10 @@ class KeyframeMasks:
         h_out = np.bincount(idx[~inbox], minlength=512) / max(1, np.count_nonzero(~inbox))
         fg = (h_in[idx] > self.config.color_ratio * h_out[idx]) & inbox
         fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-        return fg.astype(bool) & inbox if raw else _largest_filled(fg.astype(bool)) & inbox
+        return _largest_filled(fg.astype(bool)) & inbox
 
     def _refine(self, roi: np.ndarray, inbox: np.ndarray, fg: np.ndarray,
-                box: tuple[int, int, int, int], occ: np.ndarray | None = None) -> np.ndarray | None:
+                box: tuple[int, int, int, int]) -> np.ndarray | None:
         """GrabCut seeded by the colour mask ``fg``: its 3 x 3 erosion is sure object, the mask probable
         object, the rest of the box (with ``FIXES["margin"]``: and ``MARGIN_PX`` around it) probable
         background, the ring background (None: GrabCut failed). The margin: a detector's box edge is off
@@ -173,8 +165,6 @@ class KeyframeMasks:
         gc[allowed[sl]] = cv2.GC_PR_BGD
         gc[sub_fg] = cv2.GC_PR_FGD
         gc[cv2.erode(sub_fg.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)] = cv2.GC_FGD
-        if occ is not None:  # the occluder's pixels: background, whatever the colour model said
-            gc[occ[sl]] = cv2.GC_BGD
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
         try:
             _seed_grabcut()
@@ -185,8 +175,7 @@ class KeyframeMasks:
             return None
         out = np.zeros(inbox.shape, bool)
         out[sl] = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
-        out = _largest_filled(out) & allowed
-        return out & ~occ if occ is not None else out
+        return _largest_filled(out) & allowed
 
     def _grabcut(self, roi: np.ndarray, inbox: np.ndarray) -> np.ndarray:
         ys, xs = np.nonzero(inbox)
@@ -198,59 +187,3 @@ class KeyframeMasks:
                     cv2.GC_INIT_WITH_RECT)
         fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
         return _largest_filled(fg) & inbox
-
-
-OCC_MIN_PX = 16  # occluder removal: boxes with both sides at least this (small boxes: shadows look alike)
-BAND_GAP = 2  # occluder band: from this many px outside the box ...
-BAND_MIN = 3  # ... this wide (at least; 20 % of the box's short side)
-BAND_SHARE = 0.03  # a colour bin holding this share of the band is the band's
-OCC_CROSS = 0.25  # an occluder's region holds at least this share of the band
-OCC_MAJOR = 0.8  # ... makes up at least this share of the colour mask (the box is mostly the occluder)
-OCC_CONTRAST = 40.0  # ... and its mean colour is this far (RGB L2) from the rest of the band
-
-
-def _grown(inbox: np.ndarray, x: int, y: int, bw: int, bh: int, px: int) -> np.ndarray:
-    out = np.zeros_like(inbox)
-    out[max(0, y - px):y + bh + px, max(0, x - px):x + bw + px] = True
-    return out
-
-
-def _drop_occluder(roi: np.ndarray, inbox: np.ndarray, fg: np.ndarray,
-                   box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray | None]:
-    """Remove from the colour mask ``fg`` an occluder that crosses the box edge (tree canopy, overpass).
-
-    The detector's box is the object's visible extent, so the object stays inside it; something that
-    also lies in a band a few px outside the box, in the same colours and connected to the box edge
-    through them, is in front of or beside the object, not the object. The colour model keeps such a
-    canopy when it fills much of the box (its colours are then more frequent inside than in the ring).
-    Returns (the mask without it, its pixels) or (``fg``, None)."""
-    x, y, bw, bh = box
-    width = max(BAND_MIN, int(0.2 * min(bw, bh)))
-    around = _grown(inbox, x, y, bw, bh, BAND_GAP + width) & ~inbox
-    band = around & ~_grown(inbox, x, y, bw, bh, BAND_GAP)
-    n_band = int(np.count_nonzero(band))
-    if n_band < 8 or not fg.any():
-        return fg, None
-    q = (roi >> 5).astype(np.int32)
-    idx = (q[..., 0] << 6) | (q[..., 1] << 3) | q[..., 2]
-    # the mask's colours that the band holds too (the road's are not the mask's: they do not connect)
-    theirs = (np.bincount(idx[band], minlength=512) >= max(2.0, BAND_SHARE * n_band)) & (
-        np.bincount(idx[fg], minlength=512) > 0)
-    cand = (fg | around) & theirs[idx]
-    _, lab = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
-    # an occluder is large where it crosses: it holds a good share of the whole band (a cast shadow or a
-    # neighbour's edge in the object's own dark shades holds a thin strip of it)
-    per = np.bincount(lab[band & cand], minlength=int(lab.max()) + 1)
-    per[0] = 0
-    crossing = np.nonzero(per >= OCC_CROSS * n_band)[0]
-    occ = np.isin(lab, crossing) & fg
-    if not occ.any():
-        return fg, None
-    if np.count_nonzero(occ) < OCC_MAJOR * np.count_nonzero(fg):
-        return fg, None  # the colour mask is mostly the object: GrabCut trims the rest
-    rest = band & ~cand  # the band's other pixels: the road around the box
-    if rest.any() and float(
-            np.linalg.norm(roi[occ].mean(axis=0) - roi[rest].mean(axis=0))) < OCC_CONTRAST:
-        return fg, None  # road-like colours crossing the box: a low-contrast object, not an occluder
-    return fg & ~occ, occ
-
