@@ -26,7 +26,8 @@ _REC = struct.Struct("<qqi")  # spill record header: previous record of the trac
 @dataclass
 class _Track:
     label: str
-    score_sum: float = 0.0
+    score_sum: float = 0.0  # over the scored records (a Recognizer confidence)
+    n_scored: int = 0
     n: int = 0  # records (valid frames)
     last: int = -1  # spill offset of the track's newest record
     last_slot: int = -1  # frame slot of that record (a slot is recorded once per track)
@@ -71,7 +72,9 @@ class YtvisResults:
             t = self._tracks.setdefault((inst.global_id, inst.label), _Track(inst.label))
             if slot <= t.last_slot:  # frames come in order; a repeated slot keeps its first record
                 continue
-            t.score_sum += float(inst.score)
+            if getattr(inst, "scored", True):
+                t.score_sum += float(inst.score)
+                t.n_scored += 1
             t.n += 1
             seg = encoded[inst.global_id] if encoded and inst.global_id in encoded else rle.encode(inst.mask)
             data = json.dumps(seg).encode()
@@ -97,8 +100,10 @@ class YtvisResults:
         yield from ("null" for _ in range(self.frames - nxt))
 
     def _head(self, gid: int, label: str, t: _Track) -> dict:
-        conf = t.score_sum / t.n if t.n else 1.0
-        score = conf * math.sqrt(t.n / self.frames) if self.frames else 0.0
+        # as released (ytvis_utils): mean Recognizer confidence x sqrt(coverage); a track without any (SAM3's
+        # own objects, Native SAM3) scores its coverage alone, valid frames / video frames
+        coverage = t.n / self.frames if self.frames else 0.0
+        score = t.score_sum / t.n_scored * math.sqrt(coverage) if t.n_scored else coverage
         return {"video_id": self.video_id, "category_id": self.category_id(label), "label": label,
                 "track_id": gid, "score": round(min(1.0, max(0.0, score)), 6)}
 

@@ -41,8 +41,9 @@ def make(model: Path, **kw) -> Sam3VideoSegmenter:
 
 
 def test_recognizer_boxes_are_objects_by_prompt_and_state_is_pruned(model) -> None:
-    # SAM3's own detections off (threshold 1): only the Recognizer's boxes are tracked.
-    seg = make(model, new_det_threshold=1.0, detection_threshold=1.0)
+    # SAM3's own detections off (threshold 1): only the Recognizer's boxes are tracked; hot-start off (it
+    # would remove them: SAM3's detector never confirms them, test_hf_sam3_released)
+    seg = make(model, new_det_threshold=1.0, detection_threshold=1.0, hotstart_delay=0)
     assert isinstance(seg, Segmenter)
     clip = frames(22)
     out = seg.start(clip[0], PROMPTS)
@@ -63,7 +64,7 @@ def test_recognizer_boxes_are_objects_by_prompt_and_state_is_pruned(model) -> No
 
 
 def test_unpruned_session_grows(model) -> None:
-    seg = make(model, new_det_threshold=1.0, detection_threshold=1.0, prune_history=False)
+    seg = make(model, new_det_threshold=1.0, detection_threshold=1.0, prune_history=False, hotstart_delay=0)
     clip = frames(20)
     seg.start(clip[0], PROMPTS[:1])
     for img in clip[1:]:

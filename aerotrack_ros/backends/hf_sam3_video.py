@@ -1,23 +1,29 @@
 """SAM3 video Segmenter (paper's SAM3 rows): the full Sam3VideoModel, detector + tracker, text prompts.
 
-Streaming, one ``forward(frame=...)`` per frame: on every frame SAM3's own detector runs with the text
-prompts (the query phrases, ``set_phrases``; else the prompts' labels), new detections above
-``new_det_threshold`` become new objects (at most ``max_objects`` live, the paper's N), and its tracker
-propagates every object. ``start`` (the keyframe):
+Streaming, one frame per call: on every frame SAM3's own detector runs with the text prompts (the query
+phrases, ``set_phrases``; else the prompts' labels), new detections above ``new_det_threshold`` become
+new objects while fewer than ``max_objects`` (the paper's N) are live, and its tracker propagates every
+object. The released SAM3 settings are the defaults (``hf_sam3_model``: 2 mask memories, 4 object
+pointers, pruning to the ``num_maskmem`` window, keep-alive cap 4, hot-start over 15 frames).
+``start`` (the keyframe):
 
 - ``reset_per_segment=True`` (AeroTrack-SAM3): a fresh session per segment; with ``box_prompts`` the
-  Recognizer's boxes are added as tracker objects with box prompts (as the released YOLO-World + SAM3
-  variant does), object id ``j + 1`` ↔ ``prompts[j]``. Objects SAM3 finds itself get ids above
-  ``len(prompts)`` and are described in ``extra_prompts`` (label = the text prompt that found them,
-  score = SAM3's detection score, box where first seen).
-- ``reset_per_segment=False`` (the paper's Native SAM3): one session for the whole stream, text prompts
-  only (``box_prompts`` must be false); memory grows with the video, as the paper's memory figure shows.
-  Every object is an "extra" one: local ids above ``len(prompts)``, renumbered per segment.
+  Recognizer's boxes are added as tracker objects with box prompts (as the released GDINO / YOLO-World +
+  SAM3 variants do), object id ``j + 1`` ↔ ``prompts[j]``; with ``box_prompt_limit: max_detections`` the
+  engine hands over up to ``recognizer.max_detections`` boxes (``prompts_up_to_max_detections``) and N
+  caps SAM3's own new objects only. Objects SAM3 finds itself get ids above ``len(prompts)`` and are
+  described in ``extra_prompts`` (label = the text prompt that found them, score = SAM3's detection
+  score, ``scored=False``: no Recognizer confidence; box where first seen).
+- ``reset_per_segment=False`` (the paper's Native SAM3, BL1): one session for the whole stream, text
+  prompts only (``box_prompts`` must be false); memory grows with the video and the object count. With
+  ``prompt_once`` (released) the session is prompted once with the query and the engine starts no
+  further segment while the query is unchanged (``prompted_once_with``): SAM3's own objects keep their
+  local ids for the whole stream. Every object is an "extra" one: local ids above ``len(prompts)``.
 
-Inside a segment the session is pruned after every frame (``prune_history``) like the SAM2 back-ends.
-Returned masks are full-frame bool arrays. Without the hub kernel ``kernels-community/cv-utils``
-(offline machines) transformers skips SAM3's detection NMS and mask hole filling; this module then
-installs a small stand-in (``_CvUtilsFallback``) so that SAM3 behaves as designed.
+Inside a segment the session is pruned after every frame (``prune_history``). Returned masks are
+full-frame bool arrays. Without the hub kernel ``kernels-community/cv-utils`` (offline machines)
+transformers skips SAM3's detection NMS and mask hole filling; a small stand-in is installed then
+(``hf_sam3_model._CvUtilsFallback``).
 """
 
 from __future__ import annotations
@@ -38,8 +44,17 @@ from aerotrack_ros.backends.hf_common import (
     resolve_dtype,
     writable,
 )
+from aerotrack_ros.backends.hf_sam3_model import (  # noqa: F401 - the stand-in is re-exported for its tests
+    _CvUtilsFallback,
+    _install_cv_utils_fallback,
+    apply_tracker_memory,
+    box_of,
+    memory_settings,
+)
 from aerotrack_ros.core.fields import check_fields, spec
 from aerotrack_ros.core.types import Detection, check_box
+
+PROMPT_LIMITS = ("max_detections", "budget")
 
 logger = logging.getLogger(__name__)
 
@@ -54,9 +69,15 @@ class Sam3VideoSegmenterConfig:
     box_prompts: bool = True  # add the Recognizer's boxes as objects (AeroTrack-SAM3); false: text prompts only
     new_det_threshold: float = spec(0.7, lo=0.0, hi=1.0)  # SAM3's threshold for a detection to become a new object (paper: per category)
     detection_threshold: float = spec(0.5, lo=0.0, hi=1.0)  # SAM3's detection score threshold (checkpoint default 0.5)
-    max_objects: int = spec(10000, lo=1)  # cap on live objects, SAM3's own included (paper: the budget N)
-    prune_history: bool = True  # keep only the tracker's memory window inside a segment
+    max_objects: int = spec(10000, lo=1)  # SAM3 adds its own new objects only while fewer are live (paper: the budget N)
+    box_prompt_limit: str = spec("max_detections", choices=PROMPT_LIMITS)  # boxes injected: up to recognizer.max_detections (released) | the first budget N
+    num_maskmem: int = spec(2, lo=1)  # tracker mask memories, the prompted frame included (released sam3_tuning: 2; checkpoint: 7)
+    max_obj_ptrs_in_encoder: int = spec(4, lo=1)  # object pointers the tracker attends to (released sam3_tuning: 4; checkpoint: 16)
+    max_trk_keep_alive: int = spec(4, lo=0)  # SAM3's keep-alive cap (released: 4; checkpoint: 30)
+    hotstart_delay: int = spec(15, lo=0)  # SAM3's hot-start window in frames (released: 15): young unmatched / duplicate objects removed; 0 = off
+    prune_history: bool = True  # keep only the num_maskmem window of tracker memory (released pruning)
     reset_per_segment: bool = True  # False: one session for the whole stream = the paper's Native SAM3
+    prompt_once: bool = True  # native mode: prompted once per stream, no further segment while the query stands (released BL1)
     local_files_only: bool = False  # never contact the hub
 
     def __post_init__(self) -> None:
@@ -64,58 +85,6 @@ class Sam3VideoSegmenterConfig:
         if not self.reset_per_segment and self.box_prompts:
             raise ValueError("segmenter.reset_per_segment:=false is the paper's Native SAM3, prompted by text only: "
                              "set segmenter.box_prompts:=false too")
-
-
-class _CvUtilsFallback:
-    """Stand-in for the hub kernel ``kernels-community/cv-utils`` (unreachable offline).
-
-    transformers' SAM3 video model uses it for the detector's mask-NMS (``generic_nms``) and for mask
-    hole filling / sprinkle removal (``cc_2d``); without it both are silently skipped, so duplicate
-    detections become duplicate objects. Written here because the kernel is only on the hub; the
-    semantics follow transformers' calls: greedy NMS over a given IoU matrix, and 8-connected
-    components with each pixel's component area.
-    """
-
-    @staticmethod
-    def generic_nms(ious: Any, probs: Any, iou_threshold: float, use_iou_matrix: bool = True) -> Any:
-        import torch
-
-        order = torch.argsort(probs.float(), descending=True, stable=True).tolist()
-        over = (ious > iou_threshold).cpu().numpy()
-        suppressed = np.zeros(len(order), dtype=bool)
-        keep = []
-        for i in order:
-            if suppressed[i]:
-                continue
-            keep.append(i)
-            suppressed |= over[i]
-        return torch.tensor(keep, dtype=torch.int64, device=probs.device)
-
-    @staticmethod
-    def cc_2d(mask: Any, get_counts: bool = True) -> tuple[Any, Any]:
-        import cv2
-        import torch
-
-        arr = mask.to(torch.uint8).cpu().numpy()  # (N, 1, H, W)
-        labels = np.zeros(arr.shape, dtype=np.int32)
-        counts = np.zeros(arr.shape, dtype=np.int32)
-        for n in range(arr.shape[0]):
-            _, lab, stats, _ = cv2.connectedComponentsWithStats(arr[n, 0], connectivity=8)
-            areas = stats[:, cv2.CC_STAT_AREA].astype(np.int32)
-            areas[0] = 0  # cv2's label 0 is the zero pixels, which are not a component of the mask
-            labels[n, 0] = lab
-            counts[n, 0] = areas[lab]
-        return (torch.from_numpy(labels).to(mask.device), torch.from_numpy(counts).to(mask.device))
-
-
-def _install_cv_utils_fallback() -> None:
-    from transformers.models.sam3_video import modeling_sam3_video as m
-
-    m._load_cv_utils_kernel_once()
-    if not m.cv_utils_kernel:
-        m.cv_utils_kernel = _CvUtilsFallback()
-        logger.info("SAM3 video: hub kernel cv-utils unavailable; using aerotrack's NMS / connected-components "
-                    "stand-in")
 
 
 class Sam3VideoSegmenter(SessionViews):
@@ -141,13 +110,20 @@ class Sam3VideoSegmenter(SessionViews):
         self.processor = load_pretrained(Sam3VideoProcessor, name, "segmenter.model", local_files_only=lfo)
         self.model = load_pretrained(Sam3VideoModel, name, "segmenter.model", local_files_only=lfo)
         self.model.to(device=self.device, dtype=self.dtype).eval()
-        m = self.model
-        m.new_det_thresh = float(self.config.new_det_threshold)
-        m.score_threshold_detection = float(self.config.detection_threshold)
-        m.max_num_objects = int(self.config.max_objects)
+        m, cfg = self.model, self.config
+        m.new_det_thresh = float(cfg.new_det_threshold)
+        m.score_threshold_detection = float(cfg.detection_threshold)
+        m.max_num_objects = int(cfg.max_objects)
+        # the released sam3_tuning and category settings (hf_sam3_model's docstring: where transformers reads them)
+        apply_tracker_memory(m.tracker_model, cfg.num_maskmem, cfg.max_obj_ptrs_in_encoder)
+        m.max_trk_keep_alive = int(cfg.max_trk_keep_alive)
+        m.hotstart_delay = int(cfg.hotstart_delay)
         _install_cv_utils_fallback()
-        tcfg = m.tracker_model.config
-        self.memory_window = max(int(tcfg.num_maskmem), int(tcfg.max_object_pointers_in_encoder))
+        # released pruning: tracker outputs older than num_maskmem frames go (ov_tracker_base's cutoff)
+        self.memory_window = int(cfg.num_maskmem)
+        self.settings = memory_settings(m)
+        logger.info("SAM3 video: %s", ", ".join(f"{k} {v}" for k, v in self.settings.items()))
+        self._prompted: list[str] | None = None  # native prompt_once: the phrases the session was prompted with
         self.image_size = int(self.processor.target_size)
         self.session: Any = None
         self._phrases: list[str] = []
@@ -161,6 +137,21 @@ class Sam3VideoSegmenter(SessionViews):
     def _new_session(self) -> None:
         self.session = self.processor.init_video_session(inference_device=self.device, dtype=self.dtype)
         self._local_to_obj, self.extra_prompts, self.last_prompt_ids = {}, {}, {}
+        self._prompted = None
+
+    @property
+    def prompts_up_to_max_detections(self) -> bool:
+        """The engine hands this segmenter the Recognizer's boxes up to ``max_detections``, not the first N
+        (the released SAM3 variants inject them all; N caps SAM3's own new objects, ``max_objects``)."""
+        return self.config.box_prompts and self.config.box_prompt_limit == "max_detections"
+
+    @property
+    def prompted_once_with(self) -> list[str] | None:
+        """Native mode with ``prompt_once``: the phrases the session was prompted with (the engine starts no
+        further segment while its query is these), else ``None``."""
+        if self.config.reset_per_segment or not self.config.prompt_once:
+            return None
+        return None if self._prompted is None else list(self._prompted)
 
     def set_phrases(self, phrases: Sequence[str]) -> None:
         """The query phrases SAM3's detector is prompted with (from the next keyframe on)."""
@@ -235,8 +226,17 @@ class Sam3VideoSegmenter(SessionViews):
     def _forward(self, image: np.ndarray, frame_idx: int | None = None,
                  pixel: Any = None) -> dict[int, np.ndarray]:
         inputs = self.processor(images=writable(image), return_tensors="pt") if pixel is None else pixel
-        out = self.model(inference_session=self.session, frame=inputs.pixel_values[0], frame_idx=frame_idx)
-        post = self.processor.postprocess_outputs(self.session, out, original_sizes=inputs.original_sizes)
+        s, m = self.session, self.model
+        # N caps SAM3's own new objects: it adds them while fewer than N are live, the injected boxes counted
+        # (released max_num_objects rule); never below the live count (transformers' top-k would fail)
+        m.max_num_objects = max(int(self.config.max_objects), len(s.obj_ids))
+        # The frame is added here and the model called by index: transformers then runs SAM3's hot-start
+        # removal (its streaming call, ``frame=``, skips it). Removed objects are hidden from that frame on,
+        # as transformers' propagate_in_video_iterator does; its output delay is not causal (not done).
+        idx = s.add_new_frame(inputs.pixel_values[0], frame_idx)
+        out = m(inference_session=s, frame_idx=idx)
+        s.hotstart_removed_obj_ids.update(out.removed_obj_ids)
+        post = self.processor.postprocess_outputs(s, out, original_sizes=inputs.original_sizes)
         self._prune(int(out.frame_idx))
         masks = post["masks"].cpu().numpy().astype(bool)
         by_obj = {int(o): masks[k] for k, o in enumerate(post["object_ids"].tolist())}
@@ -247,7 +247,8 @@ class Sam3VideoSegmenter(SessionViews):
             local += 1
             self._local_to_obj[local] = oid
             label = self.session.prompts[self.session.obj_id_to_prompt_id[oid]]
-            self.extra_prompts[local] = Detection(_box_of(by_obj[oid]), label, scores[oid])
+            # no Recognizer confidence: the released track score of such an object is coverage alone
+            self.extra_prompts[local] = Detection(box_of(by_obj[oid]), label, scores[oid], scored=False)
         return {lo: by_obj[oid] for lo, oid in self._local_to_obj.items() if oid in by_obj}
 
     def start(self, image: np.ndarray, prompts: Sequence[Detection]) -> dict[int, np.ndarray]:
@@ -257,20 +258,26 @@ class Sam3VideoSegmenter(SessionViews):
             check_box(p.box, (h, w), name=f"prompts[{j}].box")
         if self.config.reset_per_segment:
             self.clear()
-        self._local_to_obj, self.extra_prompts, self.last_prompt_ids = {}, {}, {}
-        self._n_prompts = len(prompts)
         phrases = self._text_prompts(prompts)
+        # native prompt_once, same query: the session goes on, SAM3's objects keep their local ids
+        keep = (self.prompted_once_with is not None and phrases == self._prompted
+                and len(prompts) == self._n_prompts)
+        if not keep:
+            self._local_to_obj, self.extra_prompts = {}, {}
+        self.last_prompt_ids = {}
+        self._n_prompts = len(prompts)
         if not phrases:  # nothing to look for: no query phrases set and no prompts
             return {}
         with self._torch.inference_mode():
-            self.processor.add_text_prompt(self.session, phrases)
+            if not keep:
+                self.processor.add_text_prompt(self.session, phrases)
+            if not self.config.reset_per_segment:
+                self._prompted = list(phrases)
             inputs = self.processor(images=writable(image), return_tensors="pt")
             frame_idx = self.frame_index
             if self.config.box_prompts and prompts:
                 self._add_box_objects(frame_idx, prompts, (h, w))
                 self._local_to_obj = {j + 1: j + 1 for j in range(len(prompts))}
-            elif not self.config.reset_per_segment:  # native: live objects get this segment's local ids
-                self._local_to_obj = {}
             return self._forward(image, frame_idx, inputs)
 
     def track(self, image: np.ndarray) -> dict[int, np.ndarray]:
@@ -280,9 +287,3 @@ class Sam3VideoSegmenter(SessionViews):
         with self._torch.inference_mode():
             return self._forward(image)
 
-
-def _box_of(mask: np.ndarray) -> tuple[float, float, float, float]:
-    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-    if not len(rows):
-        return (0.0, 0.0, 1.0, 1.0)
-    return float(cols[0]), float(rows[0]), float(cols[-1] + 1), float(rows[-1] + 1)

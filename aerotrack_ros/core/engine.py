@@ -253,6 +253,9 @@ class AeroTrackEngine(SegmentHandover):
         self.stats.keyframes += 1
         if self._next_phrases is not None:
             self._phrases, self._next_phrases = self._next_phrases, None
+        once = getattr(self.segmenter, "prompted_once_with", None)
+        if once is not None and once == self._phrases and self._segment >= 0:
+            return  # Native SAM3 (BL1): one session prompted once per stream, one segment while the query stands
         if self.calls.busy:
             self.stats.keyframes_skipped_busy += 1
             log.warning("keyframe %d skipped: the recognizer is still busy with an earlier keyframe", i)
@@ -303,7 +306,8 @@ class AeroTrackEngine(SegmentHandover):
             p = described[lo]
             state = TrackState.NEW if gid in self.lia.new_ids else TrackState.ACTIVE
             instances.append(
-                Instance(gid, lo, p.label, p.score, masks[lo], boxes[lo], state, self.lia.frames_seen(gid))  # type: ignore[arg-type]
+                Instance(gid, lo, p.label, p.score, masks[lo], boxes[lo], state, self.lia.frames_seen(gid),  # type: ignore[arg-type]
+                         p.scored)
             )
         return instances
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -77,7 +77,10 @@ class SegmentHandover:
             if pending.phrases:
                 self.stats.recognizer_failed_in_a_row = 0
                 self.stats.recognizer_ok += 1
-            prompts, rejected = postprocess(result.detections, self.recognizer_config, self._size)
+            config = self.recognizer_config
+            if getattr(self.segmenter, "prompts_up_to_max_detections", False):  # released SAM3 box injection
+                config = replace(config, budget=config.max_detections)
+            prompts, rejected = postprocess(result.detections, config, self._size)
             self.stats.invalid_detections += rejected
         self._segment += 1
         self.stats.segments += 1
@@ -99,7 +102,8 @@ class SegmentHandover:
                 masks = self.segmenter.track(img)
         except Exception as exc:  # noqa: BLE001 - a failing segmenter costs this segment, not the stream
             return self._segmenter_failed(exc)
-        self._tracking = bool(masks) or bool(prompts)
+        # a session prompted once (Native SAM3) detects on every frame: it tracks even from an empty start
+        self._tracking = bool(masks) or bool(prompts) or getattr(self.segmenter, "prompted_once_with", None) is not None
         return masks
 
 

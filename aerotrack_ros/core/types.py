@@ -144,6 +144,7 @@ class Detection:
     box: Box
     label: str
     score: float
+    scored: bool = True  # score is a Recognizer confidence; False: an object the segmenter found itself (SAM3's own)
 
 
 @dataclass
@@ -158,6 +159,7 @@ class Instance:
     box: Box  # ValidBBox of the mask
     state: TrackState = TrackState.ACTIVE  # NEW on the frame its id is issued
     frames_seen: int = 1
+    scored: bool = True  # score is a Recognizer confidence (False: segmenter-found; track score = coverage)
 
 
 @dataclass(frozen=True)
