@@ -125,6 +125,22 @@ def test_released_memory_keep_alive_and_hotstart_reach_the_model(model, bag, tmp
             s["hotstart_delay"]) == (3, 6, 3, 30, 0)
 
 
+def test_sam3_tracker_segmenter_runs_the_released_memory(model, bag, tmp_path, spy, monkeypatch) -> None:
+    from aerotrack_ros.backends.hf_sam2 import Sam3TrackerSegmenter
+
+    built = []
+    init = Sam3TrackerSegmenter.__init__
+    monkeypatch.setattr(Sam3TrackerSegmenter, "__init__", lambda self, c=None: (init(self, c), built.append(self))[0])
+    code, _, _ = replay(bag, tmp_path, {**BASE, "recognizer.model": str(model), "recognizer.score_threshold": 0.0,
+                                        "recognizer.budget": 2, "segmenter.backend": "sam3",
+                                        "segmenter.model": str(model)}, frames=4)
+    assert code == 0
+    trk = built[0].model
+    assert (trk.num_maskmem, trk.config.max_object_pointers_in_encoder, built[0].memory_window) == (2, 4, 2)
+    assert trk.memory_temporal_positional_encoding.shape[0] == 2
+    assert spy["memory"] and all(set(m) <= {0, 1} for m in spy["memory"]) and [0, 1] in spy["memory"]
+
+
 def test_num_maskmem_above_the_checkpoint_is_one_line(model, bag, tmp_path, capsys) -> None:
     code = replay_main([str(bag), "--output", str(tmp_path / "o.mcap"), "--no-progress",
                         *cli_args({**BASE, "recognizer.model": str(model), "segmenter.model": str(model),

@@ -66,6 +66,8 @@ class Sam2SegmenterConfig:
 @dataclass
 class Sam3TrackerSegmenterConfig(Sam2SegmenterConfig):
     model: str = "facebook/sam3"
+    num_maskmem: int = spec(2, lo=1)  # tracker mask memories, the prompted frame included (released sam3_tuning: 2; checkpoint: 7)
+    max_obj_ptrs_in_encoder: int = spec(4, lo=1)  # object pointers the tracker attends to (released sam3_tuning: 4; checkpoint: 16)
 
 
 def _mask_boxes(masks: np.ndarray) -> np.ndarray:
@@ -361,6 +363,15 @@ class Sam3TrackerSegmenter(Sam2Segmenter):
 
     Config = Sam3TrackerSegmenterConfig
     model_types = ("sam3_tracker_video", "sam3_video")  # facebook/sam3 is a "sam3_video" checkpoint
+
+    def __init__(self, config: Sam3TrackerSegmenterConfig | None = None) -> None:
+        from aerotrack_ros.backends.hf_sam3_model import apply_tracker_memory
+
+        super().__init__(config)
+        cfg = self.config
+        assert isinstance(cfg, Sam3TrackerSegmenterConfig)
+        apply_tracker_memory(self.model, cfg.num_maskmem, cfg.max_obj_ptrs_in_encoder)  # the released sam3_tuning
+        self.memory_window = int(cfg.num_maskmem)  # released pruning: outputs older than num_maskmem frames go
 
     def _classes(self) -> tuple[Any, Any]:
         from transformers import Sam3TrackerVideoModel, Sam3TrackerVideoProcessor

@@ -254,7 +254,7 @@ class AeroTrackEngine(SegmentHandover):
         if self._next_phrases is not None:
             self._phrases, self._next_phrases = self._next_phrases, None
         once = getattr(self.segmenter, "prompted_once_with", None)
-        if once is not None and once == self._phrases and self._segment >= 0:
+        if once is not None and once == self._phrases and self._segment >= 0 and self._tracking:
             return  # Native SAM3 (BL1): one session prompted once per stream, one segment while the query stands
         if self.calls.busy:
             self.stats.keyframes_skipped_busy += 1
