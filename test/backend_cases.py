@@ -33,7 +33,7 @@ COMMON = {"query": QUERY, "keyframe_interval": DELTA, "recognizer.score_threshol
 PAIRS = {
     "grounding_dino+sam2": ("grounding_dino", "sam2", {"recognizer.text_threshold": 0.0}),
     "owlv2+sam3": ("owlv2", "sam3", {}),
-    "sam3+sam3_video": ("sam3", "sam3_video", {"segmenter.new_det_threshold": 0.2,
+    "sam3+sam3_video": ("sam3", "sam3_video", {"recognizer.max_detections": 3, "segmenter.new_det_threshold": 0.2,
                                               "segmenter.detection_threshold": 0.2, "segmenter.max_objects": 8}),
 }
 MODEL_OF = {"grounding_dino": "gdino", "owlv2": "owl", "sam3": "sam3v", "sam2": "sam2", "sam3_video": "sam3v"}
