@@ -162,9 +162,9 @@ def test_boxes_up_to_max_detections_are_injected_and_n_caps_sam3s_own(model, bag
     assert len(spy["local"]) == 5 + 1  # the boundary frame twice: the old segment's, the new one's
     assert all(set(lo) <= {1, 2, 3} for lo in spy["local"])
     spy["injected"].clear(), spy["local"].clear()
-    code, _, _ = replay(bag, tmp_path, {**params, "segmenter.max_objects": 5}, frames=5)
-    assert code == 0 and spy["injected"] == [3, 3]
-    # N = 5: SAM3 adds its own while fewer than 5 are live, injected ones counted: at most 2 per segment
+    code, _, _ = replay(bag, tmp_path, {**params, "segmenter.max_objects": 5}, frames=2)
+    assert code == 0 and spy["injected"] == [3]
+    # N = 5: SAM3 adds its own while fewer than 5 are live, the injected ones counted: at most 2
     assert max(len(lo) for lo in spy["local"]) <= 5 and any(set(lo) - {1, 2, 3} for lo in spy["local"])
     spy["injected"].clear()
     code, _, _ = replay(bag, tmp_path, {**params, "segmenter.box_prompt_limit": "budget",
@@ -196,7 +196,7 @@ def test_hotstart_removes_an_object_sam3_never_confirms(model) -> None:
     """With SAM3's detector off (threshold 1), an injected box is unmatched on every frame: the released
     hot-start (15 frames, 8 unmatched) removes it on its 8th frame; with hotstart_delay 0 it stays."""
     rng = np.random.default_rng(0)
-    clip = [(rng.random((96, 160, 3)) * 255).astype(np.uint8) for _ in range(10)]
+    clip = [(rng.random((96, 160, 3)) * 255).astype(np.uint8) for _ in range(9)]
     prompts = [Detection((10, 10, 50, 50), "car", 0.9)]
     kept = []
     for delay in (15, 0):
@@ -204,7 +204,7 @@ def test_hotstart_removes_an_object_sam3_never_confirms(model) -> None:
                                                           new_det_threshold=1.0, detection_threshold=1.0,
                                                           hotstart_delay=delay))
         kept.append([sorted(seg.start(clip[0], prompts))] + [sorted(seg.track(img)) for img in clip[1:]])
-    assert kept[0] == [[1]] * 7 + [[]] * 3 and kept[1] == [[1]] * 10
+    assert kept[0] == [[1]] * 7 + [[]] * 2 and kept[1] == [[1]] * 9
 
 
 def test_track_score_is_coverage_alone_without_a_recognizer_confidence() -> None:

@@ -35,7 +35,9 @@ class Segmenter(Protocol):
     returns a mask per still-live local id. A mask is a ``CropMask`` (tight crop + origin: the form
     every encoder uses) or a full-frame H x W bool array. Objects the segmenter finds itself get ids
     above ``len(prompts)`` and are described (label, score) in an optional ``extra_prompts`` mapping.
-    ``reset`` frees all segment state.
+    ``reset`` frees all segment state. Optional attributes the engine reads: ``prompts_up_to_max_detections``
+    (true: hand it the boxes up to ``max_detections``, not the first ``budget``) and ``prompted_once_with``
+    (the phrases of a session prompted once per stream: while the query is these, no new segment starts).
     ``state_frames`` reports how many frames of history the segmenter currently holds.
     """
 
