@@ -51,8 +51,8 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The files with tests that need test_colcon's ROS underlay (built from nothing: minutes) run from the middle of the
-    session on (at a file boundary), when the background build has had time to finish, and without xdist
+    """The files with tests that need test_colcon's ROS underlay and workspace (built from nothing: minutes) run
+    after four fifths of the others (at a file boundary), when the background job has had time to finish; without xdist
     the build starts here, as soon as a selected test needs it (test/underlay_build.py). The order is
     stable, so every xdist worker collects the same."""
     files = {item.path for item in items if "underlay" in getattr(item, "fixturenames", ())}
@@ -60,7 +60,7 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
         return
     needs = [item for item in items if item.path in files]  # whole files: xdist schedules a file at once
     rest = [item for item in items if item.path not in files]
-    at = len(rest) // 2
+    at = len(rest) * 4 // 5
     while 0 < at < len(rest) and rest[at].path == rest[at - 1].path:
         at += 1
     items[:] = rest[:at] + needs + rest[at:]
