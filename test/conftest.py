@@ -51,19 +51,15 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The files with tests that need test_colcon's ROS underlay and workspace (built from nothing: minutes) run
-    after four fifths of the others (at a file boundary), when the background job has had time to finish; without xdist
-    the build starts here, as soon as a selected test needs it (test/underlay_build.py). The order is
-    stable, so every xdist worker collects the same."""
+    """The files with tests that need test_colcon's ROS underlay and workspace (built from nothing: minutes)
+    run last, so the background job has the whole session to finish (it shares the cores with the tests);
+    without xdist the job starts here, as soon as a selected test needs it (test/underlay_build.py). The order
+    is stable, so every xdist worker collects the same."""
     files = {item.path for item in items if "underlay" in getattr(item, "fixturenames", ())}
     if not files:
         return
-    needs = [item for item in items if item.path in files]  # whole files: xdist schedules a file at once
-    rest = [item for item in items if item.path not in files]
-    at = len(rest) * 4 // 5
-    while 0 < at < len(rest) and rest[at].path == rest[at - 1].path:
-        at += 1
-    items[:] = rest[:at] + needs + rest[at:]
+    # whole files: xdist (--dist loadfile) schedules a file at once
+    items[:] = [item for item in items if item.path not in files] + [item for item in items if item.path in files]
     if not _is_xdist_worker(config) and UNDERLAY not in config.stash:
         config.stash[UNDERLAY] = underlay_build.start()
 
