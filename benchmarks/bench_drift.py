@@ -40,9 +40,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_keyframe import split_variant
 from quality_harness import metrics_of, run_ours, run_scripted
-from scenes import DEFAULT_DATA, ROOT, mech_bag, uavdt_bag
+from scenes import DEFAULT_DATA, ROOT, scene_bag
 
-from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.config import mechanism_presets
 from aerotrack_ros.sim.oracle import GtVideo, OracleSegmenter, RecordingSegmenter, load_gt, match_prompts
@@ -169,13 +168,7 @@ def summary(parts: list[dict], horizon: int = 25) -> dict:
 def one_scene(job: tuple) -> dict:
     variant, params, group, name, source, workdir = job
     t0 = time.perf_counter()
-    if group == "mech":
-        bag, gt_path = mech_bag(*source, Path(workdir))
-    elif group == "uavdt":
-        bag, gt_path = uavdt_bag(*source, Path(workdir))
-    else:
-        bag = Path(source)
-        gt_path = gt_beside(bag)
+    bag, gt_path = scene_bag(group, source, Path(workdir))
     gt = load_gt(gt_path)
     from aerotrack_ros.backends import flow_keyframe
 

@@ -35,9 +35,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scenes import DEFAULT_DATA, ROOT, mech_bag, uavdt_bag
+from scenes import DEFAULT_DATA, ROOT, scene_bag
 
-from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.config import mechanism_presets
 
@@ -110,13 +109,7 @@ def one_scene(job: tuple) -> dict:
     from aerotrack_ros.core.recognizer import RecognizerConfig, postprocess
     from aerotrack_ros.sim.oracle import crop_mask_iou, load_gt, match_prompts
 
-    if group == "mech":
-        bag, gt_path = mech_bag(*source, Path(workdir))
-    elif group == "uavdt":
-        bag, gt_path = uavdt_bag(*source, Path(workdir))
-    else:
-        bag = Path(source)
-        gt_path = gt_beside(bag)
+    bag, gt_path = scene_bag(group, source, Path(workdir))
     gt = load_gt(gt_path)
     areas = [{t: m.area for t, m in fr.items()} for fr in gt.masks]
     segs = [make_segmenter(ps) for _, ps in variants]

@@ -59,3 +59,14 @@ def mech_bag(preset: str, frames: int, seed: int, workdir: Path) -> tuple[Path, 
     args = ["--preset", preset, "--seed", str(seed), "--frames", str(frames), *JPEG]
     key = hashlib.sha1(json.dumps(args).encode() + renderer_code()).hexdigest()[:10]
     return render_bag(workdir / f"{preset}_{frames}_{seed}_{key}.mcap", args)
+
+
+def scene_bag(group: str, source: tuple | str, workdir: Path) -> tuple[Path, Path]:
+    """(bag, ground truth) of one scene of a benchmark's sets: ``mech`` (source = mech_bag's arguments),
+    ``uavdt`` (uavdt_bag's arguments) or a bag file with its ground truth beside it."""
+    if group == "mech":
+        return mech_bag(*source, workdir)
+    if group == "uavdt":
+        return uavdt_bag(*source, workdir)
+    bag = Path(source)
+    return bag, gt_beside(bag)
