@@ -8,8 +8,6 @@ import cv2
 import numpy as np
 
 MODELS = ("plumb_bob", "rational_polynomial", "equidistant", "")
-_SQUARES_A, _SQUARES_B = [0, 1, 0], [0, 1, 1]  # rows x, y → x², y², x y
-_POWERS = np.arange(4.0)[:, None]  # r² to the powers 0..3 (rows)
 _INVERSE = [1, 2, 2, 0]  # rows jxx, jyy, jxy → jyy, jxy, jxy, jxx: the 2 x 2 inverse's entries before their signs
 
 
@@ -99,10 +97,17 @@ class CameraModel:
             out = np.empty((2, 2, n))
             out[0, 0], out[0, 1], out[1, 0], out[1, 1] = scale / fx, -k[0, 1] / (fx * fy) * scale, 0.0, scale / fy
             return out
-        sq = xy[_SQUARES_A] * xy[_SQUARES_B]  # x², y², x y
-        r2 = sq[0] + sq[1]
+        sq = np.empty((3, n))  # x², y², x y
+        np.multiply(xy, xy, out=sq[:2])
+        np.multiply(xy[0], xy[1], out=sq[2])
+        powers = np.empty((4, n))  # r² to the powers 0..3
+        powers[0] = 1.0
+        r2 = powers[1]
+        np.add(sq[0], sq[1], out=r2)
+        np.multiply(r2, r2, out=powers[2])
+        np.multiply(powers[2], r2, out=powers[3])
         # the radial factor c and 2 dc / dr² (rational: their numerators and denominators) from the powers of r²
-        poly = self._radial @ (r2 ** _POWERS)  # type: ignore[attr-defined]
+        poly = self._radial @ powers  # type: ignore[attr-defined]
         if d.size == 8:  # rational: c = num / den
             num, dnum, den, dden = poly
             c = num / den

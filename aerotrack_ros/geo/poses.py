@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotations import quat_matrix, slerp
+from .rotations import quat_matrix, slerp_floats
 
 MAX_SAMPLES = 4096
 
@@ -33,10 +33,6 @@ class PoseUnavailable(Exception):
 
 def _lerp(a: tuple[float, ...], b: tuple[float, ...], t: float) -> tuple[float, ...]:
     return tuple(x + (y - x) * t for x, y in zip(a, b, strict=True))  # a few floats: plain Python is cheaper
-
-
-def _slerp(a: tuple[float, ...], b: tuple[float, ...], t: float) -> tuple[float, ...]:
-    return tuple(slerp(a, b, t).tolist())
 
 
 class SampleBuffer:
@@ -130,8 +126,8 @@ class PoseInputs:
         self.use_gimbal = use_gimbal
         self.use_range = use_range
         self.fix = SampleBuffer("fix")
-        self.attitude = SampleBuffer("attitude", _slerp)
-        self.gimbal = SampleBuffer("gimbal", _slerp)
+        self.attitude = SampleBuffer("attitude", slerp_floats)
+        self.gimbal = SampleBuffer("gimbal", slerp_floats)
         self.range = SampleBuffer("range")
 
     def pose_at(self, stamp_ns: int) -> GeoPose:

@@ -93,8 +93,9 @@ def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: fl
     jac = np.zeros((2, 6, n))
     if pixel_sigma > 0:  # d ground / d normalised = t (R₂ + q r₂ᵀ) (R₂ = r[:2, :2], r₂ = r[2, :2]), times dn
         dn = pixel_derivative_rows(camera, px, xy, pixel_sigma).reshape(2, 2 * n)  # (x, y) x ((u, v) x N)
-        r2dn = (r[2, :2] @ dn).reshape(2, n)  # r₂ᵀ dn
-        np.add((r[:2, :2] @ dn).reshape(2, 2, n), q[:, None] * r2dn, out=jac[:, :2])
+        rdn = (r[:, :2] @ dn).reshape(3, 2, n)  # R₂ dn and (last) r₂ᵀ dn
+        np.multiply(q[:, None], rdn[2], out=jac[:, :2])
+        jac[:, :2] += rdn[:2]
         jac[:, :2] *= t
     if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = s [[xy, −(1+x²), −y], [1+y², −xy, x]]
         s = attitude_sigma_rad * height

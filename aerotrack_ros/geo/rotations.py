@@ -25,7 +25,7 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 def quat_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of quaternion ``q`` = (x, y, z, w) (normalised here; ValueError for a zero one)."""
-    x, y, z, w = (float(v) for v in q)
+    x, y, z, w = map(float, q)
     n = x * x + y * y + z * z + w * w
     if not n > 1e-12 or not math.isfinite(n):
         raise ValueError(f"quaternion {tuple(q)} is not a rotation (norm {math.sqrt(max(n, 0.0)):.3g})")
@@ -52,9 +52,9 @@ def matrix_quat(r: np.ndarray) -> np.ndarray:
     return -out if out[3] < 0 else out
 
 
-def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
-    """Spherical interpolation from ``q0`` (t = 0) to ``q1`` (t = 1), shortest way, normalised."""
-    a, b = [float(v) for v in q0], [float(v) for v in q1]  # 4 floats: plain Python is faster than numpy
+def slerp_floats(q0: object, q1: object, t: float) -> tuple[float, ...]:
+    """:func:`slerp` as a tuple of floats (4 floats: plain Python is faster than numpy)."""
+    a, b = [float(v) for v in q0], [float(v) for v in q1]  # type: ignore[attr-defined]
     na, nb = math.sqrt(sum(v * v for v in a)), math.sqrt(sum(v * v for v in b))
     a, b = [v / na for v in a], [v / nb for v in b]
     d = sum(x * y for x, y in zip(a, b, strict=True))
@@ -63,10 +63,15 @@ def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
     if d > 0.9995:
         out = [x + t * (y - x) for x, y in zip(a, b, strict=True)]
         n = math.sqrt(sum(v * v for v in out))
-        return np.array([v / n for v in out])
+        return tuple(v / n for v in out)
     th = math.acos(min(1.0, d))
     wa, wb = math.sin((1 - t) * th) / math.sin(th), math.sin(t * th) / math.sin(th)
-    return np.array([wa * x + wb * y for x, y in zip(a, b, strict=True)])
+    return tuple(wa * x + wb * y for x, y in zip(a, b, strict=True))
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
+    """Spherical interpolation from ``q0`` (t = 0) to ``q1`` (t = 1), shortest way, normalised."""
+    return np.array(slerp_floats(q0, q1, t))
 
 
 def small_rotation(axis_angle: np.ndarray) -> np.ndarray:
