@@ -167,6 +167,25 @@ def _numbers(values: list[float], cache: dict[float, str], prefix: str = "") -> 
     return out  # type: ignore[return-value]
 
 
+def _rounded_texts(values: np.ndarray) -> list[str]:
+    """``repr`` (json.dumps' form) of each of ``values``, numbers rounded to 8 decimals (``ndarray.round(8)``),
+    in half the time of ``repr`` (shortest round-trip digits: ~0.3 µs a number) where 1 <= |v| < 1e7 for all:
+    there the double nearest to a number of 8 decimals has that number's digits as its shortest repr (they
+    are <= 15 significant digits, and two such numbers never share a double), which ``%.8f`` writes with
+    trailing zeros — dropped here, up to 7 (one digit kept after the point, as repr keeps it). Other values
+    (and NaN) through ``repr``."""
+    vals = values.tolist()
+    a = np.abs(values)
+    if not (a.min(initial=1.0) >= 1.0 and a.max(initial=0.0) < 1e7):
+        return list(map(float.__repr__, vals))
+    text = ("%.8f " * len(vals)) % tuple(vals)
+    for _ in range(7):  # a pass drops one trailing zero of every number (most have none left after 1 or 2)
+        if "0 " not in text:
+            break
+        text = text.replace("0 ", " ")
+    return text.split()
+
+
 _FEATURE = '{"type":"Feature","geometry":{"type":"Point","coordinates":['
 
 
@@ -183,13 +202,13 @@ def geojson_fast(g: GeoFrame) -> str | None:
         return None  # a sum overflowing to inf also lands here: the reference, the same text
     if not n:
         return '{"type":"FeatureCollection","features":[]}'
-    r = float.__repr__
     props, colours = _track_texts(g)
     # per feature: its start, lon, ",", lat, properties to sigma_m, sigma, colour, speed (or ""); the next
     # feature's start closes it
     parts = ["}}," + _FEATURE] * (8 * n)
     parts[0] = '{"type":"FeatureCollection","features":[' + _FEATURE
-    parts[1::8], parts[2::8], parts[3::8] = map(r, lonlat[0].tolist()), [","] * n, map(r, lonlat[1].tolist())
+    coords = _rounded_texts(lonlat.ravel())
+    parts[1::8], parts[2::8], parts[3::8] = coords[:n], [","] * n, coords[n:]
     parts[4::8] = props
     parts[5::8] = _numbers(sigma.tolist(), _SIGMA)
     parts[6::8] = colours

@@ -14,7 +14,7 @@ from aerotrack_ros.core.types import CropMask, FrameResult, Instance
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
 from aerotrack_ros.geo.stage import GeoStage
-from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_fast
+from aerotrack_ros.geo_encode import _rounded_texts, geo_tracks_cdr, geojson_cdr, geojson_fast
 from aerotrack_ros.geo_frames import geo_tracks_msg, geojson_reference, geojson_text
 from aerotrack_ros.messages import MessageFactory
 
@@ -79,3 +79,17 @@ def test_geo_tracks_bytes_for_every_label_length_and_alignment():
             g = st.compute(FrameResult(0, 0, frame_id, (512, 640), True, 0, insts), INFO)
             assert geo_tracks_cdr(g) == F.serialize(geo_tracks_msg(F, g), GEO_TRACKS_TYPE), labels
             assert geojson_fast(g) == geojson_reference(g)
+
+
+def test_rounded_coordinates_are_written_as_repr_writes_them():
+    """geojson_fast's lon/lat text (``%.8f``, trailing zeros dropped) is ``repr`` of the rounded number, as
+    json.dumps writes it: 8-decimal numbers of every magnitude the fast form takes (1 <= |v| < 1e7), with
+    0-8 decimals (8.0, 47.5, ...), either sign, and the ones it leaves to repr (|v| < 1, 1e7, NaN)."""
+    rng = np.random.default_rng(3)
+    v = rng.uniform(1.0, 1e7, 20_000) * rng.choice([-1.0, 1.0], 20_000)
+    v = np.concatenate([v, 8 + rng.uniform(0, 1e-2, 20_000), v.round(0), v.round(3), v.round(7), [1.0, -1.0]])
+    v = v[np.abs(v) < 1e7].round(8)
+    assert _rounded_texts(v) == list(map(repr, v.tolist()))
+    for odd in ([0.5, 8.0], [-0.0, 47.1], [1e7, 8.0], [math.nan, 8.0], [1e-5, -3e-7]):
+        a = np.array(odd).round(8)
+        assert _rounded_texts(a) == list(map(repr, a.tolist()))
