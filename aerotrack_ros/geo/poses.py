@@ -32,7 +32,7 @@ class PoseUnavailable(Exception):
 
 
 def _lerp(a: tuple[float, ...], b: tuple[float, ...], t: float) -> tuple[float, ...]:
-    return tuple(x + (y - x) * t for x, y in zip(a, b, strict=True))  # a few floats: plain Python is cheaper
+    return tuple([x + (y - x) * t for x, y in zip(a, b, strict=True)])  # a few floats: plain Python is cheaper
 
 
 class SampleBuffer:

@@ -94,9 +94,10 @@ def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: fl
     if pixel_sigma > 0:  # d ground / d normalised = t (R₂ + q r₂ᵀ) (R₂ = r[:2, :2], r₂ = r[2, :2]), times dn
         dn = pixel_derivative_rows(camera, px, xy, pixel_sigma).reshape(2, 2 * n)  # (x, y) x ((u, v) x N)
         rdn = (r[:, :2] @ dn).reshape(3, 2, n)  # R₂ dn and (last) r₂ᵀ dn
-        np.multiply(q[:, None], rdn[2], out=jac[:, :2])
-        jac[:, :2] += rdn[:2]
-        jac[:, :2] *= t
+        pix = q[:, None] * rdn[2]  # contiguous (cheaper than in place in jac), then copied in
+        pix += rdn[:2]
+        pix *= t
+        jac[:, :2] = pix
     if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = s [[xy, −(1+x²), −y], [1+y², −xy, x]]
         s = attitude_sigma_rad * height
         sq = q * s

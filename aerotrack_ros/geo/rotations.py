@@ -52,21 +52,23 @@ def matrix_quat(r: np.ndarray) -> np.ndarray:
     return -out if out[3] < 0 else out
 
 
-def slerp_floats(q0: object, q1: object, t: float) -> tuple[float, ...]:
+def slerp_floats(q0: object, q1: object, t: float) -> tuple[float, float, float, float]:
     """:func:`slerp` as a tuple of floats (4 floats: plain Python is faster than numpy)."""
-    a, b = [float(v) for v in q0], [float(v) for v in q1]  # type: ignore[attr-defined]
-    na, nb = math.sqrt(sum(v * v for v in a)), math.sqrt(sum(v * v for v in b))
-    a, b = [v / na for v in a], [v / nb for v in b]
-    d = sum(x * y for x, y in zip(a, b, strict=True))
-    if d < 0:
-        b, d = [-v for v in b], -d
-    if d > 0.9995:
-        out = [x + t * (y - x) for x, y in zip(a, b, strict=True)]
-        n = math.sqrt(sum(v * v for v in out))
-        return tuple(v / n for v in out)
+    ax, ay, az, aw = map(float, q0)  # type: ignore[call-overload]
+    bx, by, bz, bw = map(float, q1)  # type: ignore[call-overload]
+    na, nb = math.sqrt(ax * ax + ay * ay + az * az + aw * aw), math.sqrt(bx * bx + by * by + bz * bz + bw * bw)
+    ax, ay, az, aw = ax / na, ay / na, az / na, aw / na
+    bx, by, bz, bw = bx / nb, by / nb, bz / nb, bw / nb
+    d = ax * bx + ay * by + az * bz + aw * bw
+    if d < 0:  # the shortest way
+        bx, by, bz, bw, d = -bx, -by, -bz, -bw, -d
+    if d > 0.9995:  # nearly the same: linear, normalised
+        x, y, z, w = ax + t * (bx - ax), ay + t * (by - ay), az + t * (bz - az), aw + t * (bw - aw)
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        return x / n, y / n, z / n, w / n
     th = math.acos(min(1.0, d))
     wa, wb = math.sin((1 - t) * th) / math.sin(th), math.sin(t * th) / math.sin(th)
-    return tuple(wa * x + wb * y for x, y in zip(a, b, strict=True))
+    return wa * ax + wb * bx, wa * ay + wb * by, wa * az + wb * bz, wa * aw + wb * bw
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:

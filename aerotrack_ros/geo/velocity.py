@@ -96,7 +96,7 @@ class VelocityTracker:
         # per track and slot: in the window (1 / 0), t (relative: well conditioned) in the window else 0,
         # east, north, and 1 / 0 for "in the window and MIN_SPAN_S or more before now"
         z = np.empty((5, len(rows), SLOTS))
-        np.take(ring, rows, axis=1, out=z[1:4])
+        ring.take(rows, axis=1, out=z[1:4])
         t = z[1]
         t -= t_s
         np.greater_equal(t, -self.window_s, out=z[0])  # unset slots lie outside; every sample is <= now
