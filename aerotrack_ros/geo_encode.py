@@ -172,18 +172,19 @@ def _rounded_texts(values: np.ndarray) -> list[str]:
     in half the time of ``repr`` (shortest round-trip digits: ~0.3 µs a number) where 1 <= |v| < 1e7 for all:
     there the double nearest to a number of 8 decimals has that number's digits as its shortest repr (they
     are <= 15 significant digits, and two such numbers never share a double), which ``%.8f`` writes with
-    trailing zeros — dropped here, up to 7 (one digit kept after the point, as repr keeps it). Other values
+    trailing zeros — dropped here (one digit kept after the point, as repr keeps it). Other values
     (and NaN) through ``repr``."""
     vals = values.tolist()
     a = np.abs(values)
     if not (a.min(initial=1.0) >= 1.0 and a.max(initial=0.0) < 1e7):
         return list(map(float.__repr__, vals))
-    text = ("%.8f " * len(vals)) % tuple(vals)
-    for _ in range(7):  # a pass drops one trailing zero of every number (most have none left after 1 or 2)
-        if "0 " not in text:
-            break
-        text = text.replace("0 ", " ")
-    return text.split()
+    texts = (("%.8f " * len(vals)) % tuple(vals)).split()
+    return [t if t[-1] != "0" else _strip_zeros(t) for t in texts]  # ~1 in 10 ends in 0
+
+
+def _strip_zeros(text: str) -> str:
+    text = text.rstrip("0")
+    return text + "0" if text[-1] == "." else text
 
 
 _FEATURE = '{"type":"Feature","geometry":{"type":"Point","coordinates":['
