@@ -88,10 +88,12 @@ class VelocityTracker:
             return np.zeros((0, 2)), np.zeros(0, bool)
         rows = self._rows_of(t_s, ids)
         ring = self._ring
-        slot = self._k[rows] % SLOTS
-        ring[0, rows, slot] = t_s
-        ring[1:, rows, slot] = positions
-        self._k[rows] += 1
+        k = self._k[rows]
+        sample = np.empty((3, len(rows)))  # t, east, north: written in one indexed assignment
+        sample[0] = t_s
+        sample[1:] = positions
+        ring[:, rows, k % SLOTS] = sample
+        self._k[rows] = k + 1
         self._last[rows] = t_s
         # per track and slot: in the window (1 / 0), t (relative: well conditioned) in the window else 0,
         # east, north, and 1 / 0 for "in the window and MIN_SPAN_S or more before now"
