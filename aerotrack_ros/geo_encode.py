@@ -198,8 +198,10 @@ def geojson_fast(g: GeoFrame) -> str | None:
     sigma = np.sqrt(np.maximum(0.0, (cov[:, 0, 0] + cov[:, 1, 1]) / 2)).round(2)
     speed = np.hypot(g.velocity[:, 0], g.velocity[:, 1]).round(2)
     ok = g.velocity_valid
+    all_ok = bool(ok.all())
     lonlat = np.array((g.lon, g.lat)).round(8)  # rows lon, lat
-    if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed.sum(where=ok))) and math.isfinite(sum(g.scores))):
+    speed_sum = speed.sum() if all_ok else speed.sum(where=ok)
+    if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed_sum)) and math.isfinite(sum(g.scores))):
         return None  # a sum overflowing to inf also lands here: the reference, the same text
     if not n:
         return '{"type":"FeatureCollection","features":[]}'
@@ -213,7 +215,7 @@ def geojson_fast(g: GeoFrame) -> str | None:
     parts[4::8] = props
     parts[5::8] = _numbers(sigma.tolist(), _SIGMA)
     parts[6::8] = colours
-    if ok.all():
+    if all_ok:
         parts[7::8] = _numbers(speed.tolist(), _SPEED, ',"speed_mps":')
     else:
         parts[7::8] = [""] * n
