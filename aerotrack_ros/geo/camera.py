@@ -118,7 +118,7 @@ class CameraModel:
             c, dc2 = poly
         # d(distorted x, y) / d(x, y) = [[jxx, jxy], [jxy, jyy]]: rows jxx, jyy, jxy
         jac = sq * dc2
-        jac[:2] += c
+        np.add(jac[:2], c, out=jac[:2])  # (not jac[:2] += c: that also assigns the rows back)
         if self._tangential is not None:  # type: ignore[attr-defined]
             jac += self._tangential @ xy  # type: ignore[attr-defined]
         # pixels = (fx, fy) · distorted + centre (OpenCV's undistortion uses no skew): the inverse of

@@ -104,10 +104,9 @@ def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: fl
         np.multiply(sq[0], q[1], out=jac[0, 2])
         np.negative(jac[0, 2], out=jac[1, 3])
         np.multiply(sq[0], q[0], out=jac[0, 3])
-        jac[0, 3] += s
-        np.negative(jac[0, 3], out=jac[0, 3])
+        np.subtract(-s, jac[0, 3], out=jac[0, 3])  # −(s + s x²), exactly
         np.multiply(sq[1], q[1], out=jac[1, 2])
-        jac[1, 2] += s
+        np.add(jac[1, 2], s, out=jac[1, 2])
         np.negative(sq[1], out=jac[0, 4])
         jac[1, 4] = sq[0]
     if height_sigma > 0:  # the ground point scales with the height

@@ -205,8 +205,8 @@ class GeoStage:
         lat, lon, alt = ground.to_geodetic(en)
         de, dn, _ = self._ref.to_enu(pose.lat, pose.lon, pose.ground_alt)
         ids = [int(i.global_id) for i in chosen]
-        en[0] += de  # the stream's fixed frame (in place: after the WGS84 conversion)
-        en[1] += dn
+        np.add(en[0], de, out=en[0])  # the stream's fixed frame (in place: after the WGS84 conversion)
+        np.add(en[1], dn, out=en[1])
         vel, vel_ok = self.velocity.update(r.stamp / 1e9, ids, en)  # type: ignore[attr-defined]
         out = GeoFrame(r.stamp, r.frame_id, r.frame_index, pose, ids,  # type: ignore[attr-defined]
                        [str(i.label) for i in chosen], [float(i.score) for i in chosen], lat, lon, alt, cov, vel,

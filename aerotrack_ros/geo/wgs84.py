@@ -56,7 +56,10 @@ class LocalFrame:
         s, c, rho, z = _meridian(self.lat, self.alt)
         # the forward map's constants: the origin's ρ, z, λ (rad), sin φ, cos φ, and (east, t, Δz) → ENU
         rot = np.array([[1.0, 0.0, 0.0], [0.0, -s, c], [0.0, c, s]])
-        object.__setattr__(self, "_c", (rho, z, math.radians(self.lon), s, c, rot))
+        # (rows: origin latitude, longitude in degrees; 0 and its longitude in radians; its ρ and z), as columns
+        # for in-place steps on rows of a frame's points
+        cols = np.array([[self.lat], [self.lon], [0.0], [math.radians(self.lon)], [rho], [z]])
+        object.__setattr__(self, "_c", (rho, z, math.radians(self.lon), s, c, rot, cols))
         cached = _JACOBIAN[0]
         if cached is not None and abs(cached[0] - self.lat) < _REUSE_DEG and abs(cached[1] - self.lon) < _REUSE_DEG \
                 and abs(cached[2] - self.alt) < _REUSE_M:
@@ -74,9 +77,9 @@ class LocalFrame:
 
     def _forward(self, ll: np.ndarray, alt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """2 x N (lat, lon) degrees and N heights → (2 x N east/north, N up) in this frame."""
-        rho0, z0, lon0, _, _, rot = self._c
+        rot, cols = self._c[5], self._c[6]
         ang = np.radians(ll)
-        ang[1] -= lon0
+        ang -= cols[2:4]  # (φ, Δλ)
         sn, cs = np.sin(ang), np.cos(ang)  # rows φ, Δλ
         n = np.hypot(_A * cs[0], _B * sn[0])
         np.divide(_A2, n, out=n)
@@ -85,11 +88,10 @@ class LocalFrame:
         g = np.empty((3, len(alt)))  # ρ sin Δλ (east), t = ρ cos Δλ − ρ₀, Δz (in the meridian plane)
         np.multiply(rho, sn[1], out=g[0])
         np.multiply(rho, cs[1], out=g[1])
-        g[1] -= rho0
         n *= _BA2
         n += alt
         np.multiply(n, sn[0], out=g[2])
-        g[2] -= z0
+        g[1:] -= cols[4:]  # − (ρ₀, z₀)
         enu = rot @ g  # north = −sin φ₀ t + cos φ₀ Δz, up = cos φ₀ t + sin φ₀ Δz
         return enu[:2], enu[2]
 
@@ -107,8 +109,7 @@ class LocalFrame:
         u = float(up)
         inv = self._inv
         ll = inv @ en
-        ll[0] += self.lat
-        ll[1] += self.lon
+        ll += self._c[6][:2]
         alt = en[0] * en[0]
         alt += en[1] * en[1]
         alt /= 2 * _EARTH_R  # the tangent plane rises over the ellipsoid
@@ -123,7 +124,7 @@ class LocalFrame:
 
     def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """One geodetic point → ENU metres in this frame (floats; pymap3d's geodetic2enu within 1e-8 m)."""
-        rho0, z0, lon0, s0, c0, _ = self._c
+        rho0, z0, lon0, s0, c0 = self._c[:5]
         _, _, rho, z = _meridian(lat, alt)
         dl = math.radians(lon) - lon0
         t, dz = rho * math.cos(dl) - rho0, z - z0
