@@ -167,6 +167,26 @@ def _numbers(values: list[float], cache: dict[float, str], prefix: str = "") -> 
     return out  # type: ignore[return-value]
 
 
+def _rounded_texts(values: np.ndarray) -> list[str]:
+    """``repr`` (json.dumps' form) of each of ``values``, numbers rounded to 8 decimals (``ndarray.round(8)``),
+    in half the time of ``repr`` (shortest round-trip digits: ~0.3 µs a number) where 1 <= |v| < 1e7 for all:
+    there the double nearest to a number of 8 decimals has that number's digits as its shortest repr (they
+    are <= 15 significant digits, and two such numbers never share a double), which ``%.8f`` writes with
+    trailing zeros — dropped here (one digit kept after the point, as repr keeps it). Other values
+    (and NaN) through ``repr``."""
+    vals = values.tolist()
+    a = np.abs(values)
+    if not (a.min(initial=1.0) >= 1.0 and a.max(initial=0.0) < 1e7):
+        return list(map(float.__repr__, vals))
+    texts = (("%.8f " * len(vals)) % tuple(vals)).split()
+    return [t if t[-1] != "0" else _strip_zeros(t) for t in texts]  # ~1 in 10 ends in 0
+
+
+def _strip_zeros(text: str) -> str:
+    text = text.rstrip("0")
+    return text + "0" if text[-1] == "." else text
+
+
 _FEATURE = '{"type":"Feature","geometry":{"type":"Point","coordinates":['
 
 
@@ -178,22 +198,24 @@ def geojson_fast(g: GeoFrame) -> str | None:
     sigma = np.sqrt(np.maximum(0.0, (cov[:, 0, 0] + cov[:, 1, 1]) / 2)).round(2)
     speed = np.hypot(g.velocity[:, 0], g.velocity[:, 1]).round(2)
     ok = g.velocity_valid
+    all_ok = bool(ok.all())
     lonlat = np.array((g.lon, g.lat)).round(8)  # rows lon, lat
-    if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed.sum(where=ok))) and math.isfinite(sum(g.scores))):
+    speed_sum = speed.sum() if all_ok else speed.sum(where=ok)
+    if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed_sum)) and math.isfinite(sum(g.scores))):
         return None  # a sum overflowing to inf also lands here: the reference, the same text
     if not n:
         return '{"type":"FeatureCollection","features":[]}'
-    r = float.__repr__
     props, colours = _track_texts(g)
     # per feature: its start, lon, ",", lat, properties to sigma_m, sigma, colour, speed (or ""); the next
     # feature's start closes it
     parts = ["}}," + _FEATURE] * (8 * n)
     parts[0] = '{"type":"FeatureCollection","features":[' + _FEATURE
-    parts[1::8], parts[2::8], parts[3::8] = map(r, lonlat[0].tolist()), [","] * n, map(r, lonlat[1].tolist())
+    coords = _rounded_texts(lonlat.ravel())
+    parts[1::8], parts[2::8], parts[3::8] = coords[:n], [","] * n, coords[n:]
     parts[4::8] = props
     parts[5::8] = _numbers(sigma.tolist(), _SIGMA)
     parts[6::8] = colours
-    if ok.all():
+    if all_ok:
         parts[7::8] = _numbers(speed.tolist(), _SPEED, ',"speed_mps":')
     else:
         parts[7::8] = [""] * n

@@ -93,19 +93,20 @@ def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: fl
     jac = np.zeros((2, 6, n))
     if pixel_sigma > 0:  # d ground / d normalised = t (R₂ + q r₂ᵀ) (R₂ = r[:2, :2], r₂ = r[2, :2]), times dn
         dn = pixel_derivative_rows(camera, px, xy, pixel_sigma).reshape(2, 2 * n)  # (x, y) x ((u, v) x N)
-        r2dn = (r[2, :2] @ dn).reshape(2, n)  # r₂ᵀ dn
-        np.add((r[:2, :2] @ dn).reshape(2, 2, n), q[:, None] * r2dn, out=jac[:, :2])
-        jac[:, :2] *= t
+        rdn = (r[:, :2] @ dn).reshape(3, 2, n)  # R₂ dn and (last) r₂ᵀ dn
+        pix = q[:, None] * rdn[2]  # contiguous (cheaper than in place in jac), then copied in
+        pix += rdn[:2]
+        pix *= t
+        jac[:, :2] = pix
     if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = s [[xy, −(1+x²), −y], [1+y², −xy, x]]
         s = attitude_sigma_rad * height
         sq = q * s
         np.multiply(sq[0], q[1], out=jac[0, 2])
         np.negative(jac[0, 2], out=jac[1, 3])
         np.multiply(sq[0], q[0], out=jac[0, 3])
-        jac[0, 3] += s
-        np.negative(jac[0, 3], out=jac[0, 3])
+        np.subtract(-s, jac[0, 3], out=jac[0, 3])  # −(s + s x²), exactly
         np.multiply(sq[1], q[1], out=jac[1, 2])
-        jac[1, 2] += s
+        np.add(jac[1, 2], s, out=jac[1, 2])
         np.negative(sq[1], out=jac[0, 4])
         jac[1, 4] = sq[0]
     if height_sigma > 0:  # the ground point scales with the height
