@@ -72,7 +72,7 @@ class YtvisResults:
             t = self._tracks.setdefault((inst.global_id, inst.label), _Track(inst.label))
             if slot <= t.last_slot:  # frames come in order; a repeated slot keeps its first record
                 continue
-            if getattr(inst, "scored", True):
+            if inst.scored:
                 t.score_sum += float(inst.score)
                 t.n_scored += 1
             t.n += 1

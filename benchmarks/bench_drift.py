@@ -38,15 +38,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_keyframe import split_variant
+from bench_keyframe import parse_variants, split_variant
 from quality_harness import metrics_of, run_ours, run_scripted
-from scenes import DEFAULT_DATA, ROOT, scene_bag
+from scenes import BUNDLED, DEFAULT_DATA, ROOT, scene_bag
 
 from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.config import mechanism_presets
 from aerotrack_ros.sim.oracle import GtVideo, OracleSegmenter, RecordingSegmenter, load_gt, match_prompts
 
-BUNDLED = ("light_pan.mcap", "occlusion", "dense.mcap")
 UAVDT_SCENES = ("M0101:0", "M0206:300", "M0401:0", "M0202:0", "M0210:0", "M0501:0")  # last three: held out
 GHOST_COVER = 0.1  # a mask with less than this share of its pixels on visible GT objects is a ghost
 DETACH_IOU = 0.1
@@ -283,12 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "aerotrack_quality")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "drift")
     args = ap.parse_args(argv)
-    variants = []
-    for v in args.variant or ["defaults="]:
-        name, _, ps = v.partition("=")
-        params = [p for p in ps.split(",") if p.strip()]
-        parse_overrides(split_variant(params)[0])  # a bad -p fails here
-        variants.append((name, params))
+    variants = parse_variants(args.variant)
     sets = {x for x in args.sets.split(",") if x}  # '' with --cost: the timing only
     args.workdir.mkdir(parents=True, exist_ok=True)
     scenes: list[tuple[str, str, object]] = []

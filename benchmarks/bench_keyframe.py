@@ -35,15 +35,25 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scenes import DEFAULT_DATA, ROOT, scene_bag
+from scenes import BUNDLED, DEFAULT_DATA, ROOT, scene_bag
 
 from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.config import mechanism_presets
 
-BUNDLED = ("light_pan.mcap", "occlusion", "dense.mcap")
 UAVDT_SCENES = ("M0101:0", "M0206:300", "M0401:0", "M0202:0", "M0210:0", "M0501:0")
 CAUSES = ("occluded", "touching", "thin", "low_contrast", "clean")
 EVERY = 25
+
+
+def parse_variants(specs: list[str]) -> list[tuple[str, list[str]]]:
+    """``--variant NAME=P:=V,P:=V`` options -> (name, params); a bad -p fails here (default: 'defaults')."""
+    variants = []
+    for v in specs or ["defaults="]:
+        name, _, ps = v.partition("=")
+        params = [p for p in ps.split(",") if p.strip()]
+        parse_overrides(split_variant(params)[0])
+        variants.append((name, params))
+    return variants
 
 
 def split_variant(params: list[str]) -> tuple[list[str], dict[str, bool]]:
@@ -172,12 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "aerotrack_quality")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "keyframe")
     args = ap.parse_args(argv)
-    variants = []
-    for v in args.variant or ["defaults="]:
-        name, _, ps = v.partition("=")
-        params = [p for p in ps.split(",") if p.strip()]
-        parse_overrides(split_variant(params)[0])
-        variants.append((name, params))
+    variants = parse_variants(args.variant)
     sets = set(args.sets.split(","))
     args.workdir.mkdir(parents=True, exist_ok=True)
     scenes: list = []

@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_user_replay import BUNDLED, GENERATED, generate
+from bench_user_replay import BUNDLED, GENERATED, bench_bags
 
 from aerotrack_ros.bag import open_bag
 from aerotrack_ros.bag.names import IMAGE_TYPES
@@ -91,7 +91,7 @@ def main() -> None:
     res: dict = {"label": a.label, "cpus": os.cpu_count(), "rate_hz": 30, "bags": {}}
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
-        bags = {b: BUNDLED[b] if b in BUNDLED else generate(b, tmp) for b in a.bags}
+        bags = bench_bags(a.bags, tmp)
         for name, bag in bags.items():
             runs, floors = [], []
             for _ in range(a.runs):

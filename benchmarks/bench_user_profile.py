@@ -29,7 +29,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from bench_user_replay import BUNDLED, GENERATED, command, generate, timed
+from bench_user_replay import BUNDLED, GENERATED, bench_bags, command, timed
 
 OUT = Path(__file__).resolve().parent / "results"
 # (stage, group, module, qualified name): the wrapped functions
@@ -123,7 +123,7 @@ def main() -> None:
     res: dict = {"label": a.label, "cpus": os.cpu_count(), "bags": {}}
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
-        bags = {b: BUNDLED[b] if b in BUNDLED else generate(b, tmp) for b in a.bags}
+        bags = bench_bags(a.bags, tmp)
         for name, bag in bags.items():
             floors, runs = [], []
             for _ in range(a.repeats):

@@ -51,6 +51,11 @@ def generate(name: str, tmp: Path) -> Path:
     return bag
 
 
+def bench_bags(names: list[str], tmp: Path) -> dict[str, Path]:
+    """name -> bag: the bundled ones as they are, the generated ones made under ``tmp``."""
+    return {b: BUNDLED[b] if b in BUNDLED else generate(b, tmp) for b in names}
+
+
 def floor(bag: str, max_frames: int = 0) -> None:
     """The floor command: decode + gray + DIS on every image of ``bag``; prints its frames and loop CPU s."""
     import cv2
@@ -128,7 +133,7 @@ def main() -> None:
     envs = {"default_base": {**os.environ, "PYTHONPATH": str(Path(a.baseline).resolve())}} if a.baseline else {}
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
-        bags = {b: BUNDLED[b] if b in BUNDLED else generate(b, tmp) for b in a.bags}
+        bags = bench_bags(a.bags, tmp)
         cpu = {b: {m: [] for m in (*modes_all, *(f"{m}_start" for m in modes_all))} for b in bags}
         wall = {b: {m: [] for m in modes_all} for b in bags}
         frames, objects = {}, {}

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 import underlay_build
-from ros_domains import worker_domains
+from ros_domains import worker_count, worker_domains
 
 UNDERLAY = pytest.StashKey[underlay_build.Build]()
 
@@ -46,8 +46,7 @@ def pytest_configure(config: pytest.Config) -> None:
     if _is_xdist_worker(config):
         os.environ["ROS_DOMAIN_ID"] = str(worker_domains()[0])
         # a core per worker: torch's CPU ops would otherwise run a thread per core in every worker
-        workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
-        os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // workers)))
+        os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // worker_count())))
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:

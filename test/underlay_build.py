@@ -71,10 +71,6 @@ class Build:
         return self.root / "jazzy"
 
     @property
-    def ws(self) -> Path:
-        return self.root / "ws"
-
-    @property
     def rc_file(self) -> Path:
         return self.root / "rc"
 
@@ -82,8 +78,10 @@ class Build:
 def start() -> Build:
     root = Path(tempfile.mkdtemp(prefix="aerotrack_underlay_"))
     log = open(root / "build.log", "w")  # noqa: SIM115 - closed by wait()/discard()
-    proc = subprocess.Popen(["bash", "-c", _RUN, str(SCRIPT), str(root / "jazzy"), str(root / "ws"), str(root / "rc"),
-                             str(ROOT)], cwd=ROOT, env=clean_env(), stdout=log, stderr=subprocess.STDOUT)
+    underlay = root / "jazzy"
+    args = [str(SCRIPT), str(underlay), str(workspace_of(underlay)), str(root / "rc"), str(ROOT)]
+    proc = subprocess.Popen(["bash", "-c", _RUN, *args], cwd=ROOT, env=clean_env(), stdout=log,
+                            stderr=subprocess.STDOUT)
     log.close()  # the child holds its own descriptor
     return Build(root, proc)
 
