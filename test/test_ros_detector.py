@@ -131,7 +131,7 @@ def test_live_detector_with_label_info_equals_replay(tmp_path: Path) -> None:
     params = [*VEHICLE, f"recognizer.label_info_topic:={LABELS}", f"keyframe_interval:={KF}"]
     domain, env = domain_env()
     qos = "qos_overrides./camera/image_raw.subscription"
-    node = spawn(NODE, node_args(*params, f"{qos}.reliability:=reliable", f"{qos}.depth:=100",
+    node = spawn(NODE, node_args(*params, f"{qos}.reliability:=reliable", f"{qos}.depth:=200", "queue_size:=200",
                                  "recognizer.wait_s:=5.0", "diagnostics_period:=0.2"), env, tmp_path / "node.log")
     client = Client(domain)
     try:
