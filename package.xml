@@ -46,6 +46,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-pymap3d</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>ament_cmake_pytest</test_depend>

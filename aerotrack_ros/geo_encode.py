@@ -1,13 +1,13 @@
 """``~/tracks/geo`` and ``~/tracks/geojson`` written straight to CDR bytes (the frame path's pattern of
-``aerotrack_ros.msg_encode``): the same bytes as rosbags' serialisation of ``geo_frames.geo_tracks_msg`` and of
-a ``foxglove_msgs/GeoJSON`` holding ``geo_frames.geojson_reference`` (tested byte for byte, test_geo_encode).
+``aerotrack_ros.msg_encode``): the same bytes as rosbags' serialisation of ``geo_frames.geo_tracks_msg``, and a
+``foxglove_msgs/GeoJSON`` holding ``geo_frames.geojson_reference``'s document (json.dumps' text but for the
+coordinates' spelling: 8 fixed decimals, the same numbers once parsed; tested, test_geo_encode).
 
 The tracks of a GeoTrackArray are one numpy structured array (one row per track, its label in a slot as
 long as the frame's longest) whose bytes, less each row's unused label slot and alignment padding, are the
-CDR sequence. The GeoJSON text is one ``%`` format of the frame's numbers (``json.dumps``' own number and
-string forms: ``float.__repr__``, cached for the 2- and 3-decimal ones and for each track's id / label /
-score / colour), not a document of dicts through ``json.dumps``.
-"""
+CDR sequence. The GeoJSON text is one ``%`` format of the frame's numbers into a template of the frame's
+tracks (kept while the ids, labels and scores repeat; json.dumps' string forms; sigma and speed as
+``float.__repr__`` of the 2-decimal number, cached), not a document of dicts through ``json.dumps``."""
 
 from __future__ import annotations
 
@@ -23,8 +23,8 @@ from aerotrack_ros.msg_encode import CDR_LE, Cdr
 from aerotrack_ros.overlay import id_colour
 
 _U32 = struct.Struct("<I")
-_HEAD = struct.Struct("<5d")  # camera_latitude, camera_longitude, camera_altitude, height_above_ground, ground_altitude
-CACHE_MAX = 8192  # entries per text cache (cleared when full: a long stream's many tracks / values)
+_CDR_LE = np.frombuffer(CDR_LE, dtype=np.uint8)
+_POSE = struct.Struct("<5d")  # camera_latitude, camera_longitude, camera_altitude, height_above_ground, ground_altitude
 
 
 @lru_cache(maxsize=64)
@@ -83,7 +83,7 @@ def geo_tracks_cdr(g: GeoFrame) -> bytes:
     c.header(g.stamp, g.frame_id)
     c.u32(int(g.frame_index))
     p = g.pose
-    c.put(_HEAD, float(p.lat), float(p.lon), float(p.alt), float(p.height), float(p.ground_alt), align=8)
+    c.put(_POSE, float(p.lat), float(p.lon), float(p.alt), float(p.height), float(p.ground_alt), align=8)
     n = len(g.ids)
     c.u32(n)
     if not n:
@@ -136,94 +136,56 @@ def _props(gid: int, label: str, score: float) -> str:
             '"sigma_m":')
 
 
-_LAST: list[tuple] = [((), (), (), [], [])]  # the last frame's ids, labels, scores and their texts (one tuple:
+_HEAD, _FEATURE = '{"type":"FeatureCollection","features":[', '{"type":"Feature","geometry":{"type":"Point","coordinates":['
+# the writer's fixed texts one after the other, and their ends: head, feature start, separator, speed key,
+# feature end, foot
+_CONSTS_TEXT = (_HEAD, _FEATURE, ",", ',"speed_mps":', "}}", "]}")
+_CONSTS = np.frombuffer("".join(_CONSTS_TEXT).encode(), dtype=np.uint8)
+_CUT = np.cumsum([len(t) for t in _CONSTS_TEXT]).astype(np.int64)
+_NUMBER_MAX = 16  # bytes of a written number at most (sign, 12 + 2 or 6 + 8 digits, point)
+_PER_TRACK = len(_FEATURE) + 4 * _NUMBER_MAX + 1 + len(',"speed_mps":') + 2 + 1
+_LAST: list[tuple] = [((), (), (), None)]  # the last frame's ids, labels, scores and their texts (one tuple:
 # read and replaced whole, so threads never see a mix)
 
 
-def _track_texts(g: GeoFrame) -> tuple[list[str], list[str]]:
-    """Per track its properties' text up to sigma_m and its colour's (the last frame's when its ids, labels and
-    scores are the next one's, as they usually are)."""
+def _track_texts(g: GeoFrame) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per track its properties' text up to sigma_m and its colour's, as one byte array and their ends (the last
+    frame's when its ids, labels and scores are the next one's, as they usually are); None when a score is not
+    finite (json.dumps writes NaN: the reference then)."""
     last = _LAST[0]
     if g.ids != last[0] or g.labels != last[1] or g.scores != last[2]:
-        last = (list(g.ids), list(g.labels), list(g.scores), list(map(_props, g.ids, g.labels, g.scores)),
-                list(map(_colour, g.ids)))
+        texts = None
+        if all(map(math.isfinite, g.scores)):
+            parts = [t.encode() for pair in zip(map(_props, g.ids, g.labels, g.scores), map(_colour, g.ids),
+                                                 strict=True) for t in pair]
+            offs = np.zeros(len(parts) + 1, np.int64)
+            np.cumsum([len(b) for b in parts], out=offs[1:])
+            texts = (np.frombuffer(b"".join(parts), dtype=np.uint8), offs)
+        last = (list(g.ids), list(g.labels), list(g.scores), texts)
         _LAST[0] = last
-    return last[3], last[4]
+    return last[3]
 
 
-_SIGMA: dict[float, str] = {}  # a 2-decimal number's json text (they repeat), for speed with its key
-_SPEED: dict[float, str] = {}
+def geojson_cdr_fast(g: GeoFrame) -> bytes | None:
+    """foxglove_msgs/GeoJSON of ``geo_frames.geojson_reference(g)``'s text, byte for byte, written by one compiled
+    loop (``geo.json_kernel``); None where json.dumps' text would differ (a number not finite, below 1e-4 or of
+    too many digits: the caller then serialises the reference)."""
+    from aerotrack_ros.geo import json_kernel  # numba: imported with the first geo frame, not at start-up
 
-
-def _numbers(values: list[float], cache: dict[float, str], prefix: str = "") -> list[str]:
-    """``prefix + repr(value)`` of each value, through ``cache`` (rounded values repeat)."""
-    out = list(map(cache.get, values))
-    if None in out:
-        if len(cache) >= CACHE_MAX:
-            cache.clear()
-        for k, v in enumerate(values):
-            if out[k] is None:
-                out[k] = cache[v] = prefix + repr(v)
-    return out  # type: ignore[return-value]
-
-
-def _rounded_texts(values: np.ndarray) -> list[str]:
-    """``repr`` (json.dumps' form) of each of ``values``, numbers rounded to 8 decimals (``ndarray.round(8)``),
-    in half the time of ``repr`` (shortest round-trip digits: ~0.3 µs a number) where 1 <= |v| < 1e7 for all:
-    there the double nearest to a number of 8 decimals has that number's digits as its shortest repr (they
-    are <= 15 significant digits, and two such numbers never share a double), which ``%.8f`` writes with
-    trailing zeros — dropped here (one digit kept after the point, as repr keeps it). Other values
-    (and NaN) through ``repr``."""
-    vals = values.tolist()
-    a = np.abs(values)
-    if not (a.min(initial=1.0) >= 1.0 and a.max(initial=0.0) < 1e7):
-        return list(map(float.__repr__, vals))
-    texts = (("%.8f " * len(vals)) % tuple(vals)).split()
-    return [t if t[-1] != "0" else _strip_zeros(t) for t in texts]  # ~1 in 10 ends in 0
-
-
-def _strip_zeros(text: str) -> str:
-    text = text.rstrip("0")
-    return text + "0" if text[-1] == "." else text
-
-
-_FEATURE = '{"type":"Feature","geometry":{"type":"Point","coordinates":['
-
-
-def geojson_fast(g: GeoFrame) -> str | None:
-    """``geo_frames.geojson_reference(g)``, character for character, formatted directly; None when a number is
-    not finite (json.dumps writes NaN / Infinity: the caller then uses the reference)."""
+    texts = _track_texts(g) if g.ids else (np.zeros(0, np.uint8), np.zeros(1, np.int64))
+    if texts is None:
+        return None
+    pieces, offs = texts
     n = len(g.ids)
-    cov = g.covariance
-    sigma = np.sqrt(np.maximum(0.0, (cov[:, 0, 0] + cov[:, 1, 1]) / 2)).round(2)
-    speed = np.hypot(g.velocity[:, 0], g.velocity[:, 1]).round(2)
-    ok = g.velocity_valid
-    all_ok = bool(ok.all())
-    lonlat = np.array((g.lon, g.lat)).round(8)  # rows lon, lat
-    speed_sum = speed.sum() if all_ok else speed.sum(where=ok)
-    if not (math.isfinite(float(sigma.sum() + lonlat.sum() + speed_sum)) and math.isfinite(sum(g.scores))):
-        return None  # a sum overflowing to inf also lands here: the reference, the same text
-    if not n:
-        return '{"type":"FeatureCollection","features":[]}'
-    props, colours = _track_texts(g)
-    # per feature: its start, lon, ",", lat, properties to sigma_m, sigma, colour, speed (or ""); the next
-    # feature's start closes it
-    parts = ["}}," + _FEATURE] * (8 * n)
-    parts[0] = '{"type":"FeatureCollection","features":[' + _FEATURE
-    coords = _rounded_texts(lonlat.ravel())
-    parts[1::8], parts[2::8], parts[3::8] = coords[:n], [","] * n, coords[n:]
-    parts[4::8] = props
-    parts[5::8] = _numbers(sigma.tolist(), _SIGMA)
-    parts[6::8] = colours
-    if all_ok:
-        parts[7::8] = _numbers(speed.tolist(), _SPEED, ',"speed_mps":')
-    else:
-        parts[7::8] = [""] * n
-        for k, text in zip(np.flatnonzero(ok).tolist(), _numbers(speed[ok].tolist(), _SPEED, ',"speed_mps":'),
-                           strict=True):
-            parts[8 * k + 7] = text
-    parts.append("}}]}")
-    return "".join(parts)
+    out = np.empty(8 + len(_CONSTS) + n * _PER_TRACK + len(pieces) + 1, np.uint8)
+    end = json_kernel.write(_CONSTS, _CUT, pieces, offs, g.lon, g.lat, g.covariance, g.velocity, g.velocity_valid,
+                            out[8:])
+    if end < 0:
+        return None
+    out[:4] = _CDR_LE  # the encapsulation header, the string's length with its NUL, the text, the NUL
+    out[4:8] = np.array([end + 1], "<u4").view(np.uint8)
+    out[8 + end] = 0
+    return out[:9 + end].tobytes()
 
 
 def geojson_cdr(text: str) -> bytes:

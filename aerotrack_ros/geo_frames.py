@@ -27,7 +27,7 @@ from aerotrack_ros.bag.names import (
 )
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.stage import GeoFrame, GeoStage
-from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_fast
+from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_cdr_fast
 from aerotrack_ros.overlay import id_colour
 
 log = logging.getLogger("aerotrack_ros.geo")
@@ -143,10 +143,16 @@ def geo_tracks_msg(factory: Any, g: GeoFrame) -> object:
 
 
 def geojson_text(g: GeoFrame) -> str:
-    """A FeatureCollection (formatted directly by ``geo_encode.geojson_fast``; :func:`geojson_reference` when a
-    number is not finite — the same text either way, tested)."""
-    text = geojson_fast(g)
-    return text if text is not None else geojson_reference(g)
+    """A FeatureCollection (the text of :func:`geojson_message`)."""
+    return geojson_message(g)[8:-1].decode()
+
+
+def geojson_message(g: GeoFrame) -> bytes:
+    """foxglove_msgs/GeoJSON (CDR) of :func:`geojson_reference`'s text: written directly by
+    ``geo_encode.geojson_cdr_fast``, or from json.dumps where a number needs its other forms (the same bytes
+    either way, tested)."""
+    data = geojson_cdr_fast(g)
+    return data if data is not None else geojson_cdr(geojson_reference(g))
 
 
 def geojson_reference(g: GeoFrame) -> str:
@@ -177,7 +183,7 @@ def emit_geo(factory: Any, g: GeoFrame, emit: Callable[[str, bytes], None],
     if wants("tracks/geo"):
         emit("tracks/geo", geo_tracks_cdr(g))
     if wants("tracks/geojson"):
-        emit("tracks/geojson", geojson_cdr(geojson_text(g)))
+        emit("tracks/geojson", geojson_message(g))
 
 
 MAX_HOLD_FRAMES = 64  # replay holds at most this many frames back waiting for their pose samples

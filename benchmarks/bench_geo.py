@@ -1,7 +1,7 @@
 """Cost of the geo-referenced track outputs per frame against the number of tracks (issue 24: core + both
 messages <= 0.5 ms at 60).
 
-A frame of a 640x512 stream holds ``n`` car-sized masks (22 x 10 px); the stage has a fix and an attitude
+A frame of a 640x512 stream holds ``n`` car-sized masks (8-13 x 16-27 px, each its own); the stage has a fix and an attitude
 sample every 33 ms (interpolated), an oblique camera (30° off nadir) at 100 m. Measured per frame:
 ``core`` = GeoStage.compute (wall time; ``core_cpu`` its thread CPU time, less sensitive to a busy host) (contact points, undistortion, ground projection with covariance Jacobians,
 WGS84, pose interpolation, velocity), ``messages`` = ~/tracks/geo + ~/tracks/geojson as the frame path
@@ -46,11 +46,12 @@ from aerotrack_ros.core.types import CropMask, FrameResult, Instance
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
 from aerotrack_ros.geo.stage import GeoFrame, GeoStage
-from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr
+from aerotrack_ros.geo_encode import geo_tracks_cdr
 from aerotrack_ros.geo_frames import (
     GEO_TRACKS_TYPE,
     GEOJSON_TYPE,
     geo_tracks_msg,
+    geojson_message,
     geojson_reference,
     geojson_text,
 )
@@ -65,13 +66,15 @@ INFO = SimpleNamespace(k=[500.0, 0, 320.0, 0, 500.0, 256.0, 0, 0, 1], d=[-0.1, 0
 
 
 def frames(n: int, rng: np.random.Generator) -> list[FrameResult]:
-    crop = np.ones((10, 22), bool)
-    xy = rng.uniform([0, 0], [W - 22, H - 10], (n, 2))
+    """``n`` tracks moving across the image, each with its own car-sized mask (8-13 x 16-27 px, a segmenter's
+    ragged outline: 85 % of its box)."""
+    crops = [rng.random((int(rng.integers(8, 14)), int(rng.integers(16, 28)))) < 0.85 for _ in range(n)]
+    xy = rng.uniform([0, 0], [W - 28, H - 14], (n, 2))
     out = []
     for k in range(FRAMES):
         insts = []
         for i, (x, y) in enumerate(xy + k * np.array([0.6, 0.2])):
-            m = CropMask.from_crop(crop, int(x) % (W - 22), int(y) % (H - 10), (H, W))
+            m = CropMask.from_crop(crops[i], int(x) % (W - 28), int(y) % (H - 14), (H, W))
             insts.append(Instance(i + 1, i + 1, "car", 0.9, m, m.box))
         out.append(FrameResult(k, k * 33_333_333, "camera", (H, W), k % 25 == 0, k // 25, insts))
     return out
@@ -143,7 +146,7 @@ def measure(n: int, prev: SimpleNamespace | None = None) -> dict[str, float]:
 
     def messages(item: tuple, g: GeoFrame) -> None:
         geo_tracks_cdr(g)
-        geojson_cdr(geojson_text(g))
+        geojson_message(g)
 
     def instances_msg(item: tuple, g: GeoFrame) -> None:
         f.instances_cdr(*item)

@@ -39,10 +39,16 @@ def pytest_configure(config: pytest.Config) -> None:
     """Under pytest-xdist: the controller starts test_colcon's underlay build before the workers exist
     (they inherit its folder in ``underlay_build.ENV_VAR``); each worker gets its own ROS domains
     (test/ros_domains.py), a default ``ROS_DOMAIN_ID`` for processes started without one, and its share of
-    the cores for torch."""
+    the cores for torch. The controller (or the only process) compiles the geo kernels first."""
     if _xdist_controller(config) and _selects_colcon(config):
         build = config.stash[UNDERLAY] = underlay_build.start()
         os.environ[underlay_build.ENV_VAR] = str(build.root)
+    if not _is_xdist_worker(config):
+        # the compiled geo kernels (numba, cache=True) are compiled once here, before any worker or
+        # subprocess could compile them at the same time (they then only load the cache)
+        from aerotrack_ros.geo.stage import warm_kernels
+
+        warm_kernels()
     if _is_xdist_worker(config):
         os.environ["ROS_DOMAIN_ID"] = str(worker_domains()[0])
         # a core per worker: torch's CPU ops would otherwise run a thread per core in every worker

@@ -42,6 +42,7 @@ IMPORT_KEYS: dict[str, str | None] = {
     "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm", "rosbags": "python3-rosbags-pip",
     "mcap": "mcap-ros2-support",  # the rosdep key's pip package depends on mcap
     "pymap3d": "python3-pymap3d",  # geo-referenced tracks (ENU <-> WGS84)
+    "numba": "python3-numba",  # the geo outputs' compiled per-track arithmetic (aerotrack_ros/geo/kernels.py)
     "aerotrack_msgs": None,  # built by this package (CMakeLists.txt adds msg_defs/)
     "pycocotools": None,  # no rosdep key: docs/install.md installs it with pip
     # model back-ends, optional (requirements-models.txt, `scripts/setup.sh --models`)

@@ -103,8 +103,9 @@ def test_camera_info_checks_and_scaling():
 
 
 def test_local_frame_forward_map_is_pymap3d():
-    """The Newton step's forward map (geodetic → ENU, batched) and to_enu against pymap3d.geodetic2enu: equal
-    within 1e-8 m (pymap3d subtracts ECEF coordinates of ~6e6 m: ~1e-9 m of rounding; the frame does not)."""
+    """The frame's forward map (geodetic → ENU: to_enu; the compiled Newton step writes the same formulas) against
+    pymap3d.geodetic2enu: equal within 1e-8 m (pymap3d subtracts ECEF coordinates of ~6e6 m: ~1e-9 m of
+    rounding; the frame does not)."""
     rng = np.random.default_rng(4)
     for lat0, lon0, alt0 in ((47.3769, 8.5417, 408.0), (-33.9, 151.2, -20.0), (78.2, -15.6, 1200.0),
                              (0.001, 179.999, 0.0)):
@@ -112,11 +113,8 @@ def test_local_frame_forward_map_is_pymap3d():
         lat, lon = lat0 + rng.normal(0, 0.02, 50), lon0 + rng.normal(0, 0.02, 50)
         alt = alt0 + rng.normal(0, 50, 50)
         e, n, u = pymap3d.geodetic2enu(lat, lon, alt, lat0, lon0, alt0)
-        en, up = f._forward(np.array([lat, lon]), alt)
-        np.testing.assert_allclose(en, [e, n], rtol=0, atol=1e-8)
-        np.testing.assert_allclose(up, u, rtol=0, atol=1e-8)
-        np.testing.assert_allclose(f.to_enu(float(lat[0]), float(lon[0]), float(alt[0])), (e[0], n[0], u[0]),
-                                   rtol=0, atol=1e-8)
+        got = np.array([f.to_enu(a, b, c) for a, b, c in zip(lat.tolist(), lon.tolist(), alt.tolist(), strict=True)])
+        np.testing.assert_allclose(got, np.array([e, n, u]).T, rtol=0, atol=1e-8)
 
 
 def test_wgs84_axes_are_pymap3d_and_replay_starts_without_it():
@@ -124,10 +122,12 @@ def test_wgs84_axes_are_pymap3d_and_replay_starts_without_it():
 
     ell = pymap3d.Ellipsoid.from_name("wgs84")
     assert (wgs84._A, wgs84._B) == (ell.semimajor_axis, ell.semiminor_axis)
-    # pymap3d (~0.2 s of imports) loads only when a geo frame is made: not for a replay without geo inputs
-    code = "import sys, aerotrack_ros.cli.replay, aerotrack_ros.ros.node; print('pymap3d' in sys.modules)"
+    # pymap3d (~0.2 s of imports) and numba (~0.5 s) load only when a geo frame is made: not for a replay or a
+    # node without geo inputs
+    code = ("import sys, aerotrack_ros.cli.replay, aerotrack_ros.ros.node; "
+            "print('pymap3d' in sys.modules, 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
-    assert out.stdout.strip() == "False", out.stdout + out.stderr
+    assert out.stdout.strip() == "False False", out.stdout + out.stderr
 
 
 def test_local_frame_matches_pymap3d():
@@ -271,6 +271,19 @@ def test_centroids_of_small_and_large_masks_equal_the_pixel_mean():
     for inst, p in zip(insts, px, strict=True):
         ys, xs = np.nonzero(inst.mask.full())
         np.testing.assert_allclose(p, [xs.mean(), ys.mean()], atol=1e-9)
+    # a frame's usual mix: many small masks of different sizes (one selection + reduceat), an empty one
+    # (skipped: its index is absent), a large one, and masks all of one size (one product)
+    mixed = [_instance(k + 1, rng.random((int(rng.integers(1, 65)), int(rng.integers(1, 65)))) < 0.5,
+                       int(rng.integers(0, 500)), int(rng.integers(0, 400))) for k in range(40)]
+    mixed.insert(7, _instance(99, np.zeros((4, 4), bool), 5, 5))
+    mixed.append(insts[1])
+    same = [_instance(k + 1, rng.random((10, 22)) < 0.7, 30 * k, 17 * k) for k in range(12)]
+    for group in (mixed, same):
+        idx, px = contact_points(group)
+        assert idx == [i for i, inst in enumerate(group) if inst.mask.area] and len(px) == len(idx)
+        for i, p in zip(idx, px, strict=True):
+            ys, xs = np.nonzero(group[i].mask.full())
+            np.testing.assert_allclose(p, [xs.mean(), ys.mean()], rtol=0, atol=1e-9)
 
 
 def test_stage_end_to_end_lat_lon():

@@ -13,9 +13,9 @@ from aerotrack_ros.bag.names import GEO_TRACKS_TYPE, GEOJSON_TYPE
 from aerotrack_ros.core.types import CropMask, FrameResult, Instance
 from aerotrack_ros.geo.config import GeoConfig
 from aerotrack_ros.geo.rotations import matrix_quat, rpy_matrix
-from aerotrack_ros.geo.stage import GeoStage
-from aerotrack_ros.geo_encode import _rounded_texts, geo_tracks_cdr, geojson_cdr, geojson_fast
-from aerotrack_ros.geo_frames import geo_tracks_msg, geojson_reference, geojson_text
+from aerotrack_ros.geo.stage import GeoFrame, GeoStage
+from aerotrack_ros.geo_encode import geo_tracks_cdr, geojson_cdr, geojson_cdr_fast
+from aerotrack_ros.geo_frames import geo_tracks_msg, geojson_message, geojson_reference, geojson_text
 from aerotrack_ros.messages import MessageFactory
 
 F = MessageFactory()
@@ -51,15 +51,19 @@ def test_geo_outputs_are_the_serialised_bytes():
     for g in _geo_frames():
         assert geo_tracks_cdr(g) == F.serialize(geo_tracks_msg(F, g), GEO_TRACKS_TYPE)
         ref = geojson_reference(g)
-        assert geojson_fast(g) == ref == geojson_text(g)
-        assert geojson_cdr(ref) == F.serialize(F.store.types[GEOJSON_TYPE](geojson=ref), GEOJSON_TYPE)
+        assert geojson_text(g) == ref
+        want = F.serialize(F.store.types[GEOJSON_TYPE](geojson=ref), GEOJSON_TYPE)
+        assert geojson_cdr_fast(g) == want == geojson_cdr(ref) == geojson_message(g)
 
 
 def test_geojson_falls_back_to_json_for_a_non_finite_number():
     g = next(g for g in _geo_frames() if len(g.ids) > 1)
     g.covariance = g.covariance.copy()
     g.covariance[1, 0, 0] = math.inf
-    assert geojson_fast(g) is None and geojson_text(g) == geojson_reference(g) and "Infinity" in geojson_text(g)
+    assert geojson_cdr_fast(g) is None and geojson_text(g) == geojson_reference(g) and "Infinity" in geojson_text(g)
+    g.covariance[1, 0, 0] = 1.0
+    g.scores = [math.nan, *g.scores[1:]]  # json.dumps writes NaN: the reference's text, from it
+    assert geojson_cdr_fast(g) is None and geojson_text(g) == geojson_reference(g) and "NaN" in geojson_text(g)
 
 
 def test_geo_tracks_bytes_for_every_label_length_and_alignment():
@@ -78,18 +82,41 @@ def test_geo_tracks_bytes_for_every_label_length_and_alignment():
                 insts.append(Instance(j + 1, j, label, float(rng.random()), m, m.box))
             g = st.compute(FrameResult(0, 0, frame_id, (512, 640), True, 0, insts), INFO)
             assert geo_tracks_cdr(g) == F.serialize(geo_tracks_msg(F, g), GEO_TRACKS_TYPE), labels
-            assert geojson_fast(g) == geojson_reference(g)
+            assert geojson_text(g) == geojson_reference(g)
 
 
-def test_rounded_coordinates_are_written_as_repr_writes_them():
-    """geojson_fast's lon/lat text (``%.8f``, trailing zeros dropped) is ``repr`` of the rounded number, as
-    json.dumps writes it: 8-decimal numbers of every magnitude the fast form takes (1 <= |v| < 1e7), with
-    0-8 decimals (8.0, 47.5, ...), either sign, and the ones it leaves to repr (|v| < 1, 1e7, NaN)."""
+def _frame_of(lon: np.ndarray, lat: np.ndarray, sigma: np.ndarray, speed: np.ndarray) -> GeoFrame:
+    """A geo frame with these numbers (one track each; every third without a velocity)."""
+    g = next(g for g in _geo_frames() if g.ids)
+    n = len(lon)
+    cov = np.zeros((n, 3, 3))
+    cov[:, 0, 0] = cov[:, 1, 1] = sigma**2
+    ok = np.arange(n) % 3 != 0
+    vel = np.where(ok[:, None], np.column_stack([speed, np.zeros(n)]), np.nan)
+    return GeoFrame(g.stamp, g.frame_id, g.frame_index, g.pose, list(range(1, n + 1)), ["car"] * n, [0.5] * n,
+                    lat, lon, np.zeros(n), cov, vel, ok, np.zeros((n, 2)), np.ones(n))
+
+
+def test_numbers_are_written_as_json_dumps_writes_them():
+    """The compiled writer's numbers are json.dumps' (repr's) texts of the reference's rounded numbers: every
+    magnitude it takes (1e-4 <= |v| < 1e6 for lon/lat, 2-decimal sigma / speed below 1e12), 0-8 decimals
+    (8.0, 47.5, ...), either sign, -0.0, values at a rounding half; below 1e-4 (repr's exponent form) it
+    declines and the message comes from json.dumps, the same bytes."""
     rng = np.random.default_rng(3)
-    v = rng.uniform(1.0, 1e7, 20_000) * rng.choice([-1.0, 1.0], 20_000)
-    v = np.concatenate([v, 8 + rng.uniform(0, 1e-2, 20_000), v.round(0), v.round(3), v.round(7), [1.0, -1.0]])
-    v = v[np.abs(v) < 1e7].round(8)
-    assert _rounded_texts(v) == list(map(repr, v.tolist()))
-    for odd in ([0.5, 8.0], [-0.0, 47.1], [1e7, 8.0], [math.nan, 8.0], [1e-5, -3e-7]):
-        a = np.array(odd).round(8)
-        assert _rounded_texts(a) == list(map(repr, a.tolist()))
+    n = 4000
+    sign = rng.choice([-1.0, 1.0], n)
+    sets = [rng.uniform(1e-4, 1e6, n) * sign, 8 + rng.uniform(0, 1e-2, n), (47 + rng.uniform(0, 1e-2, n)).round(5),
+            (rng.uniform(1, 1e5, n) * sign).round(0), rng.uniform(1e-4, 1, n) * sign, np.full(n, -0.0),
+            (rng.integers(1, 10**9, n) + 0.5) * 1e-8 * sign, np.r_[[1e-5, 3e-9, -2e-9], np.full(n - 3, 8.0)]]
+    for k, v in enumerate(sets):
+        other = sets[(k + 1) % len(sets)]
+        sigma = np.abs(rng.choice([rng.uniform(0, 1e11, n), rng.uniform(0, 20, n), np.full(n, 0.005)]))
+        speed = np.abs(rng.uniform(0, 60, n) if k % 2 else (rng.integers(0, 10**6, n) + 0.5) / 100)
+        g = _frame_of(v, other, sigma, speed)
+        ref = geojson_reference(g)
+        want = F.serialize(F.store.types[GEOJSON_TYPE](geojson=ref), GEOJSON_TYPE)
+        fast = geojson_cdr_fast(g)
+        small = bool(((np.abs(v.round(8)) < 1e-4) & (v.round(8) != 0)).any() |
+                     ((np.abs(other.round(8)) < 1e-4) & (other.round(8) != 0)).any())
+        assert (fast is None) == small, k
+        assert geojson_message(g) == want and geojson_text(g) == ref, k

@@ -37,6 +37,15 @@ class CameraModel:
         object.__setattr__(self, "_tangential", tangential)
         fx, fy = k[0, 0], k[1, 1]
         object.__setattr__(self, "_inverse_scale", np.array([[1 / fx], [-1 / fy], [-1 / fx], [1 / fy]]))
+        # the compiled projection's view of the derivative (kernels.project): its model, coefficients
+        if self._pinhole:  # type: ignore[attr-defined]
+            kind = 0  # kernels.PINHOLE
+        elif self.model != "equidistant" and self.d.size in (4, 5, 8):
+            kind = 2 if self.d.size == 8 else 1  # kernels.RATIONAL, kernels.POLYNOMIAL
+        else:
+            kind = 3  # kernels.GIVEN: central differences of the undistortion
+        object.__setattr__(self, "kernel_model", kind)
+        object.__setattr__(self, "kernel_coef", np.array([k1, k2, p1, p2, k3, k4, k5, k6], dtype=np.float64))
 
     @classmethod
     def from_camera_info(cls, msg: object, image_size: tuple[int, int] | None = None) -> CameraModel:

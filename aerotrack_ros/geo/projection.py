@@ -9,7 +9,8 @@ of the ray is dp = height · (dd_xy / (−d_z) + d_xy · dd_z / d_z²): with dd 
 about axis a (attitude) and dd = R e_x, R e_y for a step of the normalised image coordinates (pixels,
 through the undistortion's local derivative: the inverse of the distortion model's derivative, or central
 differences for a model without one). The Jacobians are thus exact to first order and cost one
-undistortion call for all points; the covariance is J Jᵀ of one N x 2 x 6 Jacobian.
+undistortion call for all points; the covariance is J Jᵀ of each point's 2 x 6 Jacobian (``kernels.project``:
+one compiled loop over the points).
 """
 
 from __future__ import annotations
@@ -67,55 +68,29 @@ def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: fl
                   attitude_sigma_rad: float, height_sigma: float, cov_out: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """:func:`project_to_ground`'s work for the geo stage: (east/north as 2 x N rows, valid, range, whether
-    all are valid); the
-    east/north covariance written into ``cov_out`` (N x 2 x 2, may be a view, e.g. the upper-left block of
-    N x 3 x 3). Rows of N values throughout (contiguous: numpy's cheap case for a frame's few points)."""
+    all are valid); the east/north covariance written into ``cov_out`` (N x 2 x 2, may be a view, e.g. the
+    upper-left block of N x 3 x 3). One OpenCV undistortion for all points, then one compiled loop over
+    them (``kernels.project``: the formulas of this module's docstring)."""
+    from . import kernels  # numba: imported with the first geo frame, not at start-up
+
     n = len(px)
     xy = np.ascontiguousarray(camera.normalised(px).T)
-    d = r[:, :2] @ xy  # the rays (ENU x, y, z) as rows
-    d += r[:, 2:]
-    norm = np.hypot(np.hypot(d[0], d[1]), d[2])
-    down = -d[2]
-    valid = down > _SIN_MIN * norm
-    all_valid = bool(valid.all())
-    if not all_valid:
-        down = np.where(valid, down, 1.0)
-    t = height / down
-    if not all_valid:
-        t[~valid] = np.nan
-    en = d[:2] * t
-    rng = t * norm
-    if not all_valid:
-        t[~valid] = height
-    q = d[:2] / down  # (d_x, d_y) / (−d_z)
-    # One Jacobian per point, (east, north) x 6 sources x N: pixel u, v | attitude about east, north, up |
-    # height, each column scaled by its standard error; the covariance is then J Jᵀ.
-    jac = np.zeros((2, 6, n))
-    if pixel_sigma > 0:  # d ground / d normalised = t (R₂ + q r₂ᵀ) (R₂ = r[:2, :2], r₂ = r[2, :2]), times dn
-        dn = pixel_derivative_rows(camera, px, xy, pixel_sigma).reshape(2, 2 * n)  # (x, y) x ((u, v) x N)
-        rdn = (r[:, :2] @ dn).reshape(3, 2, n)  # R₂ dn and (last) r₂ᵀ dn
-        pix = q[:, None] * rdn[2]  # contiguous (cheaper than in place in jac), then copied in
-        pix += rdn[:2]
-        pix *= t
-        jac[:, :2] = pix
-    if attitude_sigma_rad > 0:  # dd = e_k x d for the ENU axes: J = s [[xy, −(1+x²), −y], [1+y², −xy, x]]
-        s = attitude_sigma_rad * height
-        sq = q * s
-        np.multiply(sq[0], q[1], out=jac[0, 2])
-        np.negative(jac[0, 2], out=jac[1, 3])
-        np.multiply(sq[0], q[0], out=jac[0, 3])
-        np.subtract(-s, jac[0, 3], out=jac[0, 3])  # −(s + s x²), exactly
-        np.multiply(sq[1], q[1], out=jac[1, 2])
-        np.add(jac[1, 2], s, out=jac[1, 2])
-        np.negative(sq[1], out=jac[0, 4])
-        jac[1, 4] = sq[0]
-    if height_sigma > 0:  # the ground point scales with the height
-        np.multiply(en, height_sigma / height, out=jac[:, 5])
-    # J Jᵀ per point: the products of the two rows' entries summed over the sources
-    cov_out[...] = (jac[:, None] * jac[None]).sum(2).transpose(2, 0, 1)
-    if not all_valid:  # some rays miss the ground
-        cov_out[~valid] = np.nan
-    return en, valid, rng, all_valid
+    given = _NO_DERIVATIVE
+    model = camera.kernel_model  # type: ignore[attr-defined]
+    if model == kernels.GIVEN and pixel_sigma > 0:  # a model without its own derivative: central differences
+        given = np.ascontiguousarray(pixel_derivative_rows(camera, px, xy, pixel_sigma))
+    en = np.empty((2, n))
+    rng = np.empty(n)
+    valid = np.empty(n, dtype=bool)
+    k = camera.k
+    all_valid = kernels.project(xy, np.ascontiguousarray(r, dtype=np.float64), float(height), model,
+                                camera.kernel_coef, float(k[0, 0]), float(k[1, 1]), float(k[0, 1]), given,  # type: ignore[attr-defined]
+                                float(pixel_sigma), float(attitude_sigma_rad), float(height_sigma), _SIN_MIN, en,
+                                rng, cov_out, valid)
+    return en, valid, rng, bool(all_valid)
+
+
+_NO_DERIVATIVE = np.zeros((2, 2, 0))
 
 
 def project_to_ground(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray, height: float,

@@ -13,9 +13,9 @@ import threading
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
+from itertools import chain
+from operator import attrgetter
 
-import cv2
 import numpy as np
 
 from .camera import CameraModel
@@ -27,7 +27,6 @@ from .velocity import VelocityTracker
 from .wgs84 import LocalFrame
 
 log = logging.getLogger("aerotrack_ros.geo")
-PAD_MAX = 64  # masks with crops up to this many px a side are summed in one padded batch
 
 
 @dataclass
@@ -77,49 +76,32 @@ class GeoFrame:
                          float(self.range_m[k])) for k in range(len(self.ids))]
 
 
-@lru_cache(maxsize=256)
-def _moment_grid(h: int, w: int) -> np.ndarray:
-    """(h·w) x 3 float32: each pixel's column, row and 1 (a crop's first moments and area in one product)."""
-    y, x = np.mgrid[0:h, 0:w]
-    grid = np.column_stack([x.ravel(), y.ravel(), np.ones(h * w)]).astype(np.float32)
-    grid.flags.writeable = False
-    return grid
+_MASK_FIELDS = attrgetter("crop", "x0", "y0", "area")
+_SHAPE = attrgetter("shape")
 
 
 def centroids(masks: Sequence[object]) -> tuple[list[int], np.ndarray]:
-    """(indices of the masks that have pixels, N x 2 mask centroids): the small masks in one padded batch,
-    larger ones by OpenCV's moments; pixel centres at integer coordinates, as OpenCV and CameraInfo's K."""
-    crops, x0, y0, area = zip(*[(m.crop, m.x0, m.y0, m.area) for m in masks]) if masks else ((),) * 4  # type: ignore[attr-defined]
+    """(indices of the masks that have pixels, N x 2 mask centroids); pixel centres at integer coordinates,
+    as OpenCV and CameraInfo's K. Every crop's pixels in one array, summed per mask by one compiled loop
+    (``kernels.mask_centroids``); the per-mask Python work is C-level ``map`` calls (a frame's masks are
+    many and small: Python's per-item cost is what counts)."""
+    from . import kernels  # numba: imported with the first geo frame, not at start-up
+
+    if not masks:
+        return [], np.zeros((0, 2))
+    crops, x0, y0, area = zip(*map(_MASK_FIELDS, masks))
     if all(area):
         idx = list(range(len(masks)))
     else:
         idx = [i for i, a in enumerate(area) if a]
+        if not idx:
+            return idx, np.zeros((0, 2))
         crops, x0, y0 = (tuple(v[i] for i in idx) for v in (crops, x0, y0))
-    if not idx:
-        return idx, np.zeros((0, 2))
-    xy0 = np.array(x0 + y0, dtype=np.float64).reshape(2, -1).T
-    shapes = [c.shape for c in crops]
-    shape = shapes[0]
-    if shape[0] <= PAD_MAX and shape[1] <= PAD_MAX and shapes.count(shape) == len(shapes):
-        # all small and of one size (the usual case): (x, y, 1) moments in one product; Σx, Σy, area are
-        # integers below 2^24 (a 64 x 64 crop's Σx < 2^18), exact in float32 as in float64
-        mom = np.concatenate(crops).reshape(len(crops), shape[0] * shape[1]) @ _moment_grid(*shape)
-        return idx, np.divide(mom[:, :2], mom[:, 2:], dtype=np.float64) + xy0
     out = np.empty((len(crops), 2))
-    small = [k for k, (h, w) in enumerate(shapes) if h <= PAD_MAX and w <= PAD_MAX]
-    if small:  # one padded batch of all small masks: zero padding adds nothing
-        hm = max(shapes[k][0] for k in small)
-        wm = max(shapes[k][1] for k in small)
-        padded = np.zeros((len(small), hm, wm), np.uint8)
-        for j, k in enumerate(small):
-            h, w = shapes[k]
-            padded[j, :h, :w] = crops[k]
-        mom = padded.reshape(len(small), hm * wm).astype(np.float32) @ _moment_grid(hm, wm)
-        out[small] = np.divide(mom[:, :2], mom[:, 2:], dtype=np.float64)
-    for k in sorted(set(range(len(crops))) - set(small)):  # large masks one by one
-        m = cv2.moments(crops[k].view(np.uint8), binaryImage=True)
-        out[k] = (m["m10"] / m["m00"], m["m01"] / m["m00"])
-    return idx, out + xy0
+    shapes = np.fromiter(chain.from_iterable(map(_SHAPE, crops)), dtype=np.int64, count=2 * len(crops))
+    kernels.mask_centroids(np.concatenate(list(map(np.ndarray.ravel, crops))).view(np.uint8), shapes.reshape(-1, 2), out)
+    out += np.fromiter(x0 + y0, dtype=np.float64, count=2 * len(crops)).reshape(2, -1).T
+    return idx, out
 
 
 def contact_points(instances: Sequence[object], contact: str = "centroid") -> tuple[list[int], np.ndarray]:
@@ -134,10 +116,43 @@ def contact_points(instances: Sequence[object], contact: str = "centroid") -> tu
     return idx, np.column_stack([(b[:, 0] + b[:, 2] - 1) / 2, b[:, 3] - 0.5])
 
 
+_WARM: list[bool] = [False]
+
+
+def warm_kernels() -> None:
+    """Load (or, the first time on a machine, compile: ~4 s) the compiled geo kernels by running a tiny frame
+    through each, with every argument layout the stage and the outputs use, so that a stream's first frame
+    does not wait for them (a GeoStage calls this when it is made: a node's configure, replay's start)."""
+    if _WARM[0]:
+        return
+    _WARM[0] = True
+    from aerotrack_ros.core.types import CropMask, FrameResult, Instance
+    from aerotrack_ros.geo_encode import geo_tracks_cdr
+    from aerotrack_ros.geo_frames import geojson_message
+
+    from .projection import project_to_ground
+    from .rotations import matrix_quat, rpy_matrix
+
+    st = GeoStage(GeoConfig(fix_topic="f", attitude_topic="a", mount_rpy_deg=(0.0, 60.0, 0.0), ground_altitude=0.0))
+    for t in (0, 100_000_000, 300_000_000):
+        st.inputs.fix.add(t, [47.0, 8.0, 100.0, 1.0, 0.0, 1.0])
+        st.inputs.attitude.add(t, matrix_quat(rpy_matrix(0.0, 0.0, 0.3)))
+    info = type("Info", (), {"k": [500.0, 0, 320, 0, 500.0, 256, 0, 0, 1], "d": [-0.1, 0.01, 0, 0, 0],
+                             "distortion_model": "plumb_bob", "width": 640, "height": 512})()
+    m = CropMask.from_crop(np.ones((4, 6), bool), 300, 300, (512, 640))
+    for t in (0, 300_000_000):
+        g = st.compute(FrameResult(0, t, "c", (512, 640), True, 0, [Instance(1, 1, "car", 0.5, m, m.box)]), info)
+        if g is not None:
+            geo_tracks_cdr(g)
+            geojson_message(g)
+    project_to_ground(st.camera(info, (512, 640)), [[320.0, 300.0]], np.eye(3), 100.0, 1.0, 0.01, 1.0)
+
+
 class GeoStage:
     """The geo state of one stream: its pose inputs, the track histories (velocity), the counts."""
 
     def __init__(self, config: GeoConfig) -> None:
+        warm_kernels()
         self.config = config
         self.inputs = PoseInputs(config.mount, config.ground_altitude, config.pose_tolerance_s,
                                  use_gimbal=bool(config.gimbal_topic), use_range=bool(config.range_topic))

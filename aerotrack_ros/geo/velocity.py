@@ -86,33 +86,13 @@ class VelocityTracker:
     def update(self, t_s: float, ids: list[int], positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not ids:
             return np.zeros((0, 2)), np.zeros(0, bool)
+        from . import kernels  # numba: imported with the first geo frame, not at start-up
+
         rows = self._rows_of(t_s, ids)
-        ring = self._ring
-        k = self._k[rows]
-        sample = np.empty((3, len(rows)))  # t, east, north: written in one indexed assignment
-        sample[0] = t_s
-        sample[1:] = positions
-        ring[:, rows, k % SLOTS] = sample
-        self._k[rows] = k + 1
-        self._last[rows] = t_s
-        # per track and slot: in the window (1 / 0), t (relative: well conditioned) in the window else 0,
-        # east, north, and 1 / 0 for "in the window and MIN_SPAN_S or more before now"
-        z = np.empty((5, len(rows), SLOTS))
-        ring.take(rows, axis=1, out=z[1:4])
-        t = z[1]
-        t -= t_s
-        np.greater_equal(t, -self.window_s, out=z[0])  # unset slots lie outside; every sample is <= now
-        t *= z[0]
-        np.less_equal(t, -MIN_SPAN_S, out=z[4])
-        # the normal equations' sums in one product: per track [1, t] x [1, t, east, north, old], written
-        # as (1 or t) x (that) x track so that each sum lies contiguous
-        s = np.empty((2, 5, len(rows)))
-        np.matmul(z[:2].transpose(1, 0, 2), z.transpose(1, 2, 0), out=s.transpose(2, 0, 1))
-        n, st = s[0, 0], s[0, 1]
-        den = n * s[1, 1] - st * st
-        # valid: an in-window sample 0.2 s or more before this one (then n >= 2 and den >= 0.04 s²)
-        valid = s[0, 4] > 0
-        vel = n * s[1, 2:4]
-        vel -= st * s[0, 2:4]
-        vel /= np.where(valid, den, np.nan)
-        return vel.T, valid
+        vel = np.empty((len(rows), 2))
+        valid = np.empty(len(rows), dtype=bool)
+        # per row: the sample into its ring slot, then the least-squares line through the window's samples
+        # (times relative to now: well conditioned); valid with a sample MIN_SPAN_S or more before now
+        kernels.velocity_fit(self._ring, rows, self._k, self._last, float(t_s),
+                             np.ascontiguousarray(positions, dtype=np.float64), self.window_s, MIN_SPAN_S, vel, valid)
+        return vel, valid

@@ -50,16 +50,16 @@ class LocalFrame:
     lon: float
     alt: float
     _inv: np.ndarray = field(init=False, repr=False, compare=False)
-    _c: tuple = field(init=False, repr=False, compare=False)
+    _c: np.ndarray = field(init=False, repr=False, compare=False)
+    _f: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         s, c, rho, z = _meridian(self.lat, self.alt)
-        # the forward map's constants: the origin's ρ, z, λ (rad), sin φ, cos φ, and (east, t, Δz) → ENU
-        rot = np.array([[1.0, 0.0, 0.0], [0.0, -s, c], [0.0, c, s]])
-        # (rows: origin latitude, longitude in degrees; 0 and its longitude in radians; its ρ and z), as columns
-        # for in-place steps on rows of a frame's points
-        cols = np.array([[self.lat], [self.lon], [0.0], [math.radians(self.lon)], [rho], [z]])
-        object.__setattr__(self, "_c", (rho, z, math.radians(self.lon), s, c, rot, cols))
+        # the forward map's constants: the origin's lat, lon, alt, λ (rad), ρ, z, sin φ, cos φ (an array for
+        # kernels.enu_to_geodetic, floats for to_enu)
+        consts = (self.lat, self.lon, self.alt, math.radians(self.lon), rho, z, s, c)
+        object.__setattr__(self, "_c", np.array(consts))
+        object.__setattr__(self, "_f", consts)
         cached = _JACOBIAN[0]
         if cached is not None and abs(cached[0] - self.lat) < _REUSE_DEG and abs(cached[1] - self.lon) < _REUSE_DEG \
                 and abs(cached[2] - self.alt) < _REUSE_M:
@@ -75,56 +75,27 @@ class LocalFrame:
         object.__setattr__(self, "_inv", inv)
         _JACOBIAN[0] = (self.lat, self.lon, self.alt, inv)
 
-    def _forward(self, ll: np.ndarray, alt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """2 x N (lat, lon) degrees and N heights → (2 x N east/north, N up) in this frame."""
-        rot, cols = self._c[5], self._c[6]
-        ang = np.radians(ll)
-        ang -= cols[2:4]  # (φ, Δλ)
-        sn, cs = np.sin(ang), np.cos(ang)  # rows φ, Δλ
-        n = np.hypot(_A * cs[0], _B * sn[0])
-        np.divide(_A2, n, out=n)
-        rho = n + alt
-        rho *= cs[0]
-        g = np.empty((3, len(alt)))  # ρ sin Δλ (east), t = ρ cos Δλ − ρ₀, Δz (in the meridian plane)
-        np.multiply(rho, sn[1], out=g[0])
-        np.multiply(rho, cs[1], out=g[1])
-        n *= _BA2
-        n += alt
-        np.multiply(n, sn[0], out=g[2])
-        g[1:] -= cols[4:]  # − (ρ₀, z₀)
-        enu = rot @ g  # north = −sin φ₀ t + cos φ₀ Δz, up = cos φ₀ t + sin φ₀ Δz
-        return enu[:2], enu[2]
-
     def to_geodetic(self, east: np.ndarray, north: np.ndarray | None = None, up: float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ENU metres → (lat, lon, alt) arrays: ``east`` and ``north`` arrays, or ``east`` alone as 2 x N rows
-        east, north; ``up`` one height for all (the ground plane: 0)."""
+        east, north; ``up`` one height for all (the ground plane: 0). One compiled loop over the points
+        (``kernels.enu_to_geodetic``: the first guess, the forward map and the Newton step above)."""
+        from . import kernels  # numba: imported with the first geo frame, not at start-up
+
         if north is None:
-            en = np.asarray(east, dtype=np.float64).reshape(2, -1)
+            en = np.ascontiguousarray(np.asarray(east, dtype=np.float64).reshape(2, -1))
         else:
             en = np.array((np.atleast_1d(np.asarray(east, dtype=np.float64)),
                            np.atleast_1d(np.asarray(north, dtype=np.float64))))
-        if en.shape[1] == 0:
-            return np.zeros(0), np.zeros(0), np.zeros(0)
-        u = float(up)
-        inv = self._inv
-        ll = inv @ en
-        ll += self._c[6][:2]
-        alt = en[0] * en[0]
-        alt += en[1] * en[1]
-        alt /= 2 * _EARTH_R  # the tangent plane rises over the ellipsoid
-        alt += self.alt + u
-        en2, u2 = self._forward(ll, alt)
-        np.subtract(en, en2, out=en2)
-        ll += inv @ en2  # one Newton step
-        if u:
-            alt += u
-        alt -= u2
-        return ll[0], ll[1], alt
+        n = en.shape[1]
+        lat, lon, alt = np.empty(n), np.empty(n), np.empty(n)
+        if n:
+            kernels.enu_to_geodetic(en, self._inv, self._c, float(up), lat, lon, alt)
+        return lat, lon, alt
 
     def to_enu(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """One geodetic point → ENU metres in this frame (floats; pymap3d's geodetic2enu within 1e-8 m)."""
-        rho0, z0, lon0, s0, c0 = self._c[:5]
+        lon0, rho0, z0, s0, c0 = self._f[3:]
         _, _, rho, z = _meridian(lat, alt)
         dl = math.radians(lon) - lon0
         t, dz = rho * math.cos(dl) - rho0, z - z0
