@@ -14,6 +14,10 @@ recorded (quality_harness.run_ours); per segment age (frames since the keyframe)
 - ``unmasked``: matched objects still visible that have no mask;
 - ``detach``: the first age at which a matched prompt's mask stops following its object (published
   while its object is hidden, or IoU < 0.1 with it while it is visible), as a histogram;
+- ``rigid_gt``: the bound of any rigid propagation: mean IoU of the object's exact GT keyframe mask moved by
+  its true motion (the shift of its GT visible box's centre, whole pixels) — what is lost here is shape
+  change (turning, scaling, occlusion, leaving the image, sub-pixel motion), which no moved template follows;
+  ``rigid_ours`` the same for ours' keyframe mask (keyframe quality times rigidity);
 - HOTA of ours and of the ideal segmenter (GT masks, same prompts, same LIA) on the whole clip.
 
 A variant's ``kf.<fix>:=true|false`` switches a keyframe candidate of ``flow_keyframe.FIXES`` (bench_keyframe.py).
@@ -51,7 +55,19 @@ GHOST_COVER = 0.1  # a mask with less than this share of its pixels on visible G
 DETACH_IOU = 0.1
 AGES = 27  # ages 0..26 are kept (a segment is 25 frames, +1 where the old segment propagates onto the keyframe)
 COUNTS = ("n_vis", "n_alive", "iou_alive_sum", "iou_sum", "unmasked", "published", "ghost", "fp_masks",
-          "hidden_alive", "detached")
+          "hidden_alive", "detached", "rigid_gt_sum", "rigid_ours_sum")
+
+
+def _moved(m, dx: int, dy: int, size: tuple[int, int]):
+    """``m`` shifted by whole pixels (cut at the image's edge)."""
+    from aerotrack_ros.core.types import CropMask
+
+    return CropMask.from_crop(m.crop, m.x0 + dx, m.y0 + dy, size)
+
+
+def _centre(m) -> tuple[float, float]:
+    x0, y0, x1, y1 = m.box
+    return (x0 + x1) / 2, (y0 + y1) / 2
 
 
 def _union(gt: GtVideo, f: int, cache: dict[int, np.ndarray]) -> np.ndarray:
@@ -82,6 +98,8 @@ def drift_stats(rec: RecordingSegmenter, gt: GtVideo) -> dict:
         match = match_prompts(seg.prompts, gt.masks[seg.start], gt.category)
         frames = sorted(seg.outputs)
         followed = dict.fromkeys(match, True)
+        key_gt = {lo: gt.masks[seg.start].get(tid) for lo, tid in match.items()}
+        key_ours = seg.outputs.get(seg.start, {})
         per_age: dict[int, list[float]] = {}
         for f in frames:
             a = f - seg.start
@@ -109,6 +127,14 @@ def drift_stats(rec: RecordingSegmenter, gt: GtVideo) -> dict:
                             detach.append(a)
                     continue
                 iou = crop_mask_iou(m, g) if alive else 0.0
+                k0 = key_gt[lo]
+                if k0 is not None and k0.area:  # the keyframe's GT / ours moved by the true motion
+                    (cx0, cy0), (cx, cy) = _centre(k0), _centre(g)
+                    dx, dy = round(cx - cx0), round(cy - cy0)
+                    c["rigid_gt_sum"][a] += crop_mask_iou(_moved(k0, dx, dy, gt.size), g)
+                    k1 = key_ours.get(lo)
+                    if k1 is not None and k1.area:
+                        c["rigid_ours_sum"][a] += crop_mask_iou(_moved(k1, dx, dy, gt.size), g)
                 c["n_vis"][a] += 1
                 c["iou_sum"][a] += iou
                 per_age.setdefault(a, []).append(iou)
@@ -137,6 +163,8 @@ def summary(parts: list[dict], horizon: int = 25) -> dict:
     with np.errstate(divide="ignore", invalid="ignore"):
         iou = c["iou_sum"] / c["n_vis"]
         iou_alive = c["iou_alive_sum"] / c["n_alive"]
+        rigid_gt = c["rigid_gt_sum"] / c["n_vis"]
+        rigid_ours = c["rigid_ours_sum"] / c["n_vis"]
         ghost = c["ghost"] / c["published"]
     ages = [a for a in range(AGES) if c["n_vis"][a] > 0]
     last = max(a for a in ages if a < horizon) if ages else 0
@@ -151,6 +179,10 @@ def summary(parts: list[dict], horizon: int = 25) -> dict:
         "keyframe_iou": r(iou[0]), "last_age": last, "last_iou": r(iou[last]),
         "last_over_keyframe": r(iou[last] / iou[0]) if ages else None,
         "last_iou_alive": r(iou_alive[last]),
+        # the bound of a rigidly moved mask: the exact GT keyframe mask moved by the true motion (its
+        # keyframe IoU is 1, so its last-age IoU is its last / keyframe ratio), and ours' keyframe mask moved so
+        "rigid_gt_last_iou": r(rigid_gt[last]),
+        "rigid_ours_last_over_keyframe": r(rigid_ours[last] / rigid_ours[0]) if ages else None,
         "ghost_share": r(c["ghost"].sum() / c["published"].sum()),
         "fp_mask_share": r(c["fp_masks"].sum() / c["published"].sum()),
         "hidden_alive_share": r(c["hidden_alive"].sum() / c["published"].sum()),
@@ -158,6 +190,7 @@ def summary(parts: list[dict], horizon: int = 25) -> dict:
         "detached_share": r(len(det) / max(1, n_pairs)),
         "detach_age_median": float(np.median(det)) if det.size else None,
         "by_age": {"iou": [r(v) for v in iou], "iou_alive": [r(v) for v in iou_alive], "ghost": [r(v) for v in ghost],
+                   "rigid_gt": [r(v) for v in rigid_gt], "rigid_ours": [r(v) for v in rigid_ours],
                    "unmasked": [r(v) for v in c["unmasked"] / np.maximum(1, c["n_vis"])],
                    "detach_hist": np.bincount(det, minlength=AGES).tolist() if det.size else [0] * AGES,
                    "n": c["n_vis"].astype(int).tolist(), "published": c["published"].astype(int).tolist()},
@@ -252,6 +285,11 @@ def plot(report: dict, path: Path) -> None:
                     label=f"{v} IoU (lost = 0)")
             ax.plot(x, [np.nan if y is None else y for y in by["ghost"]], style, color="tab:red",
                     label=f"{v} ghost share")
+            if v == last and "rigid_gt" in by:  # the bounds of a rigidly moved mask (the same for every variant)
+                ax.plot(x, [np.nan if y is None else y for y in by["rigid_gt"]], ":", color="tab:green",
+                        label="GT keyframe mask moved by the true motion")
+                ax.plot(x, [np.nan if y is None else y for y in by["rigid_ours"]], ":", color="tab:olive",
+                        label="ours' keyframe mask moved by the true motion")
         ax.set_title(f"{g}", fontsize=9)
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
@@ -259,7 +297,8 @@ def plot(report: dict, path: Path) -> None:
     for ax in axes.ravel()[len(groups):]:
         ax.axis("off")
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"bench_drift: mask IoU and ghosts vs segment age ({first} dashed, {last} solid)")
+    which = f"{first} dashed, {last} solid" if first != last else last
+    fig.suptitle(f"bench_drift: mask IoU and ghosts vs segment age ({which}; dotted: rigid bounds)")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
@@ -324,8 +363,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.with_suffix(".json").write_text(json.dumps(report, indent=1))
     if any(report["summary"].values()):
         plot(report, args.out.with_suffix(".png"))
-    keys = ("keyframe_iou", "last_iou", "last_over_keyframe", "ghost_share", "fp_mask_share", "unmasked_share",
-            "detached_share", "hota_ratio_mean")
+    keys = ("keyframe_iou", "last_iou", "last_over_keyframe", "rigid_gt_last_iou", "rigid_ours_last_over_keyframe",
+            "ghost_share", "fp_mask_share", "unmasked_share", "detached_share", "hota_ratio_mean")
     for v, _ in variants:
         print(f"== {v}")
         for g, s in report["summary"][v].items():

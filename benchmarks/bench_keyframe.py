@@ -47,23 +47,33 @@ EVERY = 25
 
 def parse_variants(specs: list[str]) -> list[tuple[str, list[str]]]:
     """``--variant NAME=P:=V,P:=V`` options -> (name, params); a bad -p fails here (default: 'defaults')."""
+    from aerotrack_ros.params import resolve
+
     variants = []
     for v in specs or ["defaults="]:
         name, _, ps = v.partition("=")
         params = [p for p in ps.split(",") if p.strip()]
-        parse_overrides(split_variant(params)[0])
+        try:  # names, values and ranges checked up front: one line, before any scene runs
+            resolve(parse_overrides(split_variant(params)[0]))
+        except ValueError as exc:
+            raise SystemExit(f"--variant {v!r}: {exc}") from None
         variants.append((name, params))
     return variants
 
 
 def split_variant(params: list[str]) -> tuple[list[str], dict[str, bool]]:
     """-p overrides and the ``kf.<fix>:=bool`` switches of flow_keyframe.FIXES."""
+    from aerotrack_ros.backends.flow_keyframe import FIX_DEFAULTS
+
     fixes = {}
     rest = []
     for p in params:
         if p.startswith("kf."):
             k, _, v = p[3:].partition(":=")
-            fixes[k] = v.strip().lower() in ("1", "true", "yes", "on")
+            word = v.strip().lower()
+            if k not in FIX_DEFAULTS or word not in ("1", "true", "yes", "on", "0", "false", "no", "off"):
+                raise ValueError(f"kf switch {p!r}: expected kf.<{'|'.join(FIX_DEFAULTS)}>:=true|false")
+            fixes[k] = word in ("1", "true", "yes", "on")
         else:
             rest.append(p)
     return rest, fixes
