@@ -1,7 +1,8 @@
 """Camera motion through the user's commands: aerotrack-generate-bag makes a static, a panning and a zooming
-scene (30 % keyframe misses: tracks are lost for whole segments), aerotrack-replay runs each with
-``-p lia.profile:=paper`` and ``-p lia.profile:=uav``, aerotrack-eval's metrics compare them. The uav profile
-(robust camera motion + motion model) must never be below the paper's LIA, and must keep ids under the pan.
+scene with 30 % keyframe misses (tracks are lost for whole segments) and the panning scene without misses,
+aerotrack-replay runs each with ``-p lia.profile:=paper`` and ``-p lia.profile:=uav``, aerotrack-eval's metrics
+compare them. The uav profile (robust camera motion + motion model) must never be below the paper's LIA, and
+must keep ids the paper loses when tracks are lost during the pan.
 """
 
 from __future__ import annotations
@@ -15,10 +16,11 @@ from aerotrack_ros.cli.replay import main as replay
 from aerotrack_ros.eval import evaluate_files
 from aerotrack_ros.sim.cli import main as generate
 
-SCENES = {  # generator preset and camera: 320 x 256, 75 frames, keyframes every 10 frames
-    "static": ["--preset", "mech_occluders", "--pan", "0,0"],
-    "pan": ["--preset", "mech_fastpan"],  # 5.5, 1.8 px per frame
-    "zoom": ["--preset", "mech_zoom"],  # 1.0 -> 1.7 over the clip
+SCENES = {  # generator preset and camera, keyframe miss rate: 320 x 256, 75 frames, keyframes every 10 frames
+    "static": (["--preset", "mech_occluders", "--pan", "0,0"], 0.3),
+    "pan": (["--preset", "mech_fastpan"], 0.0),  # 5.5, 1.8 px per frame
+    "pan_misses": (["--preset", "mech_fastpan"], 0.3),
+    "zoom": (["--preset", "mech_zoom"], 0.3),  # 1.0 -> 1.7 over the clip
 }
 
 
@@ -33,7 +35,8 @@ def replay_metrics(tmp_path: Path, bag: Path, profile: str) -> dict:
 @pytest.mark.parametrize("scene", list(SCENES))
 def test_uav_profile_is_never_below_the_paper(tmp_path: Path, scene: str) -> None:
     bag = tmp_path / "scene.mcap"
-    assert generate([*SCENES[scene], "--seed", "3", "--frames", "75", "--size", "320x256", "--miss-rate", "0.3",
+    args, miss = SCENES[scene]
+    assert generate([*args, "--seed", "3", "--frames", "75", "--size", "320x256", "--miss-rate", str(miss),
                      "--out", str(bag)]) == 0
     paper, uav = (replay_metrics(tmp_path, bag, p) for p in ("paper", "uav"))
     assert paper["gt_tracks"] == uav["gt_tracks"] > 5
@@ -41,5 +44,6 @@ def test_uav_profile_is_never_below_the_paper(tmp_path: Path, scene: str) -> Non
     assert uav["AssA"] >= paper["AssA"] - 1e-9 and uav["IDF1"] >= paper["IDF1"] - 1e-9
     assert uav["pred_tracks"] <= paper["pred_tracks"]  # ids per GT object: never more with uav
     assert uav["DetA"] == pytest.approx(paper["DetA"])  # association only: the same masks
-    if scene == "pan":  # the paper's centre gate loses ids the camera motion keeps
+    print(scene, {k: (paper[k], uav[k]) for k in ("HOTA", "AssA", "IDF1", "pred_tracks", "gt_tracks")})
+    if scene == "pan_misses":  # the paper's centre gate loses ids the camera motion keeps
         assert uav["HOTA"] >= paper["HOTA"] + 1.0 and uav["pred_tracks"] < paper["pred_tracks"], (paper, uav)

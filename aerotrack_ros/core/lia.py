@@ -18,8 +18,15 @@ import numpy as np
 
 from aerotrack_ros.core.boxes import Box, areas, as_boxes, valid_rows
 from aerotrack_ros.core.lia_config import ASSOCIATORS, LIAConfig, valid_bbox
-from aerotrack_ros.core.lia_score import best_of, pair_scores
-from aerotrack_ros.core.motion import MIN_HISTORY, CameraGate, KalmanBank, as_homography, warp_boxes
+from aerotrack_ros.core.lia_score import pair_scores
+from aerotrack_ros.core.motion import (
+    MIN_HISTORY,
+    MOVED_BOXES,
+    CameraGate,
+    KalmanBank,
+    as_homography,
+    warp_boxes,
+)
 
 __all__ = ["ASSOCIATORS", "LIA", "LIAConfig", "valid_bbox"]
 
@@ -52,7 +59,7 @@ class LIA:
         cfg = self.config
         self._kf = KalmanBank(cfg.motion_process_noise, cfg.motion_measurement_noise) if cfg.motion_model else None
         # beyond the paper (camera motion / motion model): the paper's reference boxes (last observed, never
-        # warped) are kept beside the moved ones; a pair scores its better of the two (never tighter than the paper)
+        # warped) are kept beside the moved ones; a moved box is used only when it is far from it (_motion_reference)
         self._paper: np.ndarray | None = np.empty((0, 4)) if cfg.camera_motion or cfg.motion_model else None
         self._camera = CameraGate(image_size) if cfg.camera_motion else None
 
@@ -279,11 +286,31 @@ class LIA:
             rows = rows[~np.isin(self._gid[rows], np.fromiter(blocked, dtype=np.int64))]
         if rows.size == 0:
             return []
-        ui, ti, score = pair_scores(b, self._box[rows] if self._paper is None else self._paper[rows], cfg)
-        if self._paper is not None:  # beyond the paper: also against the motion reference, the better score counts
-            ui, ti, score = best_of((ui, ti, score), pair_scores(b, self._reference()[rows], cfg, self._gate_scale(rows)))
+        if self._paper is None:
+            return self._greedy(unassigned, rows, *pair_scores(b, self._box[rows], cfg))
+        ref, moved = self._motion_reference(rows)
+        return self._greedy(unassigned, rows, *pair_scores(b, ref, cfg, np.where(moved, self._gate_scale(rows), 1.0)
+                                                           if self._kf is not None else None))
+
+    def _motion_reference(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Beyond the paper: the reference boxes of ``rows`` and which of them moved. A track's moved box
+        (camera-warped, Kalman-predicted after ``MIN_HISTORY`` frames) replaces the paper's (its last observed
+        box) only once it is ``MOVED_BOXES`` box sizes away from it; closer, the paper's box and gate stay, so
+        a static camera, small motions and the segment hand-over are the paper's LIA. Measured: scoring both
+        references, or falling back to the paper's box for moved tracks, lets a track that has left the view
+        take a newcomer through its stale box (docs/paper_fidelity.md)."""
+        paper, moved = self._paper[rows], self._reference()[rows]
+        shift = 0.5 * np.hypot(moved[:, 0] + moved[:, 2] - paper[:, 0] - paper[:, 2],
+                               moved[:, 1] + moved[:, 3] - paper[:, 1] - paper[:, 3])
+        far = shift > MOVED_BOXES * np.sqrt(np.maximum(areas(paper), 1.0))
+        return np.where(far[:, None], moved, paper), far
+
+    def _greedy(self, unassigned: list[int], rows: np.ndarray, ui: np.ndarray, ti: np.ndarray,
+                score: np.ndarray) -> list[tuple[int, int]]:
+        """Lost decay, τ_life, active bonus and the released greedy one-to-one order over scored pairs."""
         if ui.size == 0:
             return []
+        cfg = self.config
         lost = self._lost[rows[ti]]
         score = score - np.where(lost, cfg.lost_decay * np.maximum(1, self._missed[rows[ti]]), 0.0)
         keep = score >= cfg.tau_life

@@ -38,20 +38,6 @@ def pair_scores(b: np.ndarray, r: np.ndarray, cfg: LIAConfig, scale: np.ndarray 
     return ui, ti, score
 
 
-def best_of(a: tuple[np.ndarray, np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray, np.ndarray]
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The union of two scored pair sets, the higher score where a pair is in both (so a pair the paper's
-    reference admits is never lost to a second reference: nothing is gated tighter than the paper)."""
-    ui, ti, sc = (np.concatenate(x) for x in zip(a, b))
-    if ui.size == 0:
-        return ui, ti, sc
-    order = np.lexsort((-sc, ti, ui))
-    ui, ti, sc = ui[order], ti[order], sc[order]
-    first = np.ones(ui.size, bool)
-    first[1:] = (ui[1:] != ui[:-1]) | (ti[1:] != ti[:-1])
-    return ui[first], ti[first], sc[first]
-
-
 def gated_pairs(b: np.ndarray, r: np.ndarray, cfg: LIAConfig, scale: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
     """(local row, track row) pairs that pass the area-ratio and centre-distance gates.

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 MIN_HISTORY = 5  # motion model: a track's Kalman prediction is used once it has this many observed frames
+MOVED_BOXES = 2.0  # LIA: a track's moved box replaces its last box once it is this many box sizes (sqrt area) away
 CAMERA_MIN_PX = 1.0  # camera motion: the bank is warped once the accumulated motion moves the frame this far
 CAMERA_AGREE = (0.5, 1.0)  # a frame's estimate must agree with the previous one within 50 % + 1 px (mean)
 
