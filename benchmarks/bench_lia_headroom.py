@@ -110,9 +110,11 @@ def _disp_err(h: np.ndarray | None, t: np.ndarray, pts: np.ndarray) -> float | N
     return float(np.linalg.norm(app(h) - app(t), axis=1).mean())
 
 
-def run(bag: Path, profile: str, seg: str, gt_path: Path) -> tuple[dict, dict]:
+def run(bag: Path, profile: str, seg: str, gt_path: Path, associator=None) -> tuple[dict, dict]:
+    """One replay of ``bag``; ``associator``: an LIA factory ``(config, image_size)`` to use instead of the
+    profile's (``profile`` still picks the parameters; it can read ``IdOracle.gt`` / ``IdOracle.frame``)."""
     gt = load_gt(gt_path)
-    params = dict(PROFILES[profile])
+    params = dict(PROFILES.get(profile, {"lia.profile": profile}))
     reader = open_bag(bag)
     topics = reader.list_topics()
     settings0 = resolve(params)
@@ -137,6 +139,8 @@ def run(bag: Path, profile: str, seg: str, gt_path: Path) -> tuple[dict, dict]:
     saved = engine_mod.make_associator
     if profile == "id_oracle":
         engine_mod.make_associator = lambda cfg, size: IdOracle(cfg, size)
+    elif associator is not None:
+        engine_mod.make_associator = associator
     try:
         pipe = build_pipeline(settings, threaded=False, segmenter=oracle_seg)
         for stamp, d in dets:
