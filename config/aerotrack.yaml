@@ -62,7 +62,7 @@
       motion_process_noise: 0.5               # motion model: acceleration std, px/frame^2
       motion_measurement_noise: 2.0           # motion model: box-centre measurement std, px
       gate_growth: 0.5                        # motion model: centre gate x (1 + gate_growth * missed segments) for lost tracks
-      profile: paper                          # paper (the paper's exact LIA) | uav (+ robust camera motion and motion model); lia.camera_motion / lia.motion_model set explicitly win
+      profile: paper                          # paper (the paper's exact LIA) | uav (+ robust camera motion and motion model); lia.camera_motion / lia.motion_model set to true win (uav without one of them: lia.profile paper with the other set to true)
     # QoS: rclpy's standard qos_overrides (start-up only), e.g.
     # qos_overrides: {/camera/image_raw: {subscription: {reliability: reliable, depth: 50}}}
     # image_qos / output_qos: deprecated (a value other than these defaults WARNs, naming the replacement)

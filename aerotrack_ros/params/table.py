@@ -128,7 +128,8 @@ CORE_PARAMS: dict[str, Param] = {
     "segmenter.model": Param("", "local path or hub id of the Segmenter model ('' = the backend's own)"),
     **from_dataclass(LIAConfig, "lia.", _LIA_DOC),
 }
-# lia.profile: a named default for the beyond-the-paper switches; parameters set explicitly win over it.
+# lia.profile: a named default for the beyond-the-paper switches; parameters set to other than the table's default win
+# over it (a value equal to the default counts as unset: config/aerotrack.yaml lists every parameter at its default).
 # "paper" = the paper's exact LIA (≡ the released code); "uav" = robust camera motion + motion model with the
 # paper's gate radius around the prediction (gate_growth 0: a widened gate cost HOTA on UAVDT M0101, docs/lia_study.md).
 LIA_PROFILES: dict[str, dict[str, Any]] = {
@@ -136,7 +137,8 @@ LIA_PROFILES: dict[str, dict[str, Any]] = {
     "uav": {"lia.camera_motion": True, "lia.motion_model": True, "lia.gate_growth": 0.0},
 }
 CORE_PARAMS["lia.profile"] = Param("paper", "paper (the paper's exact LIA) | uav (+ robust camera motion and motion "
-                                   "model); lia.camera_motion / lia.motion_model set explicitly win",
+                                   "model); lia.camera_motion / lia.motion_model set to true win (uav without one "
+                                   "of them: lia.profile paper with the other set to true)",
                                    choices=tuple(LIA_PROFILES))
 
 _RELIABILITY = ("best_effort", "reliable")
