@@ -278,7 +278,11 @@ def test_centroids_of_small_and_large_masks_equal_the_pixel_mean():
     mixed.insert(7, _instance(99, np.zeros((4, 4), bool), 5, 5))
     mixed.append(insts[1])
     same = [_instance(k + 1, rng.random((10, 22)) < 0.7, 30 * k, 17 * k) for k in range(12)]
-    for group in (mixed, same):
+    wide = rng.random((9, 30)) < 0.6
+    strided = CropMask(40, 60, wide[:, 3:17], (512, 640), int(np.count_nonzero(wide[:, 3:17])))  # a view
+    assert not strided.crop.flags.c_contiguous
+    strided_group = [*same[:3], Instance(50, 50, "car", 0.9, strided, strided.box)]
+    for group in (mixed, same, strided_group):
         idx, px = contact_points(group)
         assert idx == [i for i, inst in enumerate(group) if inst.mask.area] and len(px) == len(idx)
         for i, p in zip(idx, px, strict=True):

@@ -99,7 +99,11 @@ def centroids(masks: Sequence[object]) -> tuple[list[int], np.ndarray]:
         crops, x0, y0 = (tuple(v[i] for i in idx) for v in (crops, x0, y0))
     out = np.empty((len(crops), 2))
     shapes = np.fromiter(chain.from_iterable(map(_SHAPE, crops)), dtype=np.int64, count=2 * len(crops))
-    kernels.mask_centroids(np.concatenate(list(map(np.ndarray.ravel, crops))).view(np.uint8), shapes.reshape(-1, 2), out)
+    try:  # every crop's bytes one after the other: one C-level join of contiguous crops
+        flat = np.frombuffer(b"".join(crops), dtype=np.uint8)
+    except (ValueError, BufferError, TypeError):  # a crop that is a strided view
+        flat = np.concatenate(list(map(np.ndarray.ravel, crops))).view(np.uint8)
+    kernels.mask_centroids(flat, shapes.reshape(-1, 2), out)
     out += np.fromiter(x0 + y0, dtype=np.float64, count=2 * len(crops)).reshape(2, -1).T
     return idx, out
 
