@@ -8,7 +8,6 @@ import cv2
 import numpy as np
 
 MODELS = ("plumb_bob", "rational_polynomial", "equidistant", "")
-_INVERSE = [1, 2, 2, 0]  # rows jxx, jyy, jxy → jyy, jxy, jxy, jxx: the 2 x 2 inverse's entries before their signs
 
 
 @dataclass(frozen=True)
@@ -25,25 +24,14 @@ class CameraModel:
         object.__setattr__(self, "_pinhole", self.model != "equidistant" and (self.d.size == 0 or not self.d.any()))
         object.__setattr__(self, "_centre", np.array([k[0, 2], k[1, 2]]))
         object.__setattr__(self, "_focal", np.array([k[0, 0], k[1, 1]]))
-        # pixel_derivative's constants: rows c, 2 dc/dr² (rational: num, 2 dnum/dr², den, 2 dden/dr²) over
-        # the powers of r²; the tangential terms' rows (jxx += 2 p1 y + 6 p2 x, jyy += 6 p1 y + 2 p2 x,
-        # jxy += 2 p1 x + 2 p2 y) over x, y; the inverse's signs and focal lengths
+        # the distortion model's derivative (kernels._derivative): which model, its coefficients
         k1, k2, p1, p2, k3, k4, k5, k6 = (*(self.d.tolist() if self.d.size in (4, 5, 8) else []), *[0.0] * 8)[:8]
-        radial = [[1.0, k1, k2, k3], [2 * k1, 4 * k2, 6 * k3, 0.0]]
-        if self.d.size == 8:
-            radial += [[1.0, k4, k5, k6], [2 * k4, 4 * k5, 6 * k6, 0.0]]
-        object.__setattr__(self, "_radial", np.array(radial))
-        tangential = np.array([[6 * p2, 2 * p1], [2 * p2, 6 * p1], [2 * p1, 2 * p2]]) if p1 or p2 else None
-        object.__setattr__(self, "_tangential", tangential)
-        fx, fy = k[0, 0], k[1, 1]
-        object.__setattr__(self, "_inverse_scale", np.array([[1 / fx], [-1 / fy], [-1 / fx], [1 / fy]]))
-        # the compiled projection's view of the derivative (kernels.project): its model, coefficients
         if self._pinhole:  # type: ignore[attr-defined]
             kind = 0  # kernels.PINHOLE
         elif self.model != "equidistant" and self.d.size in (4, 5, 8):
             kind = 2 if self.d.size == 8 else 1  # kernels.RATIONAL, kernels.POLYNOMIAL
         else:
-            kind = 3  # kernels.GIVEN: central differences of the undistortion
+            kind = 3  # kernels.GIVEN: the caller differentiates the undistortion numerically
         object.__setattr__(self, "kernel_model", kind)
         object.__setattr__(self, "kernel_coef", np.array([k1, k2, p1, p2, k3, k4, k5, k6], dtype=np.float64))
 
@@ -94,48 +82,17 @@ class CameraModel:
         return None if rows is None else rows.transpose(2, 0, 1)
 
     def pixel_derivative_rows(self, xy: np.ndarray, scale: float = 1.0) -> np.ndarray | None:
-        """:meth:`pixel_derivative` as 2 x 2 x N (a row per entry: the cheap layout for numpy on a frame's
-        few points) of the points as rows x, y (2 x N)."""
-        d = self.d
-        if self.model == "equidistant" or d.size not in (0, 4, 5, 8):
+        """:meth:`pixel_derivative` as 2 x 2 x N of the points as rows x, y (2 x N): the compiled formula the
+        geo stage's projection uses (``kernels._derivative``)."""
+        from . import kernels  # numba: imported with the first geo frame, not at start-up
+
+        if self.kernel_model == kernels.GIVEN:  # type: ignore[attr-defined]
             return None
         k = self.k
-        fx, fy = k[0, 0], k[1, 1]
-        n = xy.shape[1]
-        if self._pinhole:  # type: ignore[attr-defined]  # :meth:`normalised`'s linear map (its skew term)
-            out = np.empty((2, 2, n))
-            out[0, 0], out[0, 1], out[1, 0], out[1, 1] = scale / fx, -k[0, 1] / (fx * fy) * scale, 0.0, scale / fy
-            return out
-        sq = np.empty((3, n))  # x², y², x y
-        np.multiply(xy, xy, out=sq[:2])
-        np.multiply(xy[0], xy[1], out=sq[2])
-        powers = np.empty((4, n))  # r² to the powers 0..3
-        powers[0] = 1.0
-        r2 = powers[1]
-        np.add(sq[0], sq[1], out=r2)
-        np.multiply(r2, r2, out=powers[2])
-        np.multiply(powers[2], r2, out=powers[3])
-        # the radial factor c and 2 dc / dr² (rational: their numerators and denominators) from the powers of r²
-        poly = self._radial @ powers  # type: ignore[attr-defined]
-        if d.size == 8:  # rational: c = num / den
-            num, dnum, den, dden = poly
-            c = num / den
-            dc2 = dnum * den
-            dc2 -= num * dden
-            dc2 /= den * den
-        else:
-            c, dc2 = poly
-        # d(distorted x, y) / d(x, y) = [[jxx, jxy], [jxy, jyy]]: rows jxx, jyy, jxy
-        jac = sq * dc2
-        np.add(jac[:2], c, out=jac[:2])  # (not jac[:2] += c: that also assigns the rows back)
-        if self._tangential is not None:  # type: ignore[attr-defined]
-            jac += self._tangential @ xy  # type: ignore[attr-defined]
-        # pixels = (fx, fy) · distorted + centre (OpenCV's undistortion uses no skew): the inverse of
-        # diag(fx, fy) · [[jxx, jxy], [jxy, jyy]] is [[jyy / fx, −jxy / fy], [−jxy / fx, jxx / fy]] / det
-        det = jac[0] * jac[1]
-        det -= jac[2] * jac[2]
-        out = jac[_INVERSE] * (self._inverse_scale * (scale / det))  # type: ignore[attr-defined]
-        return out.reshape(2, 2, n)
+        out = np.empty((2, 2, xy.shape[1]))
+        kernels.pixel_derivative(np.ascontiguousarray(xy, dtype=np.float64), self.kernel_model,  # type: ignore[attr-defined]
+                                 self.kernel_coef, float(k[0, 0]), float(k[1, 1]), float(k[0, 1]), float(scale), out)  # type: ignore[attr-defined]
+        return out
 
     def project(self, normalised: np.ndarray) -> np.ndarray:
         """N x 2 normalised coordinates → distorted pixels (the inverse of :meth:`normalised`; tests, simulation)."""

@@ -4,9 +4,9 @@ WGS84, and the velocity fit, each one loop over a frame's tracks.
 Why compiled: a frame's tracks are few (tens), so as numpy rows every step is a call on a handful of
 values and the per-call overhead is the cost — about 150 numpy calls a frame (0.35 ms at 60 tracks on
 the reference host, against issue 24's 0.5 ms budget for the whole geo output). Here each step is one
-call. The formulas are those of ``projection.py`` (the Jacobians), ``camera.py`` (the distortion
-model's derivative), ``wgs84.py`` (the Newton step) and ``velocity.py`` (the least-squares line), whose
-docstrings derive them; ``test_geo_fast.py`` and ``test_geo_core.py`` check the results against
+call. The formulas are those of ``projection.py`` (the Jacobians), ``wgs84.py`` (the Newton step) and
+``velocity.py`` (the least-squares line), whose docstrings derive them, and the distortion model's derivative
+(:func:`_derivative`, also ``CameraModel.pixel_derivative``'s); ``test_geo_fast.py`` and ``test_geo_core.py`` check the results against
 per-track restatements and pymap3d. numba is imported only when a stream has geo output; ``cache=True``
 keeps the compiled code beside this file (or in numba's user cache when that is not writable), so a
 process compiles once per machine.
@@ -27,6 +27,44 @@ _EARTH_R = 6_371_000.0
 
 
 @njit(cache=True)
+def _derivative(x: float, y: float, model: int, coef: np.ndarray, fx: float, fy: float, skew: float,
+                scale: float) -> tuple[float, float, float, float]:
+    """d(normalised x, y) / d(pixel u, v) at the undistorted point (x, y), times ``scale``, as (dx/du, dx/dv,
+    dy/du, dy/dv): PINHOLE's linear map (its skew), else the inverse of OpenCV's distortion model's
+    derivative (POLYNOMIAL: k1 k2 p1 p2 k3, RATIONAL: with k4 k5 k6; OpenCV's undistortion uses no skew):
+    pixels = (fx, fy) · distorted + centre, so the inverse of diag(fx, fy) · [[jxx, jxy], [jxy, jyy]] is
+    [[jyy / fx, −jxy / fy], [−jxy / fx, jxx / fy]] / det."""
+    if model == PINHOLE:
+        return scale / fx, -skew / (fx * fy) * scale, 0.0, scale / fy
+    k1, k2, p1, p2, k3, k4, k5, k6 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6], coef[7]
+    x2, y2 = x * x, y * y
+    r2 = x2 + y2
+    r4 = r2 * r2
+    r6 = r4 * r2
+    c = 1.0 + k1 * r2 + k2 * r4 + k3 * r6  # the radial factor and 2 dc / dr²
+    dc2 = 2 * k1 + 4 * k2 * r2 + 6 * k3 * r4
+    if model == RATIONAL:  # c = num / den
+        den = 1.0 + k4 * r2 + k5 * r4 + k6 * r6
+        dden = 2 * k4 + 4 * k5 * r2 + 6 * k6 * r4
+        dc2 = (dc2 * den - c * dden) / (den * den)
+        c = c / den
+    jxx = x2 * dc2 + c + 6 * p2 * x + 2 * p1 * y  # d(distorted) / d(x, y), with the tangential terms
+    jyy = y2 * dc2 + c + 2 * p2 * x + 6 * p1 * y
+    jxy = x * y * dc2 + 2 * p1 * x + 2 * p2 * y
+    s = scale / (jxx * jyy - jxy * jxy)
+    return jyy / fx * s, -jxy / fy * s, -jxy / fx * s, jxx / fy * s
+
+
+@njit(cache=True)
+def pixel_derivative(xy: np.ndarray, model: int, coef: np.ndarray, fx: float, fy: float, skew: float,
+                     scale: float, out: np.ndarray) -> None:
+    """:func:`_derivative` of every point of ``xy`` (2 x N) into ``out`` (2 x 2 x N: (x, y) x (u, v) x N)."""
+    for i in range(xy.shape[1]):
+        out[0, 0, i], out[0, 1, i], out[1, 0, i], out[1, 1, i] = _derivative(xy[0, i], xy[1, i], model, coef, fx,
+                                                                             fy, skew, scale)
+
+
+@njit(cache=True)
 def project(xy: np.ndarray, r: np.ndarray, height: float, model: int, coef: np.ndarray, fx: float, fy: float,
             skew: float, dn_given: np.ndarray, pixel_sigma: float, attitude_sigma: float, height_sigma: float,
             sin_min: float, en: np.ndarray, rng: np.ndarray, cov: np.ndarray, valid: np.ndarray) -> bool:
@@ -35,7 +73,6 @@ def project(xy: np.ndarray, r: np.ndarray, height: float, model: int, coef: np.n
     the east/north covariance into ``cov`` (N x 2 x 2, may be a view), ``valid``; returns whether all are.
     ``model``: PINHOLE (``skew`` = K[0, 1]), POLYNOMIAL / RATIONAL (``coef`` = k1 k2 p1 p2 k3 k4 k5 k6), or
     GIVEN (``dn_given``: 2 x 2 x N d(normalised) / d(pixel), differentiated by the caller)."""
-    k1, k2, p1, p2, k3, k4, k5, k6 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6], coef[7]
     all_valid = True
     j = np.zeros((2, 6))
     s_att = attitude_sigma * height
@@ -60,25 +97,8 @@ def project(xy: np.ndarray, r: np.ndarray, height: float, model: int, coef: np.n
         if pixel_sigma > 0:  # d ground / d pixel = t (R₂ + q r₂ᵀ) dn
             if model == GIVEN:
                 d00, d01, d10, d11 = dn_given[0, 0, i], dn_given[0, 1, i], dn_given[1, 0, i], dn_given[1, 1, i]
-            elif model == PINHOLE:
-                d00, d01, d10, d11 = pixel_sigma / fx, -skew / (fx * fy) * pixel_sigma, 0.0, pixel_sigma / fy
-            else:  # the inverse of the distortion model's derivative (camera.py)
-                x2, y2 = x * x, y * y
-                r2 = x2 + y2
-                r4 = r2 * r2
-                r6 = r4 * r2
-                c = 1.0 + k1 * r2 + k2 * r4 + k3 * r6
-                dc2 = 2 * k1 + 4 * k2 * r2 + 6 * k3 * r4
-                if model == RATIONAL:
-                    den = 1.0 + k4 * r2 + k5 * r4 + k6 * r6
-                    dden = 2 * k4 + 4 * k5 * r2 + 6 * k6 * r4
-                    dc2 = (dc2 * den - c * dden) / (den * den)
-                    c = c / den
-                jxx = x2 * dc2 + c + 6 * p2 * x + 2 * p1 * y
-                jyy = y2 * dc2 + c + 2 * p2 * x + 6 * p1 * y
-                jxy = x * y * dc2 + 2 * p1 * x + 2 * p2 * y
-                s = pixel_sigma / (jxx * jyy - jxy * jxy)
-                d00, d01, d10, d11 = jyy / fx * s, -jxy / fy * s, -jxy / fx * s, jxx / fy * s
+            else:
+                d00, d01, d10, d11 = _derivative(x, y, model, coef, fx, fy, skew, pixel_sigma)
             for b in range(2):
                 nx, ny = (d00, d10) if b == 0 else (d01, d11)
                 rz = r[2, 0] * nx + r[2, 1] * ny

@@ -58,12 +58,6 @@ def pixel_derivative_rows(camera: CameraModel, px: np.ndarray, xy: np.ndarray, s
     return (n4[0::2] - n4[1::2]).transpose(2, 0, 1) * (scale / (2 * PIXEL_STEP))
 
 
-def rays_enu(camera: CameraModel, pixels: np.ndarray, r_enu_optical: np.ndarray) -> np.ndarray:
-    """N x 3 ray directions in ENU of the pixels (undistorted through ``camera``)."""
-    n = camera.normalised(pixels)
-    return n @ r_enu_optical[:, :2].T + r_enu_optical[:, 2]
-
-
 def ground_points(camera: CameraModel, px: np.ndarray, r: np.ndarray, height: float, pixel_sigma: float,
                   attitude_sigma_rad: float, height_sigma: float, cov_out: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:

@@ -150,6 +150,7 @@ def warm_kernels() -> None:
             geo_tracks_cdr(g)
             geojson_message(g)
     project_to_ground(st.camera(info, (512, 640)), [[320.0, 300.0]], np.eye(3), 100.0, 1.0, 0.01, 1.0)
+    st.camera(info, (512, 640)).pixel_derivative(np.zeros((1, 2)))
 
 
 class GeoStage:
