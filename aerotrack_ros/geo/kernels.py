@@ -19,11 +19,12 @@ import math
 import numpy as np
 from numba import njit
 
+from . import wgs84
+
 # distortion models (CameraModel.kernel_model)
 PINHOLE, POLYNOMIAL, RATIONAL, GIVEN = 0, 1, 2, 3
-_A, _B = 6378137.0, 6356752.31424518  # wgs84.py's (pymap3d's) WGS84 semi-axes
-_A2, _BA2 = _A**2, (_B / _A) ** 2
-_EARTH_R = 6_371_000.0
+# wgs84.py's meridian-plane position (pymap3d's geodetic2ecef formulas in floats), compiled as it is
+_meridian = njit(cache=True)(wgs84._meridian)
 
 
 @njit(cache=True)
@@ -135,13 +136,11 @@ def enu_to_geodetic(en: np.ndarray, inv: np.ndarray, c: np.ndarray, up: float, l
         e, n = en[0, i], en[1, i]
         la = inv[0, 0] * e + inv[0, 1] * n + lat0
         lo = inv[1, 0] * e + inv[1, 1] * n + lon0
-        h = (e * e + n * n) / (2 * _EARTH_R) + (alt0 + up)  # the tangent plane rises over the ellipsoid
-        phi, dl = math.radians(la), math.radians(lo) - lam0
-        sp, cp = math.sin(phi), math.cos(phi)
-        nn = _A2 / math.hypot(_A * cp, _B * sp)
-        rho = (nn + h) * cp
+        h = (e * e + n * n) / (2 * wgs84._EARTH_R) + (alt0 + up)  # the tangent plane rises over the ellipsoid
+        _, _, rho, z = _meridian(la, h)
+        dl = math.radians(lo) - lam0
         g1 = rho * math.cos(dl) - rho0
-        g2 = (nn * _BA2 + h) * sp - z0
+        g2 = z - z0
         de, dn = e - rho * math.sin(dl), n - (-s0 * g1 + c0 * g2)
         lat[i] = la + (inv[0, 0] * de + inv[0, 1] * dn)
         lon[i] = lo + (inv[1, 0] * de + inv[1, 1] * dn)
