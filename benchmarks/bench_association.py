@@ -31,7 +31,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from scenes import JPEG, render_bag, uavdt_bag
+from scenes import JPEG, check_params, render_bag, uavdt_bag
 
 from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.eval import evaluate_files
@@ -96,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label", default="after")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
+    if args.tree.resolve() == ROOT:  # another checkout's replay checks its own names
+        check_params(args.params)
     args.workdir.mkdir(parents=True, exist_ok=True)
     sets = set(args.sets.split(","))
     data = Path(args.data)

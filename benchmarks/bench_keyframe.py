@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scenes import BUNDLED, DEFAULT_DATA, ROOT, scene_bag
+from scenes import BUNDLED, DEFAULT_DATA, ROOT, check_params, fail, scene_bag
 
 from aerotrack_ros.params import parse_overrides
 from aerotrack_ros.sim.config import mechanism_presets
@@ -47,16 +47,15 @@ EVERY = 25
 
 def parse_variants(specs: list[str]) -> list[tuple[str, list[str]]]:
     """``--variant NAME=P:=V,P:=V`` options -> (name, params); a bad -p fails here (default: 'defaults')."""
-    from aerotrack_ros.params import resolve
-
     variants = []
     for v in specs or ["defaults="]:
         name, _, ps = v.partition("=")
         params = [p for p in ps.split(",") if p.strip()]
-        try:  # names, values and ranges checked up front: one line, before any scene runs
-            resolve(parse_overrides(split_variant(params)[0]))
+        try:
+            rest, _ = split_variant(params)
         except ValueError as exc:
-            raise SystemExit(f"--variant {v!r}: {exc}") from None
+            fail(f"--variant {v!r}: {exc}")
+        check_params(rest, f"--variant {v!r}")  # names, values and ranges: one line, before any scene runs
         variants.append((name, params))
     return variants
 

@@ -18,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from scenes import check_params  # (this folder: the script's own)
+
 from aerotrack_ros.bag import open_bag
 from aerotrack_ros.bag.names import IMAGE_TYPES
 
@@ -60,6 +62,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("-p", dest="params", action="append", default=[], help="extra node parameter name:=value")
     a = ap.parse_args()
+    check_params(a.params)  # a bad -p: one line, before any run
     extra = [x for p in a.params for x in ("-p", p)]
     runs = []
     for _ in range(a.runs):

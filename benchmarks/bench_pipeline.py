@@ -28,6 +28,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from scenes import check_params  # (this folder: the script's own)
 
 from aerotrack_ros.bag import detections_from_msg, image_to_rgb, open_bag
 from aerotrack_ros.messages import encode_instances
@@ -182,6 +183,7 @@ def main() -> int:
     ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                     help="pipeline parameter, e.g. -p segmenter.refine:=none (repeatable)")
     args = ap.parse_args()
+    check_params(args.params)  # a bad -p: one line, before any run
     overrides = parse_overrides(args.params)
     cv2.setNumThreads(args.threads)
     bags = {name: load(BAGS[name]) for name in args.bags}

@@ -33,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from quality_harness import LADDER, SMALL_PX, measure, ratio, summarise
-from scenes import BUNDLED, DEFAULT_DATA, DEFAULT_SCENES, ROOT, uavdt_bag
+from scenes import BUNDLED, DEFAULT_DATA, DEFAULT_SCENES, ROOT, check_params, uavdt_bag
 
 from aerotrack_ros.bag.names import gt_beside
 from aerotrack_ros.params import parse_overrides
@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     args.workdir.mkdir(parents=True, exist_ok=True)
-    parse_overrides(args.params)  # a bad -p fails here, before any work
+    check_params(args.params)  # a bad -p fails here, before any work
     jobs, skipped = [], []
     scenes = [s for s in args.scenes.split(",") if s.strip()]
     if scenes and not (args.data and Path(args.data).is_dir()):

@@ -19,6 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from scenes import check_params  # (this folder: the script's own)
+
 from aerotrack_ros.bag import (
     BagWriter,
     detections_from_msg,
@@ -73,6 +75,7 @@ def main() -> None:
     ap.add_argument("--bag", default=str(ROOT / "bags" / "raw_short.mcap"))
     ap.add_argument("-p", dest="params", action="append", default=[], help="replay parameter name:=value")
     a = ap.parse_args()
+    check_params(a.params)  # a bad -p: one line, before any run
     page = os.sysconf("SC_PAGE_SIZE")
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "long.mcap"

@@ -38,7 +38,7 @@ from aerotrack_ros.sim.oracle import load_gt
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from quality_harness import configured_segmenter, metrics_of, run_ours, summarise, traces
-from scenes import BUNDLED, DEFAULT_DATA, DEFAULT_SCENES, ROOT, uavdt_bag
+from scenes import BUNDLED, DEFAULT_DATA, DEFAULT_SCENES, ROOT, fail, uavdt_bag
 
 
 class GrabCutRefine(FlowSegmenter):
@@ -189,6 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "aerotrack_quality")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "quality_prototypes.json")
     args = ap.parse_args(argv)
+    unknown = [v for v in args.variants.split(",") if v and v not in VARIANTS]
+    if unknown:
+        fail(f"--variants: unknown {', '.join(unknown)} (known: {', '.join(VARIANTS)})")
     args.workdir.mkdir(parents=True, exist_ok=True)
     scenes = []
     if args.data and Path(args.data).is_dir():

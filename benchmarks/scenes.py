@@ -1,5 +1,6 @@
 """The scenes the quality benchmarks share (bench_quality, bench_drift, bench_association, quality_prototypes):
-the bundled bags, UAVDT renders and generated presets, rendered with the CLI users run and cached.
+the bundled bags, UAVDT renders and generated presets, rendered with the CLI users run and cached; and the
+benchmarks' one check of their ``-p`` / ``--variant`` arguments (:func:`check_params`).
 
 A render is cached in a work folder under a name holding a hash of its arguments (and, for
 ``uavdt_bag`` / ``mech_bag``, of the renderer's code): a cached bag is reused while both are unchanged.
@@ -25,6 +26,23 @@ BUNDLED = ("light_pan.mcap", "occlusion", "dense.mcap")
 RENDERER = ("uavdt.py", "generator.py", "world.py", "objects.py", "paths.py", "config.py", "export.py", "gt.py",
             "detections.py")  # a cached bag is reused while these are unchanged
 JPEG = ["--compressed", "jpeg", "--jpeg-quality", "75"]
+
+
+def fail(message: str) -> None:
+    """A benchmark's bad argument: one line on stderr, exit 2 (the CLIs' rule), before any scene runs."""
+    print(message, file=sys.stderr)
+    raise SystemExit(2)
+
+
+def check_params(params: list[str], flag: str = "-p") -> None:
+    """A benchmark's ``NAME:=VALUE`` overrides checked as the CLIs check them (name, value, range) up front,
+    so a bad one is :func:`fail`'s one line, never a traceback from a worker or a failed run later."""
+    from aerotrack_ros.params import parse_overrides, resolve
+
+    try:
+        resolve(parse_overrides(params))
+    except ValueError as exc:
+        fail(f"{flag}: {exc}")
 
 
 def renderer_code() -> bytes:

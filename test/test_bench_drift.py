@@ -1,5 +1,5 @@
 """The drift study (benchmarks/bench_drift.py) runs as a user runs it, on one small generated scene: its JSON
-has the per-age curves of ours and of the rigid bounds, and its plot is written."""
+has the per-age curves of ours and of the rigid bounds, and its plot is written (bad arguments: test_bench_args.py)."""
 
 from __future__ import annotations
 
@@ -28,8 +28,3 @@ def test_drift_study_runs_and_reports_the_rigid_bound(tmp_path: Path) -> None:
     assert by["rigid_ours"][0] == by["iou"][0] == s["keyframe_iou"] and 0.3 < s["keyframe_iou"] < 1.0
     assert s["last_age"] >= 20 and 0.0 < s["last_over_keyframe"] <= 1.2 and 0.0 <= s["ghost_share"] <= 1.0
     assert out.with_suffix(".png").stat().st_size > 10_000
-    # a bad variant is one line before any scene runs
-    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_drift.py"), "--variant",
-                          "x=segmenter.nope:=1", "--out", str(tmp_path / "bad")], capture_output=True, text=True,
-                         env=env, timeout=120, check=False)
-    assert bad.returncode != 0 and "Traceback" not in bad.stderr and "segmenter.nope" in bad.stderr
